@@ -1,0 +1,202 @@
+"""YAML configuration: strict pydantic models, `--set key=value` overrides, resolved dumps.
+
+Input: a YAML file path (+ overrides). Output: a validated `Config`. Unknown or misspelt
+keys are errors that name the key and the file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class InputSize(Strict):
+    height: int = 384  # training canvas (the paper warps to 384x384)
+    width: int = 384
+    test_short_side: int = 384  # inference: short side, long side rounded up to 64
+
+    @field_validator("height", "width")
+    @classmethod
+    def _multiple_of_32(cls, v: int) -> int:
+        if v <= 0 or v % 32:
+            raise ValueError(f"must be a positive multiple of 32, got {v}")
+        return v
+
+
+class ModelConfig(Strict):
+    backbone: Literal["resnet18", "resnet34", "resnet50"] = "resnet18"
+    pretrained: str | None = None  # local torchvision/timm state dict (safetensors or torch file)
+    planes: int = 128  # decoder lateral/step channels
+    input: InputSize = Field(default_factory=InputSize)
+
+
+class SourceConfig(Strict):
+    """One dataset source. `kind` picks the loader (unified_net.data.sources.LOADERS);
+    `options` are validated by that loader."""
+
+    kind: str
+    path: str
+    name: str | None = None  # defaults to the folder/file stem
+    images: str | None = None  # image folder where the loader cannot infer it
+    weight: float = 1.0  # sampling weight when sources are mixed
+    split: Literal["all", "train", "val"] = "all"
+    val_fraction: float = 0.15  # share of groups (videos / sequences) held out for "val"
+    split_seed: int = 0
+    limit: int | None = None  # use at most this many samples (smoke tests)
+    options: dict[str, Any] = Field(default_factory=dict)
+
+    @classmethod
+    def parse_spec(cls, spec: str) -> "SourceConfig":
+        """'KIND:PATH' (as in `eval --data`) -> SourceConfig."""
+        kind, sep, path = spec.partition(":")
+        if not sep or not kind or not path:
+            raise ValueError(f"data spec {spec!r} must look like KIND:PATH, e.g. coco_keypoints:ann.json")
+        return cls(kind=kind, path=path)
+
+
+class AugmentConfig(Strict):
+    """One affine per sample + photometric jitter. Defaults: the paper's geometric ranges,
+    NimbRoNet3-like photometric ranges."""
+
+    enabled: bool = True
+    flip: float = 0.5
+    scale: tuple[float, float] = (0.5, 1.5)
+    rotation: float = 40.0  # degrees, uniform in [-r, r]
+    translation: float = 0.4  # share of the canvas size
+    brightness: float = 0.3
+    contrast: float = 0.3
+    saturation: float = 0.3
+    hue: float = 0.03  # share of the hue circle
+    blur: float = 0.2  # probability of a Gaussian blur
+    noise: float = 0.02  # std of additive noise in [0, 1] units
+
+
+class DataConfig(Strict):
+    train: list[SourceConfig] = Field(default_factory=list)
+    val: list[SourceConfig] = Field(default_factory=list)
+    augment: AugmentConfig = Field(default_factory=AugmentConfig)
+    max_bad_fraction: float = 0.05  # stop when more samples than this are unreadable
+    cache_images: bool = True  # decode once, keep in RAM
+
+
+class TrainConfig(Strict):
+    epochs: int = 200
+    batch_size: int = 16
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    schedule: Literal["constant", "cosine", "onecycle"] = "constant"
+    warmup_steps: int = 0
+    seed: int = 0
+    val_every: int = 1  # epochs
+    best_metric: str = "loss"  # "loss" (lower is better) or e.g. "robot_pose.AP" (higher)
+    checkpoint_every_steps: int = 0  # 0: only at epoch ends
+    num_workers: int = 0
+    threads: int | None = None  # torch intra-op threads; None = torch default
+    device: str = "cpu"
+    channels_last: bool = True
+    grad_clip: float | None = None
+    nan_policy: Literal["stop", "skip"] = "stop"
+    sync_bn: bool = False
+    bf16: bool = False
+    max_steps: int | None = None  # stop after this many optimiser steps (smoke tests)
+    deterministic: bool = False
+
+
+class Config(Strict):
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    tasks: dict[str, dict[str, Any]] = Field(default_factory=dict)  # validated per task
+    data: DataConfig = Field(default_factory=DataConfig)
+    train: TrainConfig = Field(default_factory=TrainConfig)
+
+    @field_validator("tasks")
+    @classmethod
+    def _known_tasks(cls, v: dict) -> dict:
+        from tasks import TASKS
+
+        if not v:
+            raise ValueError("at least one task is needed")
+        for name in v:
+            if name not in TASKS:
+                raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}")
+        return {name: (opts or {}) for name, opts in v.items()}
+
+
+class ConfigError(ValueError):
+    """A config file or override that cannot be used; the message names the file and key."""
+
+
+def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = tree
+    for k in keys[:-1]:
+        if isinstance(node, list):
+            node = node[int(k)]
+            continue
+        node = node.setdefault(k, {})
+        if node is None:
+            node = {}
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+def apply_overrides(tree: dict, overrides: list[str]) -> dict:
+    """['train.lr=3e-4', 'tasks.ball_goal.weight=2'] -> tree with the values set (YAML-typed)."""
+    for item in overrides or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. train.lr=3e-4")
+        _set_dotted(tree, key.strip(), yaml.safe_load(raw))
+    return tree
+
+
+def _format_errors(err: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid config"]
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = "unknown key (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"]
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def validate_tree(tree: dict, source: str = "<config>") -> Config:
+    """Validate a plain dict as a Config, including every task's options."""
+    from tasks import TASKS
+
+    try:
+        cfg = Config.model_validate(tree)
+        for name, opts in cfg.tasks.items():
+            TASKS[name].Options.model_validate(opts)
+    except ValidationError as err:
+        raise ConfigError(_format_errors(err, source)) from None
+    # Store the task options fully resolved (defaults filled in).
+    cfg.tasks = {name: TASKS[name].Options.model_validate(opts).model_dump() for name, opts in cfg.tasks.items()}
+    return cfg
+
+
+def load_config(path: str | Path, overrides: list[str] | None = None) -> Config:
+    """Read a YAML config with yaml.safe_load, apply overrides, validate strictly."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        tree = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping")
+    tree = apply_overrides(tree, overrides or [])
+    return validate_tree(tree, str(path))
+
+
+def dump_config(cfg: Config) -> str:
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)

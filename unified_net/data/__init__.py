@@ -1,0 +1,1 @@
+"""Datasets, augmentation, mixed-source sampling and the synthetic scene renderer."""

@@ -1,0 +1,92 @@
+"""The one place that turns camera images into network input and maps results back.
+
+Used by training (normalisation), the torch and ONNX Runtime runners, export and the
+parser. Network input: float32 (B, 3, H, W), RGB, ImageNet mean/std, H and W multiples
+of 32. Original image: (h, w, 3) uint8 BGR as OpenCV decodes it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+MEAN_RGB = np.array([0.485, 0.456, 0.406], dtype=np.float32)
+STD_RGB = np.array([0.229, 0.224, 0.225], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Letterbox:
+    """How an original (orig_h, orig_w) image was placed on the (net_h, net_w) canvas:
+    scaled by `scale` (same on both axes), top-left aligned, padded right and bottom."""
+
+    orig_h: int
+    orig_w: int
+    net_h: int
+    net_w: int
+    scale: float
+
+    def to_original(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) network-input pixels -> original-image pixels."""
+        return np.asarray(xy, dtype=np.float32) / self.scale
+
+    def to_network(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) original-image pixels -> network-input pixels."""
+        return np.asarray(xy, dtype=np.float32) * self.scale
+
+    @property
+    def content_hw(self) -> tuple[int, int]:
+        """Size of the image content on the canvas (the rest is padding)."""
+        return (min(self.net_h, round(self.orig_h * self.scale)), min(self.net_w, round(self.orig_w * self.scale)))
+
+
+def fit_size(orig_h: int, orig_w: int, short_side: int = 384, multiple: int = 64) -> tuple[int, int]:
+    """Test-time input size (net_h, net_w) as in the paper: short side `short_side`, the long
+    side rounded up to `multiple` (640x480 -> 512x384)."""
+    if orig_h <= 0 or orig_w <= 0:
+        raise ValueError(f"image size must be positive, got {orig_w}x{orig_h}")
+    scale = short_side / min(orig_h, orig_w)
+    net_h = int(math.ceil(orig_h * scale / multiple - 1e-6) * multiple)
+    net_w = int(math.ceil(orig_w * scale / multiple - 1e-6) * multiple)
+    return max(net_h, multiple), max(net_w, multiple)
+
+
+def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, Letterbox]:
+    """(h, w, 3) uint8 -> (net_h, net_w, 3) uint8 canvas with the image scaled to fit, keeping
+    its aspect ratio, top-left aligned, padded with zeros; plus the mapping back."""
+    if image is None or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got {None if image is None else image.shape}")
+    h, w = image.shape[:2]
+    net_h, net_w = net_hw
+    scale = min(net_h / h, net_w / w)
+    nh, nw = min(net_h, round(h * scale)), min(net_w, round(w * scale))
+    if (nh, nw) == (h, w):
+        resized = image
+    else:
+        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        resized = cv2.resize(image, (nw, nh), interpolation=interp)
+    if (nh, nw) == (net_h, net_w):
+        canvas = np.ascontiguousarray(resized)
+    else:
+        canvas = np.zeros((net_h, net_w, 3), dtype=np.uint8)
+        canvas[:nh, :nw] = resized
+    return canvas, Letterbox(h, w, net_h, net_w, float(scale))
+
+
+def normalize(images_bgr: np.ndarray) -> np.ndarray:
+    """(B, H, W, 3) or (H, W, 3) uint8 BGR -> (B, 3, H, W) float32 normalised RGB."""
+    if images_bgr.ndim == 3:
+        images_bgr = images_bgr[None]
+    rgb = images_bgr[..., ::-1].astype(np.float32) * (1.0 / 255.0)
+    rgb = (rgb - MEAN_RGB) / STD_RGB
+    return np.ascontiguousarray(rgb.transpose(0, 3, 1, 2))
+
+
+def prepare(image: np.ndarray, short_side: int = 384, net_hw: tuple[int, int] | None = None) -> tuple[np.ndarray, Letterbox]:
+    """One original BGR image -> ((1, 3, H, W) float32 network input, Letterbox)."""
+    if net_hw is None:
+        net_hw = fit_size(image.shape[0], image.shape[1], short_side)
+    canvas, lb = letterbox(image, net_hw)
+    return normalize(canvas), lb
