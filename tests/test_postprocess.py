@@ -1,0 +1,83 @@
+"""Peak finding, map resizing and field boundary on synthetic maps with known answers."""
+
+import numpy as np
+import pytest
+
+from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, input_to_cell, resize_maps
+
+
+def blob(shape, x, y, sigma=2.0, peak=1.0):
+    ys, xs = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float32)
+    return peak * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * sigma**2))
+
+
+def test_peaks_are_found_best_first_with_sub_pixel_positions():
+    heat = np.maximum(blob((40, 50), 20.3, 10.7), blob((40, 50), 35.0, 30.0, peak=0.8))
+    peaks = find_peaks(heat, threshold=0.1)
+    assert peaks.shape == (2, 3)
+    np.testing.assert_allclose(peaks[0, :2], [20.3, 10.7], atol=0.02)
+    np.testing.assert_allclose(peaks[1], [35.0, 30.0, 0.8], atol=1e-4)
+
+
+def test_threshold_top_k_and_distance_suppression():
+    heat = blob((40, 60), 10, 10, peak=0.9) + blob((40, 60), 16, 10, sigma=1.0, peak=0.5) + blob((40, 60), 40, 30, peak=0.05)
+    assert len(find_peaks(heat, threshold=0.1)) == 2  # the 0.05 blob is below threshold
+    assert len(find_peaks(heat, threshold=0.01)) == 3
+    assert len(find_peaks(heat, threshold=0.01, top_k=1)) == 1
+    close = find_peaks(heat, threshold=0.1, min_distance=8)
+    assert len(close) == 1 and abs(close[0, 0] - 10) < 0.5
+
+
+def test_larger_nms_kernel_merges_neighbouring_maxima():
+    heat = blob((20, 30), 10, 10, sigma=0.7) + blob((20, 30), 13, 10, sigma=0.7, peak=0.9)
+    assert len(find_peaks(heat, 0.1, kernel=3)) == 2
+    assert len(find_peaks(heat, 0.1, kernel=7)) == 1
+
+
+@pytest.mark.parametrize("value", [np.nan, 0.0, 0.5, 3.0, np.inf])
+def test_nan_and_constant_maps_have_no_peaks(value):
+    assert find_peaks(np.full((24, 32), value, dtype=np.float32), threshold=0.1).shape == (0, 3)
+
+
+def test_nan_pixels_do_not_break_a_real_peak():
+    heat = blob((30, 30), 15, 15)
+    heat[0:5, 0:5] = np.nan
+    heat[14, 20] = np.inf
+    peaks = find_peaks(heat, 0.1)
+    assert len(peaks) == 1 and np.all(np.isfinite(peaks))
+    np.testing.assert_allclose(peaks[0, :2], [15, 15], atol=0.05)
+
+
+def test_plateau_gives_one_peak():
+    heat = np.zeros((10, 10), dtype=np.float32)
+    heat[4:6, 4:7] = 0.7
+    assert len(find_peaks(heat, 0.1)) == 1
+
+
+def test_cell_input_round_trip_and_resize_alignment():
+    xy = np.array([[0.0, 0.0], [13.25, 7.5]])
+    np.testing.assert_allclose(input_to_cell(cell_to_input(xy, 4), 4), xy, atol=1e-5)
+    # A blob centred on cell (10, 6) of a stride-4 map peaks at input pixel (41.5, 25.5).
+    maps = blob((24, 32), 10, 6)[None]
+    up = resize_maps(maps, 4, (96, 128))
+    assert up.shape == (1, 96, 128)
+    np.testing.assert_allclose(find_peaks(up[0], 0.1)[0, :2], cell_to_input(np.array([10, 6]), 4), atol=0.3)
+
+
+def test_field_boundary_is_the_topmost_field_pixel_per_column():
+    labels = np.zeros((50, 40), dtype=np.uint8)
+    for x in range(40):
+        labels[20 + x // 4 :, x] = 1  # a sloping field edge
+    labels[18:23, 12] = 2  # a line above the field edge counts as field
+    labels[:, 32:] = 0  # no field on the right
+    line = field_boundary(labels, step=4)
+    expected = [(x, 20 + x // 4 if x != 12 else 18) for x in range(0, 32, 4)]
+    np.testing.assert_array_equal(line, np.array(expected, dtype=np.float32))
+    assert field_boundary(np.zeros((10, 10), np.uint8)).shape == (0, 2)
+
+
+def test_bad_arguments_are_rejected_with_a_message():
+    with pytest.raises(ValueError, match="odd"):
+        find_peaks(np.zeros((5, 5)), 0.1, kernel=4)
+    with pytest.raises(ValueError, match="shape"):
+        find_peaks(np.zeros((2, 5, 5)), 0.1)
