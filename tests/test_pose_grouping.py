@@ -1,0 +1,136 @@
+"""Pose grouping on synthetic maps rendered from known robots (heatmap and PAF limbs)."""
+
+import numpy as np
+import pytest
+from synthetic_outputs import pose_outputs, robot
+
+from unified_net.pose_grouping import Connection, GroupingOptions, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb
+
+INPUT_HW = (384, 512)
+
+
+def decode(outputs, **options):
+    opts = GroupingOptions(**options)
+    s2 = outputs.get("robot_pose.s2")
+    return group_robots(outputs["robot_pose.s4"][0], None if s2 is None else s2[0], opts)
+
+
+def assert_same_robots(found, truth, tol=2.0):
+    assert len(found) == len(truth)
+    for gt in truth:
+        errors = [np.abs(r.keypoints[:, :2] - gt[:, :2]).max() for r in found]
+        best = found[int(np.argmin(errors))]
+        assert min(errors) < tol, f"no decoded robot matches {gt[:, :2].tolist()}"
+        assert np.all(best.keypoints[:, 2] > 0)
+
+
+@pytest.mark.parametrize("encoding", ["heatmap", "paf"])
+@pytest.mark.parametrize("multi_scale", [True, False])
+def test_two_overlapping_robots_come_out_as_two_correct_robots(encoding, multi_scale):
+    truth = np.stack([robot((200, 150)), robot((235, 175))])  # boxes overlap, hands interleave
+    found = decode(pose_outputs(truth, INPUT_HW, encoding, multi_scale), limb_encoding=encoding, multi_scale=multi_scale)
+    assert_same_robots(found, truth)
+    assert all(0 < r.score <= 1 for r in found)
+
+
+def test_robot_score_is_the_mean_with_missing_keypoints_as_zero():
+    truth = robot((250, 200))
+    truth[0, 2] = 0  # no head
+    (found,) = decode(pose_outputs(truth[None], INPUT_HW))
+    assert found.keypoints[0, 2] == 0 and np.all(found.keypoints[1:, 2] > 0)
+    assert found.score == pytest.approx(found.keypoints[:, 2].sum() / 6)
+    assert found.score < 5.01 / 6
+
+
+def test_max_robots_keeps_the_best():
+    truth = np.stack([robot((80 + 90 * i, 150)) for i in range(5)])
+    assert len(decode(pose_outputs(truth, INPUT_HW))) == 5
+    assert len(decode(pose_outputs(truth, INPUT_HW), max_robots=3)) == 3
+
+
+@pytest.mark.parametrize("fill", [0.0, np.nan, 0.5, -1.0])
+def test_empty_nan_and_constant_maps_yield_no_robots(fill):
+    outputs = {"robot_pose.s4": np.full((1, 12, 96, 128), fill, np.float32), "robot_pose.s2": np.full((1, 7, 192, 256), fill, np.float32)}
+    assert decode(outputs) == []
+
+
+def test_sub_threshold_peaks_never_become_candidates_at_the_origin():
+    # A robot in the top-left corner whose head peak is below threshold while its head limb
+    # is strong all the way to (0, 0): the reference kept the weak head as a candidate at
+    # (0, 0) and attached it.
+    truth = robot((24, 44))
+    truth[0, :2] = (0.0, 0.0)
+    outputs = pose_outputs(truth[None], INPUT_HW)
+    outputs["robot_pose.s4"][0, 5] *= 0.05  # head channel at s4
+    outputs["robot_pose.s2"][0, 0] *= 0.05
+    opts = GroupingOptions()
+    keypoints, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts)
+    candidates = keypoint_candidates(keypoints, opts)
+    assert len(candidates[0]) == 0
+    assert all(np.all(c[:, 2] > opts.peak_threshold) for c in candidates)
+    (found,) = decode(outputs)
+    assert found.keypoints[0, 2] == 0 and np.all(found.keypoints[1:, 2] > 0)
+
+
+def _cands(n):
+    return np.array([[10.0 * i, 10.0 * i, 0.9] for i in range(n)], dtype=np.float32)
+
+
+def test_assembly_never_overwrites_a_keypoint_a_robot_already_has():
+    candidates = [_cands(2), _cands(1)] + [_cands(0)] * 4
+    # Two head connections from the same trunk (greedy matching prevents it, assembly must
+    # still be safe): the second must not replace the first head.
+    conns = [[Connection(0, 0, 0.9, 0.9), Connection(0, 1, 0.8, 0.8)], [], [], [], []]
+    ((idx, scores),) = assemble(candidates, conns)
+    assert idx[0] == 0 and scores[0] == pytest.approx(0.9)
+
+
+def test_assembly_skips_a_connection_whose_source_slot_is_taken():
+    # Chain head -> trunk -> right_hand: the second limb reaches a hand already owned by a
+    # robot with another trunk; that robot keeps its trunk.
+    skeleton = ((0, 1), (1, 2))
+    candidates = [_cands(1), _cands(2), _cands(1)] + [_cands(0)] * 3
+    conns = [[Connection(0, 0, 0.9, 0.9)], [Connection(0, 0, 0.7, 0.7), Connection(1, 0, 0.6, 0.6)]]
+    robots = assemble(candidates, conns, skeleton)
+    assert len(robots) == 1
+    idx, _ = robots[0]
+    assert list(idx[:3]) == [0, 0, 0]
+
+
+def test_assembly_merges_two_robots_that_share_no_keypoint_type():
+    skeleton = ((0, 1), (2, 3), (1, 2))
+    candidates = [_cands(1)] * 4 + [_cands(0)] * 2
+    conns = [[Connection(0, 0, 0.9, 0.9)], [Connection(0, 0, 0.9, 0.9)], [Connection(0, 0, 0.8, 0.8)]]
+    robots = assemble(candidates, conns, skeleton)
+    assert len(robots) == 1 and list(robots[0][0][:4]) == [0, 0, 0, 0]
+
+
+def test_long_limb_penalty_and_the_80_percent_rule():
+    opts = GroupingOptions()
+    limb = np.zeros((1, 128, 400), np.float32)
+    src = np.array([[100.0, 64.0, 1.0]], np.float32)
+    dst = np.array([[200.0, 64.0, 1.0]], np.float32)
+    limb[0, 60:68, 100:201] = 1.0
+    (c,) = score_limb(limb, src, dst, opts)
+    assert c.conn == pytest.approx(1.0 + (0.5 * 128 / 100 - 1))  # penalty for d > H / 2
+    assert c.match == pytest.approx(0.5 * c.conn + 0.5)
+    limb[0, :, 175:] = 0.0  # only 15 of 20 samples (75 %) on the limb
+    assert score_limb(limb, src, dst, opts) == []
+    limb[0, 60:68, 175:191] = 1.0  # 17 of 20 (85 %)
+    assert len(score_limb(limb, src, dst, opts)) == 1
+
+
+def test_paf_scores_the_direction():
+    opts = GroupingOptions(limb_encoding="paf")
+    paf = np.zeros((2, 64, 64), np.float32)
+    paf[0] = 1.0  # field points to +x
+    a = np.array([[10.0, 30.0, 1.0]], np.float32)
+    b = np.array([[30.0, 30.0, 1.0]], np.float32)
+    (c,) = score_limb(paf, a, b, opts)
+    assert c.conn == pytest.approx(1.0)
+    assert score_limb(paf, b, a, opts) == []  # against the field
+
+
+def test_wrong_channel_count_is_a_clear_error():
+    with pytest.raises(ValueError, match="robot_pose.s4"):
+        decode({"robot_pose.s4": np.zeros((1, 12, 8, 8), np.float32)}, limb_encoding="paf")

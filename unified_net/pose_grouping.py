@@ -1,0 +1,226 @@
+"""Bottom-up multi-robot pose grouping (reference-design section 3), numpy only.
+
+In: one image's raw pose maps, `s4` (L + 6 + 1, h, w) at stride 4 and optionally `s2`
+(6 + 1, 2h, 2w) at stride 2 (layout in the network output contract; L = 5 limb heatmaps
+or L = 10 PAF channels, x then y per limb of vocab.SKELETON).
+Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pixels, score 0 =
+missing; robot score), best first. The parser maps them to original-image pixels.
+
+Steps: both keypoint maps (and the limb maps) are resized bilinearly to the input size and
+the keypoint maps averaged; 3x3 NMS, threshold, top-k candidates per keypoint type; every
+candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
+of the field with the unit vector src -> dst, OpenPose style) with the long-limb penalty and
+the 80 % rule; greedy one-to-one matching per limb; assembly over the trunk-rooted star.
+
+Deliberate differences from the reference code (both are bugs there):
+- sub-threshold peaks are dropped, never kept as candidates at (0, 0);
+- assembly never overwrites a keypoint a robot already has: a connection that would is skipped.
+Scores: a keypoint attached by a limb gets that limb's connection score; the root (trunk),
+which no limb attaches, gets its own heatmap peak value. Both are clipped to [0, 1].
+Robot score = mean over the 6 keypoint scores, missing = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from unified_net.postprocess import finite_or, find_peaks, resize_maps
+from unified_net.vocab import KEYPOINT_NAMES, SKELETON
+
+NUM_KEYPOINTS = len(KEYPOINT_NAMES)
+MAX_LINE_SAMPLES = 20
+
+
+@dataclass(frozen=True)
+class GroupingOptions:
+    """The decoding subset of the robot_pose task options (see the output contract)."""
+
+    limb_encoding: str = "heatmap"
+    multi_scale: bool = True
+    peak_threshold: float = 0.1
+    top_k: int = 10
+    max_robots: int = 10
+    limb_min_share: float = 0.8
+    limb_min_value: float = 0.05
+    nms_kernel: int = 3
+
+    @classmethod
+    def from_task_options(cls, options: dict) -> "GroupingOptions":
+        known = {k: options[k] for k in cls.__dataclass_fields__ if k in options}
+        opts = cls(**known)
+        if opts.limb_encoding not in ("heatmap", "paf"):
+            raise ValueError(f"robot_pose limb_encoding must be 'heatmap' or 'paf', got {opts.limb_encoding!r}")
+        return opts
+
+    @property
+    def limb_channels(self) -> int:
+        return len(SKELETON) * (2 if self.limb_encoding == "paf" else 1)
+
+
+@dataclass(frozen=True)
+class GroupedRobot:
+    """keypoints: (6, 3) float32 x, y, score in network-input pixels (score 0 = missing)."""
+
+    keypoints: np.ndarray
+    score: float
+
+
+@dataclass(frozen=True)
+class Connection:
+    """An accepted limb candidate pair: indices into the src/dst candidate lists."""
+
+    src: int
+    dst: int
+    conn: float  # line-integral score incl. the long-limb penalty
+    match: float  # 0.5 conn + 0.25 peak(src) + 0.25 peak(dst): the greedy order
+
+
+def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Raw maps of one image -> (keypoints (6, H, W), limbs (L, H, W)) at input resolution."""
+    expected = opts.limb_channels + NUM_KEYPOINTS + 1
+    if s4.ndim != 3 or s4.shape[0] != expected:
+        raise ValueError(f"robot_pose.s4 must have shape ({expected}, h, w) for limb_encoding {opts.limb_encoding!r}, got {s4.shape}")
+    input_hw = (s4.shape[1] * 4, s4.shape[2] * 4)
+    s4 = finite_or(s4, 0.0)
+    limbs = resize_maps(s4[: opts.limb_channels], 4, input_hw)
+    keypoints = resize_maps(s4[opts.limb_channels : opts.limb_channels + NUM_KEYPOINTS], 4, input_hw)
+    if s2 is not None:
+        if s2.ndim != 3 or s2.shape[0] != NUM_KEYPOINTS + 1 or (s2.shape[1] * 2, s2.shape[2] * 2) != input_hw:
+            raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {input_hw[0] // 2}, {input_hw[1] // 2}), got {s2.shape}")
+        keypoints = 0.5 * (keypoints + resize_maps(finite_or(s2[:NUM_KEYPOINTS], 0.0), 2, input_hw))
+    return keypoints, limbs
+
+
+def keypoint_candidates(keypoints: np.ndarray, opts: GroupingOptions) -> list[np.ndarray]:
+    """(6, H, W) fused maps -> per keypoint type an (n, 3) array x, y, peak value (n <= top_k)."""
+    return [find_peaks(k, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel) for k in keypoints]
+
+
+def _sample(maps: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(C, H, W) maps at float points (nearest pixel, clipped) -> (C, *xs.shape)."""
+    h, w = maps.shape[1:]
+    xi = np.clip(np.rint(xs).astype(np.int64), 0, w - 1)
+    yi = np.clip(np.rint(ys).astype(np.int64), 0, h - 1)
+    return maps[:, yi, xi]
+
+
+def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingOptions) -> list[Connection]:
+    """Line-integral scores of all (src, dst) candidate pairs of one limb, greedily matched
+    one-to-one by match score. limb: (1, H, W) heatmap or (2, H, W) PAF (x, y)."""
+    if len(src) == 0 or len(dst) == 0:
+        return []
+    img_h = limb.shape[1]
+    a = src[:, None, :2]  # (na, 1, 2)
+    b = dst[None, :, :2]  # (1, nb, 2)
+    vec = b - a
+    dist = np.hypot(vec[..., 0], vec[..., 1])  # (na, nb)
+    n = np.minimum(np.rint(dist + 1), MAX_LINE_SAMPLES).astype(np.int64)
+    # Sample MAX_LINE_SAMPLES points per pair and mask the ones beyond each pair's own n, so
+    # that all pairs are scored in one vectorised pass.
+    steps = np.arange(MAX_LINE_SAMPLES)
+    t = steps / np.maximum(n - 1, 1)[..., None]  # (na, nb, S)
+    in_use = steps < n[..., None]
+    t = np.minimum(t, 1.0)
+    px = a[..., 0, None] + t * vec[..., 0, None]
+    py = a[..., 1, None] + t * vec[..., 1, None]
+    values = _sample(limb, px, py)  # (C, na, nb, S)
+    if limb.shape[0] == 2:
+        safe = np.maximum(dist, 1e-6)
+        values = values[0] * (vec[..., 0] / safe)[..., None] + values[1] * (vec[..., 1] / safe)[..., None]
+    else:
+        values = values[0]
+    values = np.where(in_use, values, 0.0)
+    mean = values.sum(-1) / n
+    with np.errstate(divide="ignore"):
+        penalty = np.minimum(0.5 * img_h / np.maximum(dist, 1e-6) - 1.0, 0.0)
+    conn = mean + penalty
+    share = ((values > opts.limb_min_value) & in_use).sum(-1) / n
+    ok = (share >= opts.limb_min_share) & (conn > 0)
+    match = 0.5 * conn + 0.25 * src[:, None, 2] + 0.25 * dst[None, :, 2]
+    pairs = np.argwhere(ok)
+    order = np.argsort(-match[ok], kind="stable")
+    used_src: set[int] = set()
+    used_dst: set[int] = set()
+    out: list[Connection] = []
+    for i, j in pairs[order]:
+        if i in used_src or j in used_dst:
+            continue
+        used_src.add(int(i))
+        used_dst.add(int(j))
+        out.append(Connection(int(i), int(j), float(conn[i, j]), float(match[i, j])))
+    return out
+
+
+def _root_keypoints(skeleton: tuple[tuple[int, int], ...]) -> set[int]:
+    """Keypoint types that no limb attaches (the trunk for the star skeleton)."""
+    return {s for s, _ in skeleton} - {d for _, d in skeleton}
+
+
+def assemble(
+    candidates: list[np.ndarray],
+    connections: list[list[Connection]],
+    skeleton: tuple[tuple[int, int], ...] = SKELETON,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per-limb accepted connections -> robots as (candidate index per keypoint type (K,) int,
+    -1 = missing; keypoint scores (K,) float32). OpenPose-style: extend the robot that owns an
+    endpoint, merge two robots that share no keypoint type, else start a new robot; a
+    connection that would replace a keypoint a robot already has is skipped."""
+    num_types = len(candidates)
+    roots = _root_keypoints(skeleton)
+    robots: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def score_of(kind: int, cand: int, conn: float) -> float:
+        raw = candidates[kind][cand, 2] if kind in roots else conn
+        return float(np.clip(raw, 0.0, 1.0))
+
+    def owner(kind: int, cand: int) -> int | None:
+        for r, (idx, _) in enumerate(robots):
+            if idx[kind] == cand:
+                return r
+        return None
+
+    for (s, d), limb_conns in zip(skeleton, connections):
+        for c in limb_conns:
+            ra, rb = owner(s, c.src), owner(d, c.dst)
+            if ra is None and rb is None:
+                idx = np.full(num_types, -1, dtype=np.int64)
+                scores = np.zeros(num_types, dtype=np.float32)
+                idx[s], idx[d] = c.src, c.dst
+                scores[s], scores[d] = score_of(s, c.src, c.conn), score_of(d, c.dst, c.conn)
+                robots.append((idx, scores))
+            elif rb is None:
+                idx, scores = robots[ra]
+                if idx[d] == -1:
+                    idx[d], scores[d] = c.dst, score_of(d, c.dst, c.conn)
+            elif ra is None:
+                idx, scores = robots[rb]
+                if idx[s] == -1:
+                    idx[s], scores[s] = c.src, score_of(s, c.src, c.conn)
+            elif ra != rb:
+                (ia, sa), (ib, sb) = robots[ra], robots[rb]
+                if not np.any((ia >= 0) & (ib >= 0)):
+                    robots[ra] = (np.where(ia >= 0, ia, ib), np.where(ia >= 0, sa, sb))
+                    del robots[rb]
+    return robots
+
+
+def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> list[GroupedRobot]:
+    """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
+    keypoint_maps, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
+    candidates = keypoint_candidates(keypoint_maps, opts)
+    per_limb = 2 if opts.limb_encoding == "paf" else 1
+    connections = [
+        score_limb(limb_maps[l * per_limb : (l + 1) * per_limb], candidates[s], candidates[d], opts)
+        for l, (s, d) in enumerate(SKELETON)
+    ]
+    robots = []
+    for idx, scores in assemble(candidates, connections):
+        kps = np.zeros((NUM_KEYPOINTS, 3), dtype=np.float32)
+        for k in np.nonzero(idx >= 0)[0]:
+            kps[k, :2] = candidates[k][idx[k], :2]
+            kps[k, 2] = scores[k]
+        robots.append(GroupedRobot(kps, float(scores.sum() / NUM_KEYPOINTS)))
+    robots.sort(key=lambda r: -r.score)
+    return robots[: opts.max_robots]
