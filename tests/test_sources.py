@@ -1,0 +1,225 @@
+"""Dataset loaders on the real data in ../shared/data: counts, label placement, splits, bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import xml.etree.ElementTree as ET
+from collections import Counter
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from unified_net.config import SourceConfig
+from unified_net.data.sources import LOADERS, DataError, DataNotFoundError, load_source
+from unified_net.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
+
+FIELD, LINES, BACKGROUND = (SEGMENTATION_CLASSES.index(n) for n in ("field", "lines", "background"))
+MSL_MAP = {"ball": "ball", "goal post": "goalpost", "obstacle": "robot"}
+
+
+def load(kind: str, path: Path, **kw):
+    return load_source(SourceConfig(kind=kind, path=str(path), **kw), progress=False)
+
+
+@pytest.fixture(scope="module")
+def hrp(shared_data):
+    ann = shared_data / "hrp" / "robot_keypoints_train.json"
+    return ann, json.loads(ann.read_text()), load("coco_keypoints", ann)
+
+
+def test_hrp_counts(hrp):
+    _, raw, samples = hrp
+    crowd = sum(1 for a in raw["annotations"] if a["iscrowd"])
+    assert len(samples) == len(raw["images"]) == 1004
+    assert len(raw["annotations"]) == 1797
+    assert sum(len(s.keypoints) for s in samples) == 1797 - crowd
+    assert sum(s.meta["crowd"] for s in samples) == crowd > 0
+    for s in samples:
+        assert s.keypoints.shape[1:] == (6, 3) and s.det_labelled is None and s.seg is None
+        assert s.image.shape == (480, 640, 3)
+
+
+def test_hrp_boxes_recomputed_from_keypoints(hrp):
+    _, raw, samples = hrp
+    by_file = {s.image_id: s for s in samples}
+    files = {im["id"]: im["file_name"] for im in raw["images"]}
+    ann = next(a for a in raw["annotations"] if not a["iscrowd"] and a["bbox"][2] != a["bbox"][3])
+    s = by_file[files[ann["image_id"]]]
+    x, y, stored_h, stored_w = ann["bbox"]  # HRP stores [x, y, h, w]
+    assert [x, y, x + stored_w, y + stored_h] in s.boxes.tolist()
+
+
+def test_hrp_crowd_masks_land_on_the_right_pixels(hrp):
+    from pycocotools.coco import COCO
+
+    ann_path, _, samples = hrp
+    coco = COCO(str(ann_path))
+    by_file = {s.image_id: s for s in samples}
+    checked = 0
+    for img_id in {a["image_id"] for a in coco.dataset["annotations"] if a["iscrowd"]}:
+        expected = np.zeros((480, 640), np.uint8)
+        for a in coco.loadAnns(coco.getAnnIds(imgIds=[img_id], iscrowd=True)):
+            expected |= coco.annToMask(a)
+        s = by_file[coco.imgs[img_id]["file_name"]]
+        np.testing.assert_array_equal(s.valid == 0, expected > 0)
+        checked += 1
+    assert checked > 0
+    assert all(s.valid is None for s in samples if s.meta["crowd"] == 0)
+
+
+def test_hrp_split_by_video(hrp):
+    ann, raw, samples = hrp
+    train = load("coco_keypoints", ann, split="train")
+    val = load("coco_keypoints", ann, split="val")
+    assert len(train) + len(val) == len(samples)
+    assert not {s.group for s in train} & {s.group for s in val}
+    videos = {im["youtube_url"].split("?")[0] for im in raw["images"] if "youtube_url" in im}
+    assert {s.group for s in samples} >= videos
+    assert all("?t=" not in s.group for s in samples)
+    assert 0.03 < len({s.group for s in val}) / len({s.group for s in samples}) < 0.5
+
+
+def test_yoeo_list_file_and_masks(shared_data):
+    root = shared_data / "yoeo_custom"
+    samples = load("yolo", root / "train.txt")
+    assert len(samples) == 2
+    for s in samples:
+        lines = (root / "labels" / (Path(s.image_id).stem + ".txt")).read_text().split()
+        assert len(s.boxes) == len(lines) // 5
+        assert s.det_labelled == frozenset({"ball", "goalpost", "robot"})
+        raw = cv2.imread(str(root / "yoeo_segmentations" / (Path(s.image_id).stem + ".png")))[..., 0]
+        assert s.seg.shape == s.image.shape[:2]
+        # YOEO: 0 background, 1 lines, 2 field -> vocab order background, field, lines.
+        assert (s.seg == LINES).sum() == (raw == 1).sum() > 0
+        assert (s.seg == FIELD).sum() == (raw == 2).sum() > 0
+        first = lines[:5]
+        h, w = s.image.shape[:2]
+        cx, cy = float(first[1]) * w, float(first[2]) * h
+        box = s.boxes[0]
+        assert abs((box[0] + box[2]) / 2 - cx) < 1 and abs((box[1] + box[3]) / 2 - cy) < 1
+
+
+def test_msl_class_map_and_groups(shared_data):
+    root = shared_data / "msl"
+    samples = load("yolo", root, options={"class_map": MSL_MAP})
+    assert len(samples) == 133
+    raw = Counter(line.split()[0] for p in root.rglob("*.txt") for line in p.read_text().splitlines() if line.strip())
+    got = Counter(c for s in samples for c in s.box_classes)
+    assert got == {"ball": raw["0"], "robot": raw["1"], "goalpost": raw["4"]}
+    assert all(s.det_labelled == frozenset(MSL_MAP.values()) for s in samples)
+    for s in samples:
+        assert s.group == str(Path(s.image_id).parent) and s.group.count("/") == 1
+        assert s.image.shape == (800, 608, 3)
+
+
+def test_voc_bonn_ball_robot(shared_data):
+    folder = shared_data / "bonn_ball_robot" / "train"
+    samples = load("voc", folder, options={"missing_xml": "negative_all"})
+    without_xml = [p for p in folder.glob("*.jpg") if not p.with_suffix(".xml").exists()]
+    assert len(samples) == 250
+    negatives = [s for s in samples if len(s.boxes) == 0]
+    assert len(negatives) >= len(without_xml) > 0
+    assert all(s.det_labelled == frozenset({"ball", "robot"}) for s in samples)
+    s = next(s for s in samples if s.image_id == "00001.jpg")
+    objs = ET.parse(folder / "00001.xml").getroot().findall("object")
+    expected = sorted([float(o.find("bndbox").findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax")] for o in objs)
+    assert sorted(s.boxes.tolist()) == expected
+    groups = Counter(s.group for s in samples)
+    assert len(groups) == 10 and set(groups.values()) == {25}
+    assert len(load("voc", folder, options={"missing_xml": "skip"})) == 250 - len(without_xml)
+
+
+def test_voc_bonn_ball_negatives_only_for_the_ball(shared_data):
+    folder = shared_data / "bonn_ball" / "train"
+    samples = load("voc", folder, options={"missing_xml": "negative_ball"})
+    assert len(samples) == 260
+    assert all(s.det_labelled == frozenset({"ball"}) for s in samples)
+    assert sum(len(s.boxes) == 0 for s in samples) == 64
+    assert {s.group for s in samples} == {n for p in folder.glob("*.jpg") for n in [p.stem[p.stem.index("imageset_"):]]}
+
+
+def test_seg_masks_bonn_colours(shared_data):
+    root = shared_data / "bonn_seg"
+    samples = load("seg_masks", root, limit=5)
+    assert len(samples) == 5 and len(load("seg_masks", root)) == 84
+    for s in samples:
+        raw = cv2.imread(str(root / "target" / (Path(s.image_id).stem + ".png")))
+        assert s.det_labelled is None and s.keypoints is None
+        assert (s.seg == LINES).sum() == (raw == (0, 128, 0)).all(axis=2).sum() > 0
+        assert (s.seg == FIELD).sum() == (raw == (0, 128, 128)).all(axis=2).sum() > 0
+        assert set(np.unique(s.seg)) <= {BACKGROUND, FIELD, LINES}
+
+
+def test_seg_masks_mixed_encodings_and_sizes(shared_data):
+    root = shared_data / "bonn_seg_extra"
+    samples = load("seg_masks", root)
+    masks = sorted(root.glob("*/output/*.png"))
+    assert len(samples) == len(masks) == 13
+    resized = 0
+    for s in samples:
+        assert s.seg.shape == s.image.shape[:2]
+        mask_path = root / s.image_id.replace("/input/", "/output/")
+        raw = cv2.imread(str(mask_path.with_suffix(".png")), cv2.IMREAD_UNCHANGED)
+        resized += raw.shape[:2] != s.image.shape[:2]
+        if raw.ndim == 2:  # index mask: 0 background, 1 ball (-> field), 2 lines, 3 field
+            assert (s.seg == LINES).sum() == (raw == 2).sum()
+            assert (s.seg == FIELD).sum() == ((raw == 1) | (raw == 3)).sum()
+        assert (s.seg != SEG_IGNORE).all()
+    assert resized >= 1
+
+
+def test_images_folder_has_no_labels(shared_data):
+    samples = load("images", shared_data / "frames")
+    assert len(samples) == 9
+    assert {s.image.shape[:2] for s in samples} == {(360, 640), (600, 800)}
+    assert all(s.boxes is None and s.keypoints is None and s.seg is None and s.det_labelled is None for s in samples)
+
+
+def test_unknown_kind_and_option_are_clear_errors(shared_data):
+    with pytest.raises(DataError, match="known kinds: .*coco_keypoints"):
+        load("cocoo", shared_data / "hrp")
+    with pytest.raises(DataError, match="missing_xmll: unknown option"):
+        load("voc", shared_data / "bonn_ball" / "train", options={"missing_xmll": "skip"})
+    with pytest.raises(DataError, match="not a detection class"):
+        load("yolo", shared_data / "msl", options={"class_map": {"ball": "football"}})
+    with pytest.raises(DataNotFoundError, match="not found"):
+        load("images", shared_data / "no_such_folder")
+    assert "synthetic" in LOADERS
+
+
+def test_bad_images_are_skipped_counted_and_stop_above_the_share(shared_data, tmp_path):
+    frames = sorted((shared_data / "frames").glob("*.jpg"))
+    for p in frames:
+        shutil.copy(p, tmp_path / p.name)
+    (tmp_path / "broken.jpg").write_bytes(b"not a jpeg at all")
+    samples = load_source(SourceConfig(kind="images", path=str(tmp_path)), progress=False, max_bad_fraction=0.3)
+    assert len(samples) == len(frames)
+    assert len(samples.skipped) == 1 and "broken.jpg" in samples.skipped[0]
+    with pytest.raises(DataError, match="broken.jpg"):
+        load_source(SourceConfig(kind="images", path=str(tmp_path)), progress=False, max_bad_fraction=0.05)
+
+
+def test_voc_annotation_naming_problems(shared_data, tmp_path):
+    src = shared_data / "bonn_ball_robot" / "train"
+    for stem in ("00001", "00002"):
+        shutil.copy(src / f"{stem}.jpg", tmp_path / f"{stem}.jpg")
+        shutil.copy(src / f"{stem}.xml", tmp_path / f"{stem}.xml")
+    (tmp_path / "00002.xml").write_text("<annotation><object><name>ball</name></object>")
+    with pytest.raises(DataError, match="00002.xml: not valid XML"):
+        load("voc", tmp_path)
+    (tmp_path / "00002.xml").unlink()
+    assert len(load("voc", tmp_path)) == 1
+
+
+def test_empty_coco_file_is_a_clear_error(tmp_path):
+    ann = tmp_path / "empty.json"
+    (tmp_path / "images").mkdir()
+    ann.write_text(json.dumps({"images": [], "annotations": []}))
+    with pytest.raises(DataError, match="empty.json: the annotation file lists no images"):
+        load("coco_keypoints", ann)
+    ann.write_text("{")
+    with pytest.raises(DataError, match="not valid JSON"):
+        load("coco_keypoints", ann)
