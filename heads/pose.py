@@ -1,0 +1,129 @@
+"""Multi-robot pose head and codec: the paper's PoseNet head (limb + keypoint heatmaps).
+
+Module: stride-4 features f4 (B, C_in, H/4, W/4) and the backbone stem (B, 64, H/2, W/2) ->
+{"s4": (B, L + K + 1, H/4, W/4)  L limb maps (5 heatmaps, or 10 PAF channels), K keypoint
+maps, 1 background; "s2": (B, K + 1, H/2, W/2) when multi-scale}. The s4 output is fed back
+into the features (concat) before the stride-2 step, exactly as published.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from heads.common import cell_centres, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from unified_net.decoder import init_decoder_weights, lateral, step, up2
+from unified_net.vocab import SKELETON
+
+
+def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:
+    return num_limbs * (2 if encoding == "paf" else 1)
+
+
+class PoseHead(nn.Module):
+    def __init__(self, in_channels: int, stem_channels: int, num_keypoints: int, limb_encoding: str, multi_scale: bool, s2_planes: int):
+        super().__init__()
+        c4 = limb_channels(limb_encoding) + num_keypoints + 1
+        self.s4 = output_conv(in_channels, c4)
+        self.multi_scale = multi_scale
+        if multi_scale:
+            self.s2_step = step(in_channels + c4, s2_planes)
+            self.lat_stem = lateral(stem_channels, s2_planes)
+            self.s2 = output_conv(2 * s2_planes, num_keypoints + 1)
+        init_decoder_weights(self)
+
+    def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        o4 = self.s4(f4)
+        out = {"s4": o4}
+        if self.multi_scale:
+            x = up2(self.s2_step(torch.cat([f4, o4], 1)))
+            out["s2"] = self.s2(torch.cat([x, self.lat_stem(feats["stem"])], 1))
+        return out
+
+
+def _segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of grid points (px[None, :], py[:, None]) to the segment a-b, same units."""
+    d = b - a
+    n2 = float(d @ d)
+    gx, gy = px[None, :] - a[0], py[:, None] - a[1]
+    t = np.clip((gx * d[0] + gy * d[1]) / n2, 0.0, 1.0) if n2 > 0 else np.zeros_like(gx * gy)
+    return np.hypot(gx - t * d[0], gy - t * d[1])
+
+
+class PoseCodec:
+    """Keypoints (R, K, 3) on an (H, W) canvas -> heatmap targets at strides 4 and 2."""
+
+    def __init__(self, num_keypoints: int, sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool):
+        self.k = num_keypoints
+        self.sigma = sigma
+        self.limb_sigma = limb_sigma
+        self.limb_encoding = limb_encoding
+        self.multi_scale = multi_scale
+
+    def keypoint_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int) -> np.ndarray:
+        """(K + 1, H/s, W/s): Gaussians (max over robots) + background = 1 - max."""
+        h, w = hw[0] // stride, hw[1] // stride
+        maps = np.zeros((self.k + 1, h, w), np.float32)
+        if keypoints is not None and len(keypoints):
+            for j in range(self.k):
+                pts = keypoints[:, j]
+                pts = pts[pts[:, 2] > 0, :2]
+                if len(pts):
+                    maps[j] = gaussian_peaks(pixel_to_cell(pts, stride), np.full(len(pts), self.sigma), (h, w))
+        maps[self.k] = 1.0 - maps[: self.k].max(0)
+        return maps
+
+    def limb_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int = 4) -> np.ndarray:
+        """(L, H/4, W/4) heatmaps exp(-d^2 / 2 limb_sigma^2), d in input pixels to the limb
+        segment, averaged over the robots whose band covers the cell; or (2L, ...) PAFs."""
+        h, w = hw[0] // stride, hw[1] // stride
+        xs, ys = cell_centres(w, stride), cell_centres(h, stride)
+        paf = self.limb_encoding == "paf"
+        out = np.zeros((limb_channels(self.limb_encoding), h, w), np.float32)
+        if keypoints is None:
+            return out
+        for li, (a, b) in enumerate(SKELETON):
+            total = np.zeros((2 if paf else 1, h, w), np.float32)
+            count = np.zeros((h, w), np.float32)
+            for robot in keypoints:
+                if robot[a, 2] <= 0 or robot[b, 2] <= 0:
+                    continue
+                pa, pb = robot[a, :2].astype(np.float32), robot[b, :2].astype(np.float32)
+                dist = _segment_distance(xs, ys, pa, pb)
+                if paf:
+                    length = float(np.linalg.norm(pb - pa))
+                    if length < 1e-3:
+                        continue
+                    band = dist <= self.limb_sigma
+                    unit = (pb - pa) / length
+                    total[0] += band * unit[0]
+                    total[1] += band * unit[1]
+                else:
+                    g = np.exp(-(dist**2) / (2 * self.limb_sigma**2))
+                    band = g > 0.01
+                    total[0] += g * band
+                count += band
+            avg = total / np.maximum(count, 1.0)
+            if paf:
+                out[2 * li : 2 * li + 2] = avg
+            else:
+                out[li] = avg[0]
+        return out
+
+    def encode(self, keypoints: np.ndarray | None, valid: np.ndarray | None, hw: tuple[int, int]) -> dict[str, np.ndarray]:
+        t = {
+            "keypoints_s4": self.keypoint_maps(keypoints, hw, 4),
+            "limbs": self.limb_maps(keypoints, hw, 4),
+            "mask_s4": pool_mask(valid, hw, 4),
+        }
+        if self.multi_scale:
+            t["keypoints_s2"] = self.keypoint_maps(keypoints, hw, 2)
+            t["mask_s2"] = pool_mask(valid, hw, 2)
+        return t
+
+    @staticmethod
+    def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, C, h, w) maps, (B, 1, h, w) mask -> (B,) mean squared error over all cells, masked
+        cells counting zero (the paper's masked MSE)."""
+        return (mask * (pred - target) ** 2).mean((1, 2, 3))

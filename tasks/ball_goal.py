@@ -1,0 +1,64 @@
+"""Ball / goal-post / robot detection as Gaussian blobs, with optional box-size regression.
+
+Labels used: Sample.boxes, box_classes, det_labelled (per-class: unlabelled classes get zero
+weight, labelled classes without a box are real negatives) and Sample.valid.
+Outputs: ball_goal.heatmap (C, H/4, W/4), ball_goal.size (2, H/4, W/4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from pydantic import Field, field_validator
+
+from heads.blob import BlobCodec, BlobHead
+from heads.common import masked_mean
+from tasks.base import Task, TaskOptions
+from unified_net.vocab import DETECTION_CLASSES
+
+
+class BallGoalOptions(TaskOptions):
+    classes: list[str] = Field(default_factory=lambda: list(DETECTION_CLASSES))
+    sigma: dict[str, float] = Field(default_factory=lambda: {"ball": 2.0, "goalpost": 2.0, "robot": 3.0})  # output cells
+    box_size: bool = True
+    size_weight: float = 0.1
+    threshold: float = 0.3
+    nms_distance: float = 12.0  # input pixels
+    match_distance: float = 10.0  # input pixels, evaluation
+
+    @field_validator("classes")
+    @classmethod
+    def _known(cls, v):
+        unknown = [c for c in v if c not in DETECTION_CLASSES]
+        if unknown or not v:
+            raise ValueError(f"unknown detection classes {unknown}; known: {list(DETECTION_CLASSES)}")
+        return v
+
+
+class BallGoalTask(Task):
+    Options = BallGoalOptions
+
+    def __init__(self, name, options):
+        super().__init__(name, options)
+        self.codec = BlobCodec(self.opts.classes, self.opts.sigma, self.opts.box_size)
+
+    def build_head(self, in_channels, feature_channels, planes):
+        return BlobHead(in_channels, len(self.opts.classes), self.opts.box_size)
+
+    def encode(self, sample, hw):
+        return self.codec.encode(sample.boxes, sample.box_classes or [], sample.det_labelled, sample.valid, hw)
+
+    def loss(self, outputs, targets):
+        cw = targets["class_weight"]  # (B, C)
+        mask = targets["mask"]
+        per_class = (mask * (outputs["heatmap"] - targets["heatmap"]) ** 2).mean((2, 3))  # (B, C)
+        losses = {"heatmap": masked_mean(per_class.flatten(), cw.flatten())}
+        if self.opts.box_size:
+            sm = targets["size_mask"]
+            l1 = (sm * (outputs["size"] - targets["size"]).abs()).sum((1, 2, 3)) / (2 * sm.sum((1, 2, 3))).clamp(min=1.0)
+            has = (sm.sum((1, 2, 3)) > 0).float()
+            losses["size"] = self.opts.size_weight * masked_mean(l1, has)
+        return losses
+
+    def metadata(self):
+        return {"classes": list(self.opts.classes)}

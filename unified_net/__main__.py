@@ -1,0 +1,7 @@
+"""`python -m unified_net ...` (also what torchrun runs: `torchrun -m unified_net train ...`)."""
+
+import sys
+
+from unified_net.cli import main
+
+sys.exit(main())

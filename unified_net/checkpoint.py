@@ -1,0 +1,140 @@
+"""Checkpoints: atomic writes, safe loads (weights_only / safetensors), the default model.
+
+A training checkpoint (.pt) is a plain dict: format, config (resolved, plain data),
+metadata (class/keypoint names), model state, and for resuming optimizer, scheduler,
+epoch, step, sampler and RNG states. A shipped model (.safetensors) holds the weights
+(FP16 or FP32) with the config and metadata as JSON in the file's metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from unified_net.config import Config, validate_tree
+
+FORMAT = "unified-net/1"
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+DEFAULT_MODEL = WEIGHTS_DIR / "unified.safetensors"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read or does not fit; the message names the file."""
+
+
+def atomic_write(path: Path, write) -> None:
+    """Write through `write(file_object)` into a temporary file beside `path`, flush, fsync and
+    rename, so a crash never leaves a half-written file and the old one stays until then."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def task_metadata(cfg: Config) -> dict[str, Any]:
+    from unified_net.model import build_tasks
+
+    return {name: t.metadata() for name, t in build_tasks(cfg).items()}
+
+
+def save_checkpoint(path: str | Path, model: torch.nn.Module, cfg: Config, **state: Any) -> None:
+    payload = {
+        "format": FORMAT,
+        "config": cfg.model_dump(mode="json"),
+        "metadata": task_metadata(cfg),
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        **state,
+    }
+    atomic_write(Path(path), lambda f: torch.save(payload, f))
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a .pt checkpoint with weights_only=True, or a .safetensors model, as a dict with
+    at least "config", "metadata" and "model"."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    if path.suffix == ".safetensors":
+        from safetensors import safe_open
+        from safetensors.torch import load_file
+
+        try:
+            with safe_open(str(path), "pt") as f:
+                meta = f.metadata() or {}
+            tensors = load_file(str(path))
+        except Exception as err:
+            raise CheckpointError(f"{path}: not a readable safetensors file ({err})") from None
+        if "config" not in meta:
+            raise CheckpointError(f"{path}: safetensors file has no unified-net config in its metadata")
+        return {"format": meta.get("format", FORMAT), "config": json.loads(meta["config"]), "metadata": json.loads(meta.get("metadata", "{}")), "model": tensors}
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        raise CheckpointError(f"{path}: corrupt or not a unified-net checkpoint ({type(err).__name__}: {str(err)[:200]})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT or "model" not in ckpt:
+        raise CheckpointError(f"{path}: not a unified-net checkpoint (expected format {FORMAT})")
+    return ckpt
+
+
+def config_of(ckpt: dict[str, Any], source: str = "<checkpoint>") -> Config:
+    return validate_tree(ckpt["config"], source)
+
+
+def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float32):
+    """Checkpoint or shipped model -> (UnifiedNet in eval mode, Config). None = default model."""
+    from unified_net.model import UnifiedNet
+
+    path = Path(path) if path is not None else default_model_path()
+    ckpt = read_checkpoint(path)
+    cfg = config_of(ckpt, str(path))
+    cfg.model.pretrained = None  # the checkpoint holds the weights
+    model = UnifiedNet(cfg)
+    state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in ckpt["model"].items()}
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(
+            f"{path}: weights do not match the architecture in its config "
+            f"({len(missing)} missing, e.g. {missing[:3]}; {len(unexpected)} unexpected, e.g. {unexpected[:3]})"
+        )
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as err:
+        raise CheckpointError(f"{path}: weights do not match the architecture in its config: {str(err)[:300]}") from None
+    return model.eval(), cfg
+
+
+def save_safetensors(ckpt_path: str | Path, out: str | Path, fp16: bool = True) -> Path:
+    """A training checkpoint -> a shipped model file (weights only, FP16 by default)."""
+    from safetensors.torch import save
+
+    ckpt = read_checkpoint(ckpt_path)
+    tensors = {k: (v.half() if fp16 and v.is_floating_point() else v).contiguous() for k, v in ckpt["model"].items()}
+    meta = {"format": FORMAT, "config": json.dumps(ckpt["config"]), "metadata": json.dumps(ckpt["metadata"])}
+    data = save(tensors, metadata=meta)
+    atomic_write(Path(out), lambda f: f.write(data))
+    return Path(out)
+
+
+def default_model_path() -> Path:
+    if not DEFAULT_MODEL.is_file():
+        raise CheckpointError(
+            f"no default model shipped at {DEFAULT_MODEL}; pass --model CHECKPOINT "
+            "(train one with `unified-net train --config configs/unified.yaml`)"
+        )
+    return DEFAULT_MODEL

@@ -1,0 +1,74 @@
+"""The `unified-net` command: train, eval, export, infer, bench, synth.
+
+Each subcommand lives in its own module exposing `add_arguments(parser)` and `run(args) -> int`;
+this file only routes. Expected errors (bad config, data, checkpoint) print one clear
+message and exit 2, without a stack trace.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    "train": ("unified_net.train_cli", "train a network from a YAML config"),
+    "eval": ("unified_net.eval_cli", "evaluate a checkpoint (pose AP, detection F1, segmentation IoU)"),
+    "export": ("unified_net.export_cli", "export a checkpoint to ONNX (optionally INT8)"),
+    "infer": ("unified_net.infer", "run the network on an MCAP log, image folder or video; write .rrd/.jsonl/.mcap"),
+    "bench": ("unified_net.bench", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),
+    "synth": ("unified_net.synth_cli", "render synthetic RoboCup scenes or a recorded match"),
+}
+
+
+def _load(name: str):
+    try:
+        return importlib.import_module(SUBCOMMANDS[name][0])
+    except ModuleNotFoundError as err:
+        if err.name == SUBCOMMANDS[name][0]:
+            return None
+        raise
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="unified-net", description="One network for RoboCup perception: detection, segmentation, multi-robot pose.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module = _load(name)
+        if module is not None:
+            module.add_arguments(p)
+    return parser
+
+
+def expected_errors() -> tuple[type[BaseException], ...]:
+    from unified_net.checkpoint import CheckpointError
+    from unified_net.config import ConfigError
+    from unified_net.train import TrainingError
+
+    errors: list[type[BaseException]] = [ConfigError, CheckpointError, TrainingError, FileNotFoundError, ValueError]
+    return tuple(errors)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help()
+        return 0
+    module = _load(args.command)
+    if module is None:
+        print(f"unified-net {args.command}: not implemented yet", file=sys.stderr)
+        return 2
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except expected_errors() as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""Samples -> network-ready tensors: augmentation, per-task target encoding, collation.
+
+Item i of an epoch: (image (3, H, W) float32, {task: {target: ndarray}}), where (H, W) is the
+training canvas. The augmentation RNG is seeded by (seed, epoch, i), so any worker, any
+rank and a resumed run draw exactly the same augmentation for the same item.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from tasks.base import Task
+from unified_net.config import AugmentConfig
+from unified_net.data.sample import Sample
+from unified_net.preprocess import normalize
+
+
+class SourceList(torch.utils.data.Dataset):
+    """Several sources (each a sequence of Samples) seen as one indexable dataset."""
+
+    def __init__(self, sources: Sequence[Sequence[Sample]]):
+        self.sources = list(sources)
+        self.offsets = np.cumsum([0] + [len(s) for s in self.sources])
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    @property
+    def sizes(self) -> list[int]:
+        return [len(s) for s in self.sources]
+
+    def __getitem__(self, i: int) -> Sample:
+        src = int(np.searchsorted(self.offsets, i, side="right") - 1)
+        return self.sources[src][i - int(self.offsets[src])]
+
+
+class TaskDataset(torch.utils.data.Dataset):
+    def __init__(self, samples: SourceList, tasks: dict[str, Task], hw: tuple[int, int], augment: AugmentConfig | None, seed: int = 0):
+        from unified_net.data.augment import Augmenter
+
+        self.samples = samples
+        self.tasks = tasks
+        self.hw = hw
+        self.seed = seed
+        self.epoch = 0
+        self.augmenter = Augmenter(augment, hw, seed) if augment is not None and augment.enabled else None
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def prepare(self, sample: Sample, index: int) -> Sample:
+        from unified_net.data.augment import fit_sample
+
+        if self.augmenter is None:
+            return fit_sample(sample, self.hw)
+        return self.augmenter(sample, np.random.default_rng([self.seed, self.epoch, index]))
+
+    def __getitem__(self, index: int):
+        s = self.prepare(self.samples[index], index)
+        image = normalize(s.image)[0]
+        targets = {name: task.encode(s, self.hw) for name, task in self.tasks.items()}
+        return image, targets
+
+
+def collate(items) -> tuple[torch.Tensor, dict[str, dict[str, torch.Tensor]]]:
+    images = torch.from_numpy(np.stack([it[0] for it in items]))
+    targets: dict[str, dict[str, torch.Tensor]] = {}
+    for name in items[0][1]:
+        targets[name] = {k: torch.from_numpy(np.stack([np.asarray(it[1][name][k]) for it in items])) for k in items[0][1][name]}
+    return images, targets

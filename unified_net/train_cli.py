@@ -1,0 +1,39 @@
+"""`unified-net train`: config file + overrides -> a run folder with checkpoints and metrics."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", required=True, help="YAML config (see configs/)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a config key, e.g. --set train.lr=3e-4 (repeatable)")
+    p.add_argument("--out", default=None, help="run folder (default: runs/<config stem>-<time>)")
+    p.add_argument("--resume", nargs="?", const="auto", default=None, metavar="PATH", help="resume from PATH, or from <out>/last.pt when no path is given")
+    p.add_argument("--device", default=None, help="cpu (default) or cuda[:N]; overrides train.device")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from unified_net.config import load_config
+
+    overrides = list(args.overrides)
+    if args.device:
+        overrides.append(f"train.device={args.device}")
+    cfg = load_config(args.config, overrides)
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    resume = None
+    if args.resume == "auto":
+        resume = out / "last.pt"
+        if not resume.is_file():
+            raise FileNotFoundError(f"--resume: no {resume} to resume from (pass --out of the run to resume)")
+    elif args.resume:
+        resume = Path(args.resume)
+    from unified_net.distributed import train_maybe_distributed
+
+    summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress)
+    if summary is not None:
+        print(f"done: {summary['steps']} steps, {summary['epochs']} epochs in {summary['seconds']:.0f} s; checkpoints in {out}")
+    return 0
