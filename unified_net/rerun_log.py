@@ -1,0 +1,169 @@
+"""Write inference results into a rerun recording (.rrd) for the rerun viewer.
+
+In: per frame a `SourceFrame` (the camera image, its topic, index and capture stamp in
+ns), the `Frame` of results in original-image pixels and stage timings in ms. Out: one
+.rrd with, per camera topic T (entity paths use the task vocabulary):
+  /T/image                    the camera's own JPEG/PNG bytes (EncodedImage) or rr.Image
+  /T/ball_goal                detection anchors as Points2D (class label + score)
+  /T/ball_goal/boxes          Boxes2D, when the head regresses box sizes
+  /T/robot_pose/robot_N       one Points2D per robot with keypoint ids (skeleton drawn)
+  /T/field_lines              SegmentationImage at image resolution, class colours
+  /T/field_boundary           LineStrips2D
+  /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
+timelines "frame" (index in the topic) and "capture_time" (the message's own stamp),
+and a default blueprint: the camera views with the overlays beside a timing plot.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from unified_net.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
+from unified_net.image_sources import SourceFrame
+from unified_net.results import Frame
+from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES, SKELETON
+
+APPLICATION_ID = "unified-net"
+TIMING_ROOT = "/timing"
+
+
+def topic_root(topic: str) -> str:
+    """ROS topic ("/camera/image/compressed") -> entity path with each part escaped."""
+    parts = [rr.escape_entity_path_part(p) for p in topic.split("/") if p]
+    return "/" + "/".join(parts or ["camera"])
+
+
+def blueprint(topics: Sequence[str]) -> rrb.Blueprint:
+    """Camera view(s) with all overlays on the left, the timing plot on the right."""
+    views = [rrb.Spatial2DView(origin=topic_root(t), name=t) for t in topics]
+    camera = views[0] if len(views) == 1 else rrb.Tabs(*views) if views else rrb.Spatial2DView(origin="/")
+    return rrb.Blueprint(
+        rrb.Horizontal(camera, rrb.TimeSeriesView(origin=TIMING_ROOT, name="timing (ms)"), column_shares=[3, 1]),
+        rrb.TimePanel(timeline="frame"),
+        collapse_panels=False,
+    )
+
+
+class RerunLogger:
+    """Log frames into `path` (.rrd). `topics` known up front shape the blueprint; a topic
+    first seen later is added by re-sending it. Call close() (or use `with`) to finish
+    the file; everything logged before close is in it."""
+
+    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID):
+        self.path = Path(path)
+        self.topics: list[str] = list(topics)
+        self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
+        self.rec.save(self.path, default_blueprint=blueprint(self.topics))
+        self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}
+        self._initialised: set[str] = set()
+        self._robots_shown: dict[str, int] = {}
+        self._shown: set[str] = set()  # optional overlay entities that hold something
+        self._closed = False
+
+    def __enter__(self) -> RerunLogger:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.rec.flush()
+            self.rec.disconnect()
+
+    def _class_context(self) -> rr.AnnotationContext:
+        return rr.AnnotationContext([rr.AnnotationInfo(i, c, detection_color(c)) for c, i in self._classes.items()])
+
+    def _init_topic(self, topic: str, root: str) -> None:
+        self._initialised.add(topic)
+        if topic not in self.topics:
+            self.topics.append(topic)
+            self.rec.send_blueprint(blueprint(self.topics))
+        self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
+        skeleton = rr.ClassDescription(
+            info=rr.AnnotationInfo(0, "robot", POSE_COLOR),
+            keypoint_annotations=[rr.AnnotationInfo(k, name) for k, name in enumerate(KEYPOINT_NAMES)],
+            keypoint_connections=list(SKELETON),
+        )
+        self.rec.log(f"{root}/robot_pose", rr.AnnotationContext([skeleton]), static=True)
+        seg = [rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)]
+        self.rec.log(f"{root}/field_lines", rr.AnnotationContext(seg), static=True)
+
+    def _class_id(self, cls: str, root: str) -> int:
+        if cls not in self._classes:  # a task trained on extra classes: extend the legend
+            self._classes[cls] = len(self._classes)
+            self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
+        return self._classes[cls]
+
+    def _log_or_clear(self, path: str, archetype: object | None) -> None:
+        """Overlays are latest-at in the viewer: an overlay absent from this frame must be
+        cleared, or the last frame's would stay on screen."""
+        if archetype is not None:
+            self.rec.log(path, archetype)
+            self._shown.add(path)
+        elif path in self._shown:
+            self.rec.log(path, rr.Clear(recursive=False))
+            self._shown.discard(path)
+
+    def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None:
+        """One frame: its image, all results and the stage timings (plus this logging's own)."""
+        t0 = time.perf_counter()
+        root = topic_root(source.topic)
+        if source.topic not in self._initialised:
+            self._init_topic(source.topic, root)
+        rec = self.rec
+        rec.set_time("frame", sequence=source.index)
+        if source.stamp_ns is not None:
+            rec.set_time("capture_time", timestamp=np.datetime64(int(source.stamp_ns), "ns"))
+
+        if source.encoded is not None and source.media_type is not None:
+            rec.log(f"{root}/image", rr.EncodedImage(contents=source.encoded, media_type=source.media_type))
+        else:
+            rec.log(f"{root}/image", rr.Image(source.image, color_model="BGR"))
+
+        dets = frame.detections
+        ids = [self._class_id(d.cls, root) for d in dets]
+        labels = [f"{d.cls} {d.score:.2f}" for d in dets]
+        rec.log(
+            f"{root}/ball_goal",
+            rr.Points2D(np.array([[d.x, d.y] for d in dets], dtype=np.float32).reshape(-1, 2), class_ids=ids, labels=labels, radii=4.0),
+        )
+        boxed = [i for i, d in enumerate(dets) if d.box is not None]
+        boxes = None
+        if boxed:
+            boxes = rr.Boxes2D(
+                array=np.array([dets[i].box for i in boxed], dtype=np.float32),
+                array_format=rr.Box2DFormat.XYXY,
+                class_ids=[ids[i] for i in boxed],
+                labels=[labels[i] for i in boxed],
+            )
+        self._log_or_clear(f"{root}/ball_goal/boxes", boxes)
+
+        for n, robot in enumerate(frame.robots):
+            present = np.flatnonzero(robot.present())
+            rec.log(
+                f"{root}/robot_pose/robot_{n}",
+                rr.Points2D(robot.keypoints[present, :2], class_ids=0, keypoint_ids=present, radii=3.0),
+            )
+        for n in range(len(frame.robots), self._robots_shown.get(source.topic, 0)):
+            rec.log(f"{root}/robot_pose/robot_{n}", rr.Clear(recursive=False))
+        self._robots_shown[source.topic] = len(frame.robots)
+
+        seg = None if frame.segmentation is None else rr.SegmentationImage(frame.segmentation, opacity=0.5)
+        self._log_or_clear(f"{root}/field_lines", seg)
+        boundary = None
+        if frame.field_boundary is not None and len(frame.field_boundary) >= 2:
+            boundary = rr.LineStrips2D([np.asarray(frame.field_boundary, dtype=np.float32)], colors=[BOUNDARY_COLOR], radii=1.5)
+        self._log_or_clear(f"{root}/field_boundary", boundary)
+
+        for stage, ms in timings_ms.items():
+            rec.log(f"{TIMING_ROOT}/{stage}", rr.Scalars(float(ms)))
+        rec.log(f"{TIMING_ROOT}/log", rr.Scalars((time.perf_counter() - t0) * 1e3))
