@@ -7,8 +7,8 @@
 - `cell_to_input` / `input_to_cell`: the one convention tying output-map cells to
   network-input pixels (cell i of a stride-s map is centred on input pixel (i + 0.5) s - 0.5,
   the half-pixel convention of cv2.resize and of bilinear resizing with align_corners=False).
-- `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps at input resolution, bilinear,
-  consistent with that convention.
+- `sample_maps` / `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps sampled
+  bilinearly at given input pixels / at every input pixel, consistent with that convention.
 - `field_boundary`: (H, W) label map -> (N, 2) float32 polyline (x, y) of the topmost field
   pixel per sampled column.
 """
@@ -36,19 +36,22 @@ def finite_or(maps: np.ndarray, fill: float) -> np.ndarray:
     return np.where(np.isfinite(maps), maps, np.float32(fill))
 
 
-def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.ndarray:
-    """(C, h, w) float maps of the given stride -> (C, H, W) float32 sampled bilinearly at
-    every input pixel (border values replicated)."""
+def sample_maps(maps: np.ndarray, stride: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(C, h, w) maps of the given stride, sampled bilinearly at the network-input pixel
+    columns xs (W,) and rows ys (H,) -> (C, H, W) float32 (border values replicated)."""
     maps = np.asarray(maps, dtype=np.float32)
-    out_h, out_w = out_hw
-    cols = input_to_cell(np.arange(out_w, dtype=np.float32), stride)
-    rows = input_to_cell(np.arange(out_h, dtype=np.float32), stride)
-    map_x = np.ascontiguousarray(np.broadcast_to(cols[None, :], (out_h, out_w)))
-    map_y = np.ascontiguousarray(np.broadcast_to(rows[:, None], (out_h, out_w)))
-    out = np.empty((maps.shape[0], out_h, out_w), dtype=np.float32)
+    shape = (len(ys), len(xs))
+    map_x = np.ascontiguousarray(np.broadcast_to(input_to_cell(xs, stride)[None, :], shape), dtype=np.float32)
+    map_y = np.ascontiguousarray(np.broadcast_to(input_to_cell(ys, stride)[:, None], shape), dtype=np.float32)
+    out = np.empty((maps.shape[0],) + shape, dtype=np.float32)
     for c in range(maps.shape[0]):
         out[c] = cv2.remap(maps[c], map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out
+
+
+def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.ndarray:
+    """(C, h, w) float maps of the given stride -> (C, H, W) float32 at every input pixel."""
+    return sample_maps(maps, stride, np.arange(out_hw[1], dtype=np.float32), np.arange(out_hw[0], dtype=np.float32))
 
 
 def _local_maxima(values: np.ndarray, kernel: int) -> np.ndarray:
