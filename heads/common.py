@@ -1,8 +1,9 @@
 """Pieces shared by the heads: the output conv block, grid coordinates, mask pooling.
 
-Grid convention (all codecs and the parser): output cell (row i, col j) of a map at stride s
-is centred on input pixel ((j + 0.5) * s - 0.5, (i + 0.5) * s - 0.5), with pixel centres at
-integer coordinates; this is what bilinear upsampling with align_corners=False assumes.
+Grid convention (codecs, augmentation, parser): coordinates are continuous, pixel (i, j) covers
+[j, j + 1) x [i, i + 1), so scaling an image scales coordinates. Output cell (row i, col j) of a
+map at stride s covers input pixels [j s, (j + 1) s) and is centred on ((j + 0.5) s, (i + 0.5) s),
+which is also what bilinear upsampling with align_corners=False assumes.
 """
 
 from __future__ import annotations
@@ -19,15 +20,15 @@ def output_conv(in_ch: int, out_ch: int) -> nn.Sequential:
 
 def cell_centres(n: int, stride: int) -> np.ndarray:
     """(n,) input-pixel coordinates of the centres of n output cells at `stride`."""
-    return (np.arange(n, dtype=np.float32) + 0.5) * stride - 0.5
+    return (np.arange(n, dtype=np.float32) + 0.5) * stride
 
 
 def pixel_to_cell(xy: np.ndarray, stride: int) -> np.ndarray:
-    return (np.asarray(xy, dtype=np.float32) + 0.5) / stride - 0.5
+    return np.asarray(xy, dtype=np.float32) / stride - 0.5
 
 
 def cell_to_pixel(uv: np.ndarray, stride: int) -> np.ndarray:
-    return (np.asarray(uv, dtype=np.float32) + 0.5) * stride - 0.5
+    return (np.asarray(uv, dtype=np.float32) + 0.5) * stride
 
 
 def pool_mask(valid: np.ndarray | None, hw: tuple[int, int], stride: int) -> np.ndarray:
@@ -58,25 +59,29 @@ def gaussian_peaks(centres: np.ndarray, sigmas: np.ndarray, hw: tuple[int, int])
     return out
 
 
+def _log_parabola_offset(left: float, centre: float, right: float) -> float:
+    """Sub-cell offset of a peak from three samples: exact for a Gaussian (a parabola in log)."""
+    if min(left, centre, right) <= 0:
+        return 0.0
+    l, c, r = np.log(left), np.log(centre), np.log(right)
+    denom = l - 2 * c + r
+    return float(np.clip(0.5 * (l - r) / denom, -0.5, 0.5)) if denom < 0 else 0.0
+
+
 def local_peaks(heatmap: np.ndarray, threshold: float, kernel: int = 3) -> list[tuple[float, float, float]]:
-    """(h, w) map -> [(score, u, v)] local maxima >= threshold with a centroid sub-cell refinement
-    over the 3x3 neighbourhood; u, v in cell units. NaN-safe (NaN never peaks)."""
-    m = np.nan_to_num(np.asarray(heatmap, np.float32), nan=-np.inf)
+    """(h, w) map -> [(score, u, v)] local maxima >= threshold, strongest first, refined to
+    sub-cell precision by a log-parabola fit per axis; u, v in cell units. NaN never peaks."""
+    m = np.nan_to_num(np.asarray(heatmap, np.float32), nan=-np.inf, posinf=-np.inf)
     t = torch.from_numpy(m)[None, None]
     pooled = torch.nn.functional.max_pool2d(t, kernel, 1, kernel // 2)[0, 0].numpy()
     ys, xs = np.nonzero((m >= pooled) & (m >= threshold) & np.isfinite(m))
-    peaks = []
     h, w = m.shape
+    peaks = []
     for y, x in zip(ys, xs):
-        y0, y1, x0, x1 = max(0, y - 1), min(h, y + 2), max(0, x - 1), min(w, x + 2)
-        patch = np.clip(m[y0:y1, x0:x1], 0, None)
-        total = patch.sum()
-        if total > 0:
-            gy, gx = np.mgrid[y0:y1, x0:x1]
-            u, v = float((patch * gx).sum() / total), float((patch * gy).sum() / total)
-        else:
-            u, v = float(x), float(y)
-        peaks.append((float(m[y, x]), u, v))
+        c = float(m[y, x])
+        du = _log_parabola_offset(float(m[y, x - 1]), c, float(m[y, x + 1])) if 0 < x < w - 1 else 0.0
+        dv = _log_parabola_offset(float(m[y - 1, x]), c, float(m[y + 1, x])) if 0 < y < h - 1 else 0.0
+        peaks.append((c, x + du, y + dv))
     peaks.sort(key=lambda p: -p[0])
     return peaks
 

@@ -1,0 +1,123 @@
+"""Training: config validation, overfitting a handful of scenes, NaN handling, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from toy_data import make_toy_samples
+from unified_net.checkpoint import CheckpointError, load_model, read_checkpoint
+from unified_net.config import ConfigError, load_config, validate_tree
+from unified_net.data.dataset import SourceList, TaskDataset, collate
+from unified_net.train import Trainer, TrainingError, compute_losses
+
+TINY = {
+    "model": {"planes": 32, "input": {"height": 128, "width": 128, "test_short_side": 128}},
+    "tasks": {"robot_pose": {"s2_planes": 16}, "ball_goal": {"weight": 10.0}, "field_lines": {}},
+    "data": {"augment": {"enabled": False}},
+    "train": {"batch_size": 4, "lr": 2e-3, "epochs": 1000, "threads": 2, "seed": 0},
+}
+
+
+def tiny_cfg(**train):
+    tree = yaml.safe_load(yaml.safe_dump(TINY))
+    tree["train"].update(train)
+    return validate_tree(tree)
+
+
+def test_unknown_key_is_an_error_naming_key_and_file(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("model: {backbone: resnet18, plains: 64}\ntasks: {robot_pose: {}}\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert "bad.yaml" in str(err.value) and "model.plains" in str(err.value)
+    path.write_text("tasks: {robot_pose: {sigmaa: 2}}\n")
+    with pytest.raises(ConfigError, match="sigmaa"):
+        load_config(path)
+    path.write_text("tasks: {ball_detection: {}}\n")
+    with pytest.raises(ConfigError, match="unknown task 'ball_detection'"):
+        load_config(path)
+
+
+def test_set_overrides_and_resolved_defaults(repo_root):
+    cfg = load_config(repo_root / "configs" / "tiny.yaml", ["train.lr=0.5", "tasks.ball_goal.threshold=0.4"])
+    assert cfg.train.lr == 0.5
+    assert cfg.tasks["ball_goal"]["threshold"] == 0.4
+    assert cfg.tasks["robot_pose"]["limb_encoding"] == "heatmap"  # defaults are filled in
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        load_config(repo_root / "configs" / "tiny.yaml", ["train.lr"])
+
+
+def eval_losses(trainer, batch):
+    trainer.model.eval()
+    with torch.no_grad():
+        _, logged, _ = compute_losses(trainer.model(batch[0]), batch[1], trainer.tasks)
+    trainer.model.train()
+    return logged
+
+
+def test_overfitting_a_handful_of_scenes_halves_every_task_loss(tmp_path):
+    cfg = tiny_cfg(max_steps=70)
+    samples = make_toy_samples(4, seed=3)
+    trainer = Trainer(cfg, tmp_path, train_sources=[samples], progress=False, log=lambda *a: None)
+    batch = collate([trainer.train_set[i] for i in range(4)])
+    before = eval_losses(trainer, batch)
+    trainer.run()
+    after = eval_losses(trainer, batch)
+    for task in ("robot_pose", "ball_goal", "field_lines"):
+        assert after[task] < 0.5 * before[task], (task, before[task], after[task])
+    assert (tmp_path / "last.pt").is_file() and (tmp_path / "config.yaml").is_file()
+    rows = [l for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
+    assert len(rows) >= 70 and "robot_pose.limbs" in rows[0]
+
+
+def test_checkpoint_carries_config_and_names(tmp_path):
+    cfg = tiny_cfg(max_steps=2)
+    trainer = Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], progress=False, log=lambda *a: None)
+    trainer.run()
+    ckpt = read_checkpoint(tmp_path / "last.pt")
+    assert ckpt["metadata"]["robot_pose"]["keypoints"][0] == "head"
+    assert ckpt["metadata"]["ball_goal"]["classes"] == ["ball", "goalpost", "robot"]
+    model, loaded_cfg = load_model(tmp_path / "last.pt")
+    x = torch.randn(1, 3, 128, 128)
+    trainer.model.eval()
+    with torch.no_grad():
+        a, b = trainer.model(x), model(x)
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+    assert loaded_cfg.model.planes == 32
+
+
+def test_checkpoint_of_another_architecture_is_refused(tmp_path):
+    cfg = tiny_cfg(max_steps=1)
+    Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], progress=False, log=lambda *a: None).run()
+    ckpt = read_checkpoint(tmp_path / "last.pt")
+    ckpt["config"]["model"]["planes"] = 64  # the weights no longer fit the architecture
+    torch.save(ckpt, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="do not match"):
+        load_model(tmp_path / "other.pt")
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage")
+    with pytest.raises(CheckpointError, match="junk.pt"):
+        load_model(tmp_path / "junk.pt")
+
+
+def test_nan_loss_stops_naming_step_and_keeps_last_good_checkpoint(tmp_path):
+    cfg = tiny_cfg(max_steps=6, checkpoint_every_steps=1)
+    samples = make_toy_samples(4)
+    trainer = Trainer(cfg, tmp_path, train_sources=[samples], progress=False, log=lambda *a: None)
+    task = trainer.tasks["field_lines"]
+    real_loss = task.loss
+
+    def poisoned(outputs, targets):  # a fault injected from step 3 on
+        terms = real_loss(outputs, targets)
+        if trainer.step >= 3:
+            terms["ce"] = terms["ce"] * float("nan")
+        return terms
+
+    task.loss = poisoned
+    with pytest.raises(TrainingError, match=r"field_lines at step 3"):
+        trainer.run()
+    good = read_checkpoint(tmp_path / "last.pt")
+    assert good["step"] == 3
+    assert all(torch.isfinite(v).all() for v in good["model"].values() if v.is_floating_point())
