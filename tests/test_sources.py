@@ -52,6 +52,7 @@ def test_hrp_boxes_recomputed_from_keypoints(hrp):
     assert [x, y, x + stored_w, y + stored_h] in s.boxes.tolist()
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # pycocotools under numpy 2
 def test_hrp_crowd_masks_land_on_the_right_pixels(hrp):
     from pycocotools.coco import COCO
 

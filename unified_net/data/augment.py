@@ -1,0 +1,151 @@
+"""Training augmentation: one affine per sample for the image and every label, then colour jitter.
+
+In: a `Sample` of any size (image (h, w, 3) uint8 BGR, labels in its pixels). Out: a `Sample`
+on the (out_h, out_w) canvas with boxes, keypoints, seg and `valid` (always set: padding and
+content warped out of view are 0) moved by the same affine as the image.
+
+Coordinates follow preprocess.Letterbox: a point (x, y) is continuous, pixel (i, j) covers
+[i, i+1) x [j, j+1), so the letterbox fit is a plain scale xy * s. OpenCV samples at integer
+pixel centres, so the matrix handed to cv2.warpAffine is shifted by half a pixel each side.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from unified_net.config import AugmentConfig
+from unified_net.data.sample import Sample
+from unified_net.preprocess import letterbox
+from unified_net.vocab import FLIP_ORDER, SEG_IGNORE
+
+# A box keeps at least this share of its area on the canvas, or it is dropped: a sliver at
+# the border is no longer a recognisable ball or robot.
+MIN_VISIBLE_SHARE = 0.4
+
+
+def _translate(tx: float, ty: float) -> np.ndarray:
+    return np.array([[1, 0, tx], [0, 1, ty], [0, 0, 1]], dtype=np.float64)
+
+
+def _to_cv(affine: np.ndarray) -> np.ndarray:
+    """Affine in continuous pixel coordinates -> 2x3 matrix in OpenCV's pixel-centre ones."""
+    return (_translate(-0.5, -0.5) @ affine @ _translate(0.5, 0.5))[:2]
+
+
+def _warp_boxes(boxes: np.ndarray, affine: np.ndarray, out_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) xyxy -> (boxes on the canvas, kept mask). Each box is taken as the ellipse it
+    encloses: exact for a ball under rotation, where warping the 4 corners would inflate the
+    box by up to sqrt(2)."""
+    if len(boxes) == 0:
+        return boxes.reshape(0, 4).astype(np.float32), np.zeros(0, dtype=bool)
+    lin, shift = affine[:2, :2], affine[:2, 2]
+    centres = (boxes[:, :2] + boxes[:, 2:]) / 2 @ lin.T + shift
+    semi = (boxes[:, 2:] - boxes[:, :2]) / 2  # (N, 2) semi-axes a, b
+    half = np.sqrt(((semi[:, None, :] * lin[None]) ** 2).sum(-1))  # (N, 2) half-extents in x, y
+    warped = np.concatenate([centres - half, centres + half], axis=1)
+    h, w = out_hw
+    clipped = np.clip(warped, 0, [w, h, w, h])
+    area = np.prod(warped[:, 2:] - warped[:, :2], axis=1)
+    visible = np.prod(np.maximum(clipped[:, 2:] - clipped[:, :2], 0), axis=1)
+    inside = (centres[:, 0] >= 0) & (centres[:, 0] <= w) & (centres[:, 1] >= 0) & (centres[:, 1] <= h)
+    # Degenerate boxes (a single labelled keypoint's span) have no area: keep them while inside.
+    keep = np.where(area > 0, visible >= MIN_VISIBLE_SHARE * np.maximum(area, 1e-9), inside)
+    return clipped[keep].astype(np.float32), keep
+
+
+def warp_sample(sample: Sample, affine: np.ndarray, out_hw: tuple[int, int], flipped: bool, image: np.ndarray | None = None) -> Sample:
+    """Apply a 3x3 affine (original pixels -> canvas pixels) to every label of `sample`;
+    `image` is the already warped image (warped here with linear interpolation if None).
+    `flipped`: the affine mirrors x, so left/right keypoints swap names."""
+    h, w = out_hw
+    cv_matrix = _to_cv(affine)
+    if image is None:
+        image = cv2.warpAffine(sample.image, cv_matrix, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    changes: dict = {"image": image, "meta": {**sample.meta, "affine": affine[:2].astype(np.float32)}}
+
+    valid = sample.valid if sample.valid is not None else np.ones(sample.image.shape[:2], np.uint8)
+    changes["valid"] = cv2.warpAffine(valid, cv_matrix, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    if sample.seg is not None:
+        changes["seg"] = cv2.warpAffine(sample.seg, cv_matrix, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=SEG_IGNORE)
+    if sample.boxes is not None:
+        boxes, keep = _warp_boxes(np.asarray(sample.boxes, np.float64).reshape(-1, 4), affine, out_hw)
+        changes["boxes"] = boxes
+        changes["box_classes"] = [c for c, k in zip(sample.box_classes or [], keep) if k]
+    if sample.keypoints is not None:
+        kps = np.asarray(sample.keypoints, np.float32).copy()
+        if kps.size:
+            kps[..., :2] = kps[..., :2] @ affine[:2, :2].T.astype(np.float32) + affine[:2, 2].astype(np.float32)
+            outside = (kps[..., 0] < 0) | (kps[..., 1] < 0) | (kps[..., 0] >= w) | (kps[..., 1] >= h)
+            kps[outside, 2] = 0
+            if flipped:
+                kps = kps[:, list(FLIP_ORDER)]
+        changes["keypoints"] = kps
+    return sample.copy_with(**changes)
+
+
+def fit_sample(sample: Sample, out_hw: tuple[int, int]) -> Sample:
+    """Deterministic letterbox fit (validation, augmentation off): the image exactly as
+    preprocess.letterbox places it (scaled, top-left, zero padding), labels scaled with it."""
+    image, lb = letterbox(sample.image, out_hw)
+    return warp_sample(sample, np.diag([lb.scale, lb.scale, 1.0]), out_hw, flipped=False, image=image)
+
+
+def _jitter(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
+    """Brightness, contrast, saturation, hue, blur, noise on a uint8 BGR image."""
+    img = image.astype(np.float32)
+    img *= rng.uniform(1 - cfg.brightness, 1 + cfg.brightness)
+    grey_mean = float(img.mean())
+    img = (img - grey_mean) * rng.uniform(1 - cfg.contrast, 1 + cfg.contrast) + grey_mean
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    sat = rng.uniform(1 - cfg.saturation, 1 + cfg.saturation)
+    hue = rng.uniform(-cfg.hue, cfg.hue)
+    if sat != 1 or hue != 0:
+        hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV_FULL)  # hue on 0..255 = the full circle
+        hsv[..., 0] = ((hsv[..., 0].astype(np.int16) + round(hue * 256)) % 256).astype(np.uint8)
+        hsv[..., 1] = np.clip(hsv[..., 1].astype(np.float32) * sat, 0, 255).astype(np.uint8)
+        img = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR_FULL)
+    if rng.random() < cfg.blur:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=rng.uniform(0.3, 1.5))
+    if cfg.noise > 0:
+        std = rng.uniform(0, cfg.noise) * 255  # cfg.noise is the largest std, in [0, 1] units
+        img = np.clip(img.astype(np.float32) + rng.normal(0, std, img.shape), 0, 255).astype(np.uint8)
+    return img
+
+
+class Augmenter:
+    """Random affine (letterbox fit, then scale, rotation, translation, flip about the
+    canvas centre) + photometric jitter; with cfg.enabled False only the letterbox fit."""
+
+    def __init__(self, cfg: AugmentConfig, out_hw: tuple[int, int], seed: int):
+        self.cfg = cfg
+        self.out_hw = (int(out_hw[0]), int(out_hw[1]))
+        self.seed = seed
+
+    def rng(self, epoch: int, index: int) -> np.random.Generator:
+        """The generator for one sample in one epoch: reproducible whatever worker runs it."""
+        return np.random.default_rng([self.seed, epoch, index])
+
+    def random_affine(self, image_hw: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, bool]:
+        """3x3 affine original pixels -> canvas pixels, and whether it mirrors x."""
+        cfg, (out_h, out_w), (h, w) = self.cfg, self.out_hw, image_hw
+        fit = min(out_h / h, out_w / w)
+        scale = fit * rng.uniform(*cfg.scale)
+        angle = math.radians(rng.uniform(-cfg.rotation, cfg.rotation))
+        tx, ty = rng.uniform(-cfg.translation, cfg.translation, size=2) * (out_w, out_h)
+        flipped = bool(rng.random() < cfg.flip)
+        cos, sin = math.cos(angle) * scale, math.sin(angle) * scale
+        mirror = -1.0 if flipped else 1.0
+        linear = np.array([[cos * mirror, -sin, 0], [sin * mirror, cos, 0], [0, 0, 1]])
+        # Content centre -> canvas centre (+ translation), rotating and scaling about it.
+        affine = _translate(out_w / 2 + tx, out_h / 2 + ty) @ linear @ _translate(-w / 2, -h / 2)
+        return affine, flipped
+
+    def __call__(self, sample: Sample, rng: np.random.Generator) -> Sample:
+        if not self.cfg.enabled:
+            return fit_sample(sample, self.out_hw)
+        affine, flipped = self.random_affine(sample.image.shape[:2], rng)
+        out = warp_sample(sample, affine, self.out_hw, flipped)
+        return out.copy_with(image=_jitter(out.image, self.cfg, rng))
