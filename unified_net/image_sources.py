@@ -132,10 +132,11 @@ class ImageSource:
     """Iterable of SourceFrame over an MCAP file, an image folder or a video file.
 
     every: keep every Nth frame of each topic; start_s / end_s: a window in seconds from
-    the first frame (MCAP log time, video position; folders have no time). After
-    iteration, `skipped` counts frames left out by reason and `notes` holds warnings
-    (e.g. a cut-off recording). Frames outside the window or dropped by `every` are
-    neither decoded nor counted."""
+    the first frame (MCAP log time, video position; folders have no time). Frames that
+    cannot be decoded are still yielded (image None, `error` set) so that the consumer
+    counts them; after iteration `skipped` counts messages that never became a frame
+    (malformed, no decoder) by reason and `notes` holds warnings (e.g. a cut-off
+    recording). Frames outside the window or dropped by `every` are not decoded."""
 
     def __init__(self, path: str | Path, topics: Sequence[str] | None = None, every: int = 1, start_s: float | None = None, end_s: float | None = None):
         self.path = Path(path)
@@ -198,10 +199,7 @@ class ImageSource:
                 first_log = msg.log_time_ns if first_log is None else first_log
                 if index % self.every or not self._in_window((msg.log_time_ns - first_log) * 1e-9):
                     continue
-                frame = decode_message(msg, index)
-                if frame.image is None:
-                    self.skipped[frame.error] += 1
-                yield frame
+                yield decode_message(msg, index)
         finally:
             self.skipped.update(self._mcap.skipped)
             if self._mcap.lost:
@@ -218,7 +216,6 @@ class ImageSource:
             frame = SourceFrame(index, DEFAULT_TOPIC, file.name, None, None, image, data if media_type else None, media_type)
             if image is None:
                 frame.error = f"corrupt image file {file.suffix.lower()}"
-                self.skipped[frame.error] += 1
             frame.decode_ms = (time.perf_counter() - t0) * 1e3
             yield frame
 
@@ -240,7 +237,6 @@ class ImageSource:
                     frame = SourceFrame(index, DEFAULT_TOPIC, f"{self.path.name}#{index}", int(round(t_s * 1e9)), None, image if ok else None)
                     if not ok:
                         frame.error = "undecodable video frame"
-                        self.skipped[frame.error] += 1
                     frame.decode_ms = (time.perf_counter() - t0) * 1e3
                     yield frame
                 index += 1

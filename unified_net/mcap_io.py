@@ -132,6 +132,16 @@ class Ros2ImageWriter:
             self._encoders[schema_name] = serialize_dynamic(schema_name, text)[schema_name]
         self._add(channel, stamp_ns, self._encoders[schema_name](message), log_time_ns)
 
+    def write_record(self, schema: Schema | None, channel: Channel, message: Message) -> None:
+        """Copy one message of another MCAP file verbatim (same schema, encoding and bytes)."""
+        if schema is None:
+            channel_id = self._channels.get(channel.topic)
+            if channel_id is None:
+                channel_id = self._channels[channel.topic] = self._writer.register_channel(channel.topic, channel.message_encoding, 0)
+        else:
+            channel_id = self._channel(channel.topic, schema.name, schema.encoding, schema.data, channel.message_encoding)
+        self._writer.add_message(channel_id, log_time=message.log_time, data=message.data, publish_time=message.publish_time, sequence=message.sequence)
+
     def write_compressed(self, topic: str, stamp_ns: int, data: bytes, format: str = "jpeg", frame_id: str = "camera", log_time_ns: int | None = None) -> None:
         """sensor_msgs/msg/CompressedImage with the encoded bytes as they are."""
         message = {"header": {"stamp": _ros_time(stamp_ns), "frame_id": frame_id}, "format": format, "data": bytes(data)}

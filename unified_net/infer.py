@@ -1,0 +1,279 @@
+"""`unified-net infer`: run the network over a recording and write what it saw.
+
+In: an MCAP file, an image folder or a video (see image_sources), a model (checkpoint or
+ONNX file). Out: any of a rerun recording (.rrd), JSON lines and an MCAP with Foxglove
+image annotations, plus a closing summary (frames read / decoded / skipped and why,
+mean milliseconds per stage). The pipeline overlaps decoding (producer thread) and
+parsing + writing (consumer thread) with the network on the calling thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import sys
+import threading
+import time
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+from tqdm import tqdm
+
+from unified_net.image_sources import ImageSource, SourceFrame
+from unified_net.preprocess import prepare
+from unified_net.results import Frame
+
+STAGES = ("decode", "preprocess", "network", "parse", "write")
+
+
+class FrameWriter(Protocol):
+    def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class Summary:
+    """What a run did. Times in milliseconds per frame, wall time in seconds."""
+
+    read: int = 0  # frames the source yielded
+    decoded: int = 0
+    processed: int = 0  # frames through the network and written
+    skipped: Counter = field(default_factory=Counter)  # reason -> frames
+    notes: list[str] = field(default_factory=list)
+    stage_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    wall_s: float = 0.0
+    interrupted: bool = False
+
+    def mean_ms(self, stage: str) -> float:
+        values = self.stage_ms.get(stage) or [0.0]
+        return sum(values) / len(values)
+
+    @property
+    def fps(self) -> float:
+        return self.processed / self.wall_s if self.wall_s > 0 else 0.0
+
+    def report(self) -> str:
+        lines = [
+            f"frames read {self.read}, decoded {self.decoded}, processed {self.processed}"
+            + (" (interrupted: outputs hold the frames processed so far)" if self.interrupted else ""),
+            f"throughput {self.fps:.1f} frames/s over {self.wall_s:.1f} s",
+            "mean ms per frame: " + ", ".join(f"{s} {self.mean_ms(s):.1f}" for s in STAGES if s in self.stage_ms),
+        ]
+        lines += [f"skipped {n}: {reason}" for reason, n in self.skipped.most_common()]
+        return "\n".join(lines + self.notes)
+
+
+_DONE = object()
+
+
+class _Failed:
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+def _put(q: queue.Queue, item: object, stop: threading.Event) -> bool:
+    """Blocking put that gives up once `stop` is set (so no thread hangs on a full queue)."""
+    while not stop.is_set():
+        try:
+            q.put(item, timeout=0.1)
+            return True
+        except queue.Full:
+            continue
+    return False
+
+
+def run_pipeline(
+    source_iter: Iterable[SourceFrame],
+    runner: Callable,
+    parser,
+    writers: Sequence[FrameWriter],
+    short_side: int = 384,
+    progress: bool = True,
+    on_frame: Callable[[int], None] | None = None,
+    queue_size: int = 4,
+) -> Summary:
+    """Decode + preprocess (thread) -> runner (this thread) -> parse + write (thread).
+
+    runner: (1, 3, H, W) float32 -> dict of maps; parser: FrameParser; writers: objects
+    with log(source, frame, timings_ms). on_frame(n) runs after the n-th network call.
+    Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
+    be written, and returns with `interrupted` set; the caller closes the writers."""
+    summary = Summary()
+    stop = threading.Event()
+    inputs: queue.Queue = queue.Queue(maxsize=queue_size)
+    outputs: queue.Queue = queue.Queue(maxsize=queue_size)
+    failure: list[BaseException] = []
+
+    def produce() -> None:
+        try:
+            for sf in source_iter:
+                summary.read += 1
+                summary.stage_ms["decode"].append(sf.decode_ms)
+                if sf.image is None:
+                    summary.skipped[sf.error or "undecodable image"] += 1
+                    continue
+                summary.decoded += 1
+                t0 = time.perf_counter()
+                x, lb = prepare(sf.image, short_side=short_side)
+                timings = {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
+                if not _put(inputs, (sf, x, lb, timings), stop):
+                    return
+            _put(inputs, _DONE, stop)
+        except BaseException as e:  # handed to the main thread, which re-raises it
+            _put(inputs, _Failed(e), stop)
+
+    def consume() -> None:
+        try:
+            while True:
+                item = outputs.get()
+                if item is _DONE:
+                    return
+                sf, maps, lb, timings = item
+                t0 = time.perf_counter()
+                frame = parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
+                timings["parse"] = (time.perf_counter() - t0) * 1e3
+                t0 = time.perf_counter()
+                for w in writers:
+                    w.log(sf, frame, timings)
+                timings["write"] = (time.perf_counter() - t0) * 1e3
+                for stage, ms in timings.items():
+                    if stage != "decode":
+                        summary.stage_ms[stage].append(ms)
+                summary.processed += 1
+        except BaseException as e:
+            failure.append(e)
+            stop.set()
+
+    producer = threading.Thread(target=produce, name="decode", daemon=True)
+    consumer = threading.Thread(target=consume, name="write", daemon=True)
+    start = time.perf_counter()
+    producer.start()
+    consumer.start()
+    bar = tqdm(unit="frame", desc="infer", disable=None if progress else True, dynamic_ncols=True)
+    try:
+        n = 0
+        while not stop.is_set():
+            try:
+                item = inputs.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if item is _DONE:
+                break
+            if isinstance(item, _Failed):
+                raise item.error
+            sf, x, lb, timings = item
+            t0 = time.perf_counter()
+            maps = runner(x)
+            timings["network"] = (time.perf_counter() - t0) * 1e3
+            if not _put(outputs, (sf, maps, lb, timings), stop):
+                break
+            n += 1
+            bar.update(1)
+            if on_frame is not None:
+                on_frame(n)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        bar.close()
+        # Let the writer finish what already went through the network, then stop reading.
+        if not stop.is_set():
+            outputs.put(_DONE)
+            consumer.join()
+        stop.set()
+        producer.join(timeout=10)
+        summary.wall_s = time.perf_counter() - start
+    if failure:
+        raise failure[0]
+    return summary
+
+
+# ----------------------------------------------------------------------------- command
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", type=Path, help="an MCAP recording, a folder of images or a video file")
+    p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
+    p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
+    p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
+    p.add_argument("--jsonl", type=Path, default=None, help="write one JSON line of results per frame")
+    p.add_argument("--mcap-out", type=Path, default=None, help="write an MCAP with the images and foxglove.ImageAnnotations")
+    p.add_argument("--every", type=int, default=1, metavar="N", help="process every Nth frame of each topic")
+    p.add_argument("--start", type=float, default=None, metavar="S", help="skip frames before S seconds from the start")
+    p.add_argument("--end", type=float, default=None, metavar="S", help="stop after S seconds from the start")
+    p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
+    p.add_argument("--threads", type=int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _partial(path: Path) -> Path:
+    """Temporary name beside the output (same folder, so the final move is atomic)."""
+    return path.with_name(f".{path.stem}.partial{path.suffix}")
+
+
+def load_runner(model: Path | None, backend: str | None, threads: int | None):
+    """-> (runner, FrameParser, test short side) for a checkpoint or an ONNX file."""
+    from unified_net.checkpoint import load_model
+    from unified_net.parser import FrameParser
+
+    if backend is None:
+        backend = "onnx" if model is not None and model.suffix.lower() == ".onnx" else "torch"
+    if backend == "onnx":
+        from unified_net.onnx_runner import load_onnx
+
+        runner, cfg = load_onnx(model, threads=threads)
+    else:
+        from unified_net.runners import TorchRunner
+
+        net, cfg = load_model(model)
+        runner = TorchRunner(net, threads=threads)
+    return runner, FrameParser(cfg.tasks), cfg.model.input.test_short_side
+
+
+def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
+    """Run the whole command; outputs are moved into place when the run completes or is
+    interrupted, and removed when it fails."""
+    outputs = {k: getattr(args, k) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
+    source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
+    runner, parser, short_side = load_runner(args.model, args.backend, args.threads)
+    from unified_net.jsonl_writer import JsonlWriter
+    from unified_net.mcap_results import McapResultsWriter
+    from unified_net.rerun_log import RerunLogger
+
+    partial = {k: _partial(Path(p)) for k, p in outputs.items()}
+    for p in partial.values():
+        p.parent.mkdir(parents=True, exist_ok=True)
+    with ExitStack() as stack:
+        writers: list = []
+        try:
+            if "rrd" in partial:
+                writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics)))
+            if "jsonl" in partial:
+                writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
+            if "mcap_out" in partial:
+                writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
+            summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame)
+        except BaseException:
+            stack.close()
+            for p in partial.values():
+                p.unlink(missing_ok=True)
+            raise
+    for key, p in partial.items():
+        os.replace(p, outputs[key])
+        summary.notes.append(f"wrote {outputs[key]}")
+    summary.skipped.update(source.skipped)
+    summary.notes[:0] = source.notes
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    summary = infer(args)
+    print(summary.report(), file=sys.stderr)
+    if args.rrd is not None:
+        print(f"open it with: rerun {args.rrd}", file=sys.stderr)
+    return 130 if summary.interrupted else 0
