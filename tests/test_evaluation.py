@@ -1,0 +1,147 @@
+"""Metric oracles: COCO keypoint AP (both libraries, real HumanoidRobotPose labels), detection
+precision/recall/F1 and box AP, segmentation IoU from a known confusion matrix."""
+
+import json
+
+import numpy as np
+import pytest
+from synthetic_outputs import robot
+
+from unified_net.evaluation import EvaluationError
+from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
+from unified_net.evaluation.detection import DetectionEvaluator, average_precision, greedy_match
+from unified_net.evaluation.segmentation import ConfusionMatrix
+from unified_net.results import Detection, RobotPose
+
+
+def noisy_detections(gt: dict, noise_px: float, seed: int = 0) -> list[dict]:
+    """GT keypoints + i.i.d. Gaussian pixel noise, score = share of labelled keypoints."""
+    rng = np.random.default_rng(seed)
+    dets = []
+    for ann in gt["annotations"]:
+        if ann["iscrowd"] or ann["num_keypoints"] == 0:
+            continue
+        kps = np.array(ann["keypoints"], dtype=np.float64).reshape(6, 3)
+        kps[:, :2] += rng.normal(0.0, noise_px, (6, 2))
+        dets.append({"image_id": ann["image_id"], "category_id": 1, "keypoints": kps.ravel().tolist(), "score": float((kps[:, 2] > 0).mean())})
+    return dets
+
+
+@pytest.fixture(scope="module")
+def hrp_gt(shared_data):
+    data = json.loads((shared_data / "hrp" / "robot_keypoints_train.json").read_text())
+    return normalise_coco_ground_truth(data, "hrp train")
+
+
+def test_noise_lowers_ap_and_both_libraries_agree(hrp_gt):
+    aps = []
+    for noise in (0.0, 5.0, 10.0):
+        dets = noisy_detections(hrp_gt, noise)
+        fast = keypoint_ap(hrp_gt, dets, backend="faster")
+        ref = keypoint_ap(hrp_gt, dets, backend="pycocotools")
+        assert set(fast) == set(METRICS)
+        for name in METRICS:
+            assert fast[name] == pytest.approx(ref[name], abs=1e-6), name
+        aps.append(fast["AP"])
+    assert aps[0] == 1.0
+    assert aps[0] > aps[1] > aps[2] > 0.5
+
+
+def test_hrp_areas_come_from_the_keypoints_not_the_swapped_bbox(hrp_gt):
+    ann = next(a for a in hrp_gt["annotations"] if not a["iscrowd"])
+    kps = np.array(ann["keypoints"]).reshape(6, 3)
+    span = kps[kps[:, 2] > 0, :2].max(0) - kps[kps[:, 2] > 0, :2].min(0)
+    assert ann["bbox"][2:] == pytest.approx(span.tolist()) and ann["area"] == pytest.approx(span.prod())
+    crowd = [a for a in hrp_gt["annotations"] if a["iscrowd"]]
+    assert crowd and all(a["bbox"][2] > 0 and a["area"] > 0 for a in crowd)
+
+
+@pytest.mark.parametrize("backend", ["faster", "pycocotools"])
+def test_ground_truth_as_predictions_scores_one(backend):
+    ev = PoseEvaluator()
+    for i in range(4):
+        gt = np.stack([robot((100 + 60 * j, 120 + 10 * i), 1 + 0.3 * j) for j in range(1 + i % 3)])
+        gt[0, 2, 2] = 0  # an unlabelled hand
+        preds = [RobotPose(np.where(g[:, 2:] > 0, g, 0).astype(np.float32), 1.0) for g in gt]
+        ev.add(640, 480, gt, preds)
+    result = ev.result(backend)
+    assert result["AP"] == 1.0 and result["AR"] == 1.0 and result["AP50"] == 1.0
+
+
+def test_predictions_on_crowd_regions_are_ignored():
+    gt = robot((200, 200))[None]
+    fake = robot((450, 200))
+    preds = [RobotPose(gt[0], 0.8), RobotPose(fake, 0.9)]  # the fake one outranks the real one
+    crowd = np.zeros((480, 640), np.uint8)
+    crowd[140:280, 410:490] = 1
+    with_crowd, without = PoseEvaluator(), PoseEvaluator()
+    with_crowd.add(640, 480, gt, preds, crowd)
+    without.add(640, 480, gt, preds)
+    assert with_crowd.result()["AP"] == pytest.approx(1.0)
+    assert without.result()["AP"] < 0.9
+
+
+def test_bad_pose_input_gives_clear_errors():
+    with pytest.raises(EvaluationError, match="no images"):
+        normalise_coco_ground_truth({"images": [], "annotations": []}, "empty.json")
+    ev = PoseEvaluator()
+    ev.add(640, 480, robot((100, 100))[None], [])
+    gt = ev.ground_truth()
+    with pytest.raises(EvaluationError, match="not in the ground truth"):
+        keypoint_ap(gt, [{"image_id": 99, "category_id": 1, "keypoints": [0] * 18, "score": 1.0}])
+    assert keypoint_ap(gt, [])["AP"] == 0.0
+
+
+def test_greedy_point_matching_is_one_to_one_by_score():
+    gt = np.array([[0.0, 0.0], [20.0, 0.0]])
+    pred = np.array([[1.0, 0.0], [2.0, 0.0], [19.0, 0.0], [100.0, 0.0]])
+    match = greedy_match(pred, np.array([0.5, 0.9, 0.8, 0.95]), gt, max_distance=5)
+    assert match.tolist() == [-1, 0, 1, -1]
+
+
+def test_detection_counts_and_unlabelled_classes():
+    ev = DetectionEvaluator(["ball", "robot"])
+    gt_boxes = np.array([[10, 10, 20, 20], [100, 50, 140, 150]], np.float32)  # ball centre (15, 15); robot foot (120, 150)
+    dets = [
+        Detection("ball", 0.9, 16, 15, (11, 10, 21, 20)),
+        Detection("ball", 0.8, 300, 300, (295, 295, 305, 305)),  # false positive
+        Detection("robot", 0.7, 121, 148, (100, 60, 142, 148)),
+    ]
+    ev.add(dets, gt_boxes, ["ball", "robot"], {"ball", "robot"}, match_distance=5)
+    ev.add([Detection("robot", 0.9, 5, 5, (0, 0, 10, 10))], np.zeros((0, 4)), [], {"ball"}, match_distance=5)  # robot unlabelled here
+    ev.add([], np.array([[0, 0, 8, 8]]), ["ball"], {"ball"}, match_distance=5)  # missed ball
+    r = ev.result()
+    ball, rob = r["per_class"]["ball"], r["per_class"]["robot"]
+    assert (ball["tp"], ball["fp"], ball["fn"]) == (1, 1, 1)
+    assert ball["precision"] == 0.5 and ball["recall"] == 0.5 and ball["F1"] == 0.5
+    assert (rob["tp"], rob["fp"], rob["fn"]) == (1, 0, 0) and rob["F1"] == 1.0
+    assert r["F1"] == pytest.approx(2 * 2 / (2 * 2 + 1 + 1))
+    # Box AP: ball ranks TP (IoU 0.82), FP; 2 GT balls -> AP 0.5. Robot box IoU 0.84 -> AP 1.
+    assert ball["box_AP50"] == pytest.approx(0.5) and rob["box_AP50"] == pytest.approx(1.0)
+    assert r["box_AP50"] == pytest.approx(0.75)
+
+
+def test_box_ap_needs_boxes_and_known_curve():
+    assert average_precision([0.9, 0.8, 0.7], [True, False, True], num_gt=2) == pytest.approx(0.5 + 0.5 * 2 / 3)
+    assert average_precision([], [], num_gt=0) is None
+    ev = DetectionEvaluator(["ball"])
+    ev.add([Detection("ball", 0.9, 15, 15)], np.array([[10, 10, 20, 20]]), ["ball"], {"ball"}, 5)
+    assert ev.result()["box_AP50"] is None and ev.result()["F1"] == 1.0
+
+
+def test_known_confusion_matrix_gives_known_ious():
+    gt = np.array([[0, 0, 1, 1], [1, 1, 2, 255]], np.uint8)
+    pred = np.array([[0, 1, 1, 1], [1, 2, 2, 0]], np.uint8)
+    cm = ConfusionMatrix(3)
+    cm.add(pred[:1], gt[:1])
+    cm.add(pred[1:], gt[1:])  # accumulated over images, not averaged per image
+    np.testing.assert_array_equal(cm.matrix, [[1, 1, 0], [0, 3, 1], [0, 0, 1]])
+    np.testing.assert_allclose(cm.iou(), [1 / 2, 3 / 5, 1 / 2])
+    r = cm.result(["background", "field", "lines"])
+    assert r["pixel_accuracy"] == pytest.approx(5 / 7)
+    assert r["mIoU"] == pytest.approx((0.5 + 0.6 + 0.5) / 3)
+    empty = ConfusionMatrix(3)
+    empty.add(np.zeros((2, 2), np.uint8), np.zeros((2, 2), np.uint8))
+    assert empty.result(["background", "field", "lines"])["IoU"] == {"background": 1.0, "field": None, "lines": None}
+    with pytest.raises(ValueError, match="differ in size"):
+        cm.add(np.zeros((2, 2)), np.zeros((3, 2)))

@@ -1,0 +1,189 @@
+"""COCO keypoint AP for robots, as the HumanoidRobotPose paper reports it.
+
+In: ground truth as a COCO keypoint dict (images, annotations with keypoints (18 values:
+x, y, v for vocab.KEYPOINT_NAMES), iscrowd, area) and detections as COCO result dicts
+(image_id, category_id, keypoints, score), both in original-image pixels.
+Out: {"AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L"} as
+fractions, None where undefined. OKS with sigma 0.4 for all 6 keypoints, maxDets 20, GT area =
+the tight box around the labelled keypoints; crowd regions are ignored (dets on them count
+neither way). faster-coco-eval computes the numbers; pycocotools is the second implementation
+(backend="pycocotools") that a test holds it to.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import warnings
+
+import cv2
+import numpy as np
+
+from unified_net.evaluation import EvaluationError
+from unified_net.results import RobotPose
+from unified_net.vocab import KEYPOINT_NAMES, SKELETON
+
+SIGMA = 0.4
+METRICS = ("AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L")
+CATEGORY = {"id": 1, "name": "robot", "supercategory": "robot", "keypoints": list(KEYPOINT_NAMES), "skeleton": [[s + 1, d + 1] for s, d in SKELETON]}
+
+
+def keypoint_annotation(keypoints: np.ndarray, image_id: int, ann_id: int) -> dict:
+    """(6, 3) x, y, v -> a COCO GT annotation; area and bbox = tight box of the labelled points."""
+    kps = np.asarray(keypoints, dtype=np.float64).reshape(len(KEYPOINT_NAMES), 3)
+    labelled = kps[:, 2] > 0
+    if labelled.any():
+        x0, y0 = kps[labelled, :2].min(0)
+        x1, y1 = kps[labelled, :2].max(0)
+    else:
+        x0 = y0 = x1 = y1 = 0.0
+    flat = np.where(labelled[:, None], kps, 0.0)
+    flat[labelled, 2] = 2  # COCO "labelled and visible"; the value is only tested for > 0
+    return {
+        "id": ann_id,
+        "image_id": image_id,
+        "category_id": 1,
+        "keypoints": flat.ravel().tolist(),
+        "num_keypoints": int(labelled.sum()),
+        "area": float((x1 - x0) * (y1 - y0)),
+        "bbox": [float(x0), float(y0), float(x1 - x0), float(y1 - y0)],
+        "iscrowd": 0,
+    }
+
+
+def crowd_annotations(crowd: np.ndarray, image_id: int, first_id: int) -> list[dict]:
+    """(H, W) mask, nonzero = unlabelled robots -> one COCO crowd annotation per connected
+    region (RLE segmentation, its pixel area and bounding box)."""
+    from pycocotools import mask as mask_utils
+
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((np.asarray(crowd) > 0).astype(np.uint8), connectivity=8)
+    anns = []
+    for region in range(1, count):
+        x, y, w, h, area = (int(v) for v in stats[region])
+        rle = mask_utils.encode(np.asfortranarray((labels == region).astype(np.uint8)))
+        rle["counts"] = rle["counts"].decode()
+        anns.append({
+            "id": first_id + len(anns),
+            "image_id": image_id,
+            "category_id": 1,
+            "keypoints": [0] * (3 * len(KEYPOINT_NAMES)),
+            "num_keypoints": 0,
+            "area": float(area),
+            "bbox": [float(x), float(y), float(w), float(h)],
+            "iscrowd": 1,
+            "segmentation": rle,
+        })
+    return anns
+
+
+def robot_detections(robots: list[RobotPose] | tuple[RobotPose, ...], image_id: int) -> list[dict]:
+    """Decoded robots -> COCO keypoint results. Missing keypoints stay at (0, 0) with v = 0, as
+    in the reference evaluation (OKS gives them no credit)."""
+    out = []
+    for r in robots:
+        kps = np.asarray(r.keypoints, dtype=np.float64).copy()
+        present = kps[:, 2] > 0
+        kps[~present] = 0.0
+        kps[present, 2] = 1.0
+        out.append({"image_id": image_id, "category_id": 1, "keypoints": kps.ravel().tolist(), "score": float(r.score)})
+    return out
+
+
+def normalise_coco_ground_truth(data: dict, source: str = "<annotations>") -> dict:
+    """A COCO keypoint file's dict -> GT with area and bbox recomputed from the labelled
+    keypoints (the HumanoidRobotPose file stores bbox as [x, y, h, w]) and crowd boxes taken
+    from their masks. Keypoints must be in vocab.KEYPOINT_NAMES order."""
+    images = data.get("images") if isinstance(data, dict) else None
+    if not images:
+        raise EvaluationError(f"{source}: the annotation file lists no images, nothing to evaluate")
+    sizes = {im["id"]: (im["height"], im["width"]) for im in images}
+    anns = []
+    for ann in data.get("annotations", []):
+        if ann.get("image_id") not in sizes:
+            continue
+        if ann.get("iscrowd"):
+            from pycocotools import mask as mask_utils
+
+            seg = ann["segmentation"]
+            h, w = sizes[ann["image_id"]]
+            rle = mask_utils.frPyObjects(seg, h, w) if isinstance(seg, list) or isinstance(seg.get("counts"), list) else seg
+            if isinstance(rle, list):
+                rle = mask_utils.merge(rle)
+            crowd = dict(ann, bbox=[float(v) for v in mask_utils.toBbox(rle)], area=float(mask_utils.area(rle)), num_keypoints=0)
+            anns.append(crowd)
+        else:
+            anns.append(keypoint_annotation(np.asarray(ann["keypoints"], dtype=np.float64).reshape(-1, 3), ann["image_id"], ann["id"]))
+    return {"images": [{"id": im["id"], "width": im["width"], "height": im["height"]} for im in images], "annotations": anns, "categories": [CATEGORY]}
+
+
+def _stats_to_dict(stats: np.ndarray) -> dict[str, float | None]:
+    return {name: (None if v < 0 else float(v)) for name, v in zip(METRICS, stats)}
+
+
+def keypoint_ap(gt: dict, detections: list[dict], backend: str = "faster", sigma: float = SIGMA, source: str = "<ground truth>") -> dict[str, float | None]:
+    """COCO keypoint metrics of `detections` against `gt` (see the module docstring)."""
+    if not gt.get("images"):
+        raise EvaluationError(f"{source}: no images to evaluate")
+    known = {im["id"] for im in gt["images"]}
+    unknown = sorted({d["image_id"] for d in detections} - known, key=str)
+    if unknown:
+        raise EvaluationError(f"{source}: {len(unknown)} predicted image ids are not in the ground truth, e.g. {unknown[:5]}")
+    has_gt = any(not a.get("iscrowd") and a.get("num_keypoints", 0) > 0 for a in gt.get("annotations", []))
+    if not detections:
+        return {name: (0.0 if has_gt else None) for name in METRICS}
+    gt = copy.deepcopy(gt)
+    gt.setdefault("categories", [CATEGORY])
+    detections = copy.deepcopy(detections)
+    sigmas = [sigma] * len(KEYPOINT_NAMES)
+    if backend == "faster":
+        from faster_coco_eval import COCO, COCOeval_faster
+
+        coco_gt = COCO(gt)
+        ev = COCOeval_faster(coco_gt, coco_gt.loadRes(detections), iouType="keypoints", kpt_oks_sigmas=sigmas, print_function=lambda *a, **k: None)
+        ev.evaluate()
+        ev.accumulate()
+        ev.summarize()
+        return _stats_to_dict(np.asarray(ev.stats))
+    if backend == "pycocotools":
+        from pycocotools.coco import COCO
+        from pycocotools.cocoeval import COCOeval
+
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            coco_gt = COCO()
+            coco_gt.dataset = gt
+            coco_gt.createIndex()
+            ev = COCOeval(coco_gt, coco_gt.loadRes(detections), iouType="keypoints")
+            ev.params.kpt_oks_sigmas = np.array(sigmas)
+            ev.evaluate()
+            ev.accumulate()
+            ev.summarize()
+        return _stats_to_dict(np.asarray(ev.stats))
+    raise ValueError(f"unknown COCO backend {backend!r}; use 'faster' or 'pycocotools'")
+
+
+class PoseEvaluator:
+    """Collects GT and decoded robots image by image, then computes keypoint AP once."""
+
+    def __init__(self) -> None:
+        self.images: list[dict] = []
+        self.annotations: list[dict] = []
+        self.detections: list[dict] = []
+
+    def add(self, width: int, height: int, gt_keypoints: np.ndarray, robots, crowd: np.ndarray | None = None) -> int:
+        """One image: GT (R, 6, 3) x, y, v, decoded robots, optional (H, W) crowd mask."""
+        image_id = len(self.images) + 1
+        self.images.append({"id": image_id, "width": int(width), "height": int(height)})
+        for kps in np.asarray(gt_keypoints, dtype=np.float32).reshape(-1, len(KEYPOINT_NAMES), 3):
+            self.annotations.append(keypoint_annotation(kps, image_id, len(self.annotations) + 1))
+        if crowd is not None and np.any(crowd):
+            self.annotations.extend(crowd_annotations(crowd, image_id, len(self.annotations) + 1))
+        self.detections.extend(robot_detections(robots, image_id))
+        return image_id
+
+    def ground_truth(self) -> dict:
+        return {"images": self.images, "annotations": self.annotations, "categories": [CATEGORY]}
+
+    def result(self, backend: str = "faster") -> dict[str, float | None]:
+        return keypoint_ap(self.ground_truth(), self.detections, backend=backend, source="pose evaluation")
