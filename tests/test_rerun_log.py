@@ -1,0 +1,146 @@
+"""The rerun logger writes a real .rrd that rerun's own reader (rerun.chunk.RrdReader and
+the bundled `rerun rrd verify`) reads back with the entities, rows and positions of the
+Frames given to it."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from unified_net.image_sources import SourceFrame
+from unified_net.rerun_log import RerunLogger, topic_root
+from unified_net.results import Detection, Frame, RobotPose
+
+T0 = 1_700_000_000_000_000_000
+TOPIC = "/head_cam/image/compressed"
+ROOT = topic_root(TOPIC)
+
+
+def read_rrd(path: Path) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
+    """.rrd -> (temporal rows per entity sorted by frame, static rows per entity)."""
+    temporal: dict[str, list[dict]] = defaultdict(list)
+    static: dict[str, list[dict]] = defaultdict(list)
+    for chunk in rrc.RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        cols = {n: batch.column(n) for n in batch.schema.names if n != "rerun.controls.RowId"}
+        for i in range(chunk.num_rows):
+            row = {}
+            for name, col in cols.items():
+                value = col[i]
+                # Timestamps as integer ns: pyarrow cannot turn ns into datetime losslessly.
+                row[name] = value.value if name in ("capture_time", "log_time") else value.as_py()
+            (static if chunk.is_static else temporal)[chunk.entity_path].append(row)
+    for rows in temporal.values():
+        rows.sort(key=lambda r: r["frame"])
+    return temporal, static
+
+
+def robot(xs: list[float], y: float, missing: int | None = None) -> RobotPose:
+    kps = np.zeros((6, 3), np.float32)
+    kps[:, 0], kps[:, 1], kps[:, 2] = xs, y, 0.9
+    if missing is not None:
+        kps[missing] = 0
+    return RobotPose(kps, 0.8)
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory, shared_data):
+    """Three camera frames with different overlays plus one raw frame on a second topic."""
+    jpgs = sorted((shared_data / "frames").glob("*.jpg"))[:3]
+    path = tmp_path_factory.mktemp("rrd") / "log.rrd"
+    sources, frames = [], []
+    for i, jpg in enumerate(jpgs):
+        data = jpg.read_bytes()
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        sources.append(SourceFrame(i, TOPIC, f"{TOPIC}#{i}", T0 + i * 33_000_000, T0 + i * 33_000_000 + 7, image, data, "image/jpeg"))
+    h, w = sources[0].image.shape[:2]
+    seg = np.zeros((h, w), np.uint8)
+    seg[h // 2 :] = 1
+    seg[h // 2 : h // 2 + 4] = 2
+    boundary = np.array([[0, h / 2], [w - 1, h / 2 - 10]], np.float32)
+    frames.append(Frame(w, h, (Detection("ball", 0.91, 100.5, 200.25, (90, 190, 111, 210.5)), Detection("robot", 0.7, 300, 340, (280, 200, 320, 340))),
+                        (robot([10, 20, 30, 40, 50, 60], 100), robot([110, 120, 130, 140, 150, 160], 50, missing=3)), seg, boundary))
+    frames.append(Frame(w, h, (Detection("goalpost", 0.5, 400, 300),), (robot([1, 2, 3, 4, 5, 6], 7),)))
+    frames.append(Frame(w, h))
+    raw = SourceFrame(0, "/side_cam", "/side_cam#0", T0, T0, np.full((48, 64, 3), 77, np.uint8))
+    with RerunLogger(path, [TOPIC]) as logger:
+        for s, f in zip(sources, frames):
+            logger.log(s, f, {"decode": 1.5 + s.index, "network": 20.0})
+        logger.log(raw, Frame(64, 48), {"decode": 0.1, "network": 20.0})
+    return path, sources, frames
+
+
+def test_entities_and_row_counts(logged):
+    path, _, _ = logged
+    temporal, static = read_rrd(path)
+    per_frame = ["image", "ball_goal"]
+    for name in per_frame:
+        assert len(temporal[f"{ROOT}/{name}"]) == 3, name
+    # Optional overlays: logged where present, cleared once when they disappear.
+    assert len(temporal[f"{ROOT}/ball_goal/boxes"]) == 2
+    assert len(temporal[f"{ROOT}/field_lines"]) == 2
+    assert len(temporal[f"{ROOT}/field_boundary"]) == 2
+    assert len(temporal[f"{ROOT}/robot_pose/robot_0"]) == 3
+    assert len(temporal[f"{ROOT}/robot_pose/robot_1"]) == 2
+    assert temporal[f"{ROOT}/robot_pose/robot_1"][1]["Clear:is_recursive"] == [False]
+    assert len(temporal["/side_cam/image"]) == 1
+    for stage in ("decode", "network", "log"):
+        assert len(temporal[f"/timing/{stage}"]) == 4
+    assert sorted(r["Scalars:scalars"][0] for r in temporal["/timing/decode"]) == pytest.approx([0.1, 1.5, 2.5, 3.5])
+    assert {f"{ROOT}/ball_goal", f"{ROOT}/robot_pose", f"{ROOT}/field_lines"} <= set(static)
+    assert rrc.RrdReader(path).blueprints(), "the default blueprint is stored in the file"
+
+
+def test_images_are_the_cameras_own_bytes(logged):
+    path, sources, _ = logged
+    temporal, _ = read_rrd(path)
+    rows = temporal[f"{ROOT}/image"]
+    assert [bytes(r["EncodedImage:blob"][0]) for r in rows] == [s.encoded for s in sources]
+    assert [r["EncodedImage:media_type"] for r in rows] == [["image/jpeg"]] * 3
+    assert [r["capture_time"] for r in rows] == [s.stamp_ns for s in sources]
+    assert [r["frame"] for r in rows] == [0, 1, 2]
+    raw = temporal["/side_cam/image"][0]
+    assert "Image:buffer" in raw and len(raw["Image:buffer"][0]) == 48 * 64 * 3
+
+
+def test_detections_poses_and_segmentation_sit_where_the_frames_put_them(logged):
+    path, _, frames = logged
+    temporal, static = read_rrd(path)
+    points = temporal[f"{ROOT}/ball_goal"]
+    for row, frame in zip(points, frames):
+        got = np.array(row["Points2D:positions"] or np.zeros((0, 2)), np.float32).reshape(-1, 2)
+        want = np.array([[d.x, d.y] for d in frame.detections], np.float32).reshape(-1, 2)
+        assert np.allclose(got, want)
+    assert points[0]["Points2D:labels"] == ["ball 0.91", "robot 0.70"]
+    assert points[0]["Points2D:class_ids"] == [0, 2] and points[1]["Points2D:class_ids"] == [1]
+    boxes = temporal[f"{ROOT}/ball_goal/boxes"][0]
+    centers = np.array(boxes["Boxes2D:centers"])
+    half = np.array(boxes["Boxes2D:half_sizes"])
+    assert np.allclose(centers - half, [[90, 190], [280, 200]]) and np.allclose(centers + half, [[111, 210.5], [320, 340]])
+    r1 = temporal[f"{ROOT}/robot_pose/robot_1"][0]
+    assert r1["Points2D:keypoint_ids"] == [0, 1, 2, 4, 5]  # left_hand missing
+    assert np.allclose(r1["Points2D:positions"], frames[0].robots[1].keypoints[[0, 1, 2, 4, 5], :2])
+    context = static[f"{ROOT}/robot_pose"][0]["AnnotationContext:context"][0][0]["class_description"]
+    assert [k["label"] for k in context["keypoint_annotations"]] == ["head", "trunk", "right_hand", "left_hand", "right_foot", "left_foot"]
+    assert [(c["keypoint0"], c["keypoint1"]) for c in context["keypoint_connections"]] == [(1, 0), (1, 2), (1, 3), (1, 4), (1, 5)]
+    seg = temporal[f"{ROOT}/field_lines"][0]
+    fmt = seg["SegmentationImage:format"][0]
+    assert (fmt["width"], fmt["height"]) == (frames[0].width, frames[0].height)
+    assert np.array_equal(np.array(seg["SegmentationImage:buffer"][0], np.uint8), frames[0].segmentation.ravel())
+    strip = temporal[f"{ROOT}/field_boundary"][0]["LineStrips2D:strips"][0]
+    assert np.allclose(strip, frames[0].field_boundary)
+
+
+def test_rerun_cli_verifies_the_file(logged):
+    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    if not Path(rerun).exists():
+        pytest.skip("the rerun CLI is not installed beside this Python")
+    result = subprocess.run([rerun, "rrd", "verify", str(logged[0])], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
