@@ -224,3 +224,62 @@ def test_empty_coco_file_is_a_clear_error(tmp_path):
     ann.write_text("{")
     with pytest.raises(DataError, match="not valid JSON"):
         load("coco_keypoints", ann)
+
+
+@pytest.fixture(scope="module")
+def torso21_raw(shared_data):
+    import yaml
+
+    path = shared_data / "torso21" / "reality_test_annotations.yaml"
+    with path.open() as f:
+        return path, yaml.load(f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["images"]
+
+
+def test_torso21_statistics_match_the_raw_yaml(torso21_raw):
+    from unified_net.data.sources import load_torso21_annotations, torso21_statistics
+
+    path, raw = torso21_raw
+    stats = torso21_statistics(load_torso21_annotations(path))
+    assert stats["images"] == len(raw) == 1570
+    for cls in ("ball", "robot", "goalpost"):
+        entries = [a for im in raw.values() for a in im["annotations"] if a["type"] == cls]
+        shown = [a for a in entries if a["in_image"]]
+        absent_images = sum(1 for im in raw.values() if not any(a["type"] == cls and a["in_image"] for a in im["annotations"]) and any(a["type"] == cls for a in im["annotations"]))
+        assert stats[cls]["in_image"] == len(shown) > 0
+        assert stats[cls]["images_absent"] == absent_images > 0
+        assert stats[cls]["blurred"] == sum(bool(a["blurred"]) for a in shown)
+        assert stats[cls]["concealed"] == sum(bool(a["concealed"]) for a in shown)
+
+
+def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
+    import yaml
+
+    from unified_net.data.augment import fit_sample
+
+    path, raw = torso21_raw
+    # The images are not shipped: blank stand-ins of the stated sizes let the loader run on
+    # the real annotations of a few images with balls, robots and goal posts.
+    names = [n for n, im in raw.items() if {a["type"] for a in im["annotations"] if a["in_image"]} >= {"ball", "robot", "goalpost"}][:3]
+    names.append(next(n for n, im in raw.items() if not any(a["in_image"] for a in im["annotations"] if a["type"] == "ball")))
+    (tmp_path / "ann.yaml").write_text(yaml.safe_dump({"images": {n: raw[n] for n in names}}))
+    for n in names:
+        cv2.imwrite(str(tmp_path / n), np.zeros((raw[n]["height"], raw[n]["width"], 3), np.uint8))
+    samples = load("torso21", tmp_path / "ann.yaml", images=str(tmp_path))
+    assert [s.image_id for s in samples] == sorted(names)
+    for s in samples:
+        anns = [a for a in raw[s.image_id]["annotations"] if a["type"] in ("ball", "robot", "goalpost")]
+        assert s.det_labelled == {a["type"] for a in anns}
+        assert Counter(s.box_classes) == Counter(a["type"] for a in anns if a["in_image"])
+        assert s.meta["box_attrs"]["blurred"] == [bool(a["blurred"]) for a in anns if a["in_image"]]
+        for box, a in zip(s.boxes, [a for a in anns if a["in_image"]]):
+            pts = np.asarray(a["vector"], np.float32)
+            if a["type"] == "goalpost":  # the box's bottom centre is the post's foot
+                foot = pts[np.argsort(pts[:, 1])[-2:]].mean(axis=0)
+                assert abs((box[0] + box[2]) / 2 - foot[0]) < 1e-3 and box[3] == pts[:, 1].max()
+            else:
+                np.testing.assert_allclose(box, [*pts.min(0), *pts.max(0)])
+        fitted = fit_sample(s, (384, 384))
+        assert len(fitted.meta["box_attrs"]["concealed"]) == len(fitted.boxes) == len(s.boxes)
+        assert s.group == s.image_id.split("-")[0]
+    ball_free = next(s for s in samples if s.image_id == names[-1])
+    assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes

@@ -2,7 +2,8 @@
 
 In: a `Sample` of any size (image (h, w, 3) uint8 BGR, labels in its pixels). Out: a `Sample`
 on the (out_h, out_w) canvas with boxes, keypoints, seg and `valid` (always set: padding and
-content warped out of view are 0) moved by the same affine as the image.
+content warped out of view are 0) moved by the same affine as the image; meta["affine"] is
+the 2x3 matrix (original pixels -> canvas) and meta["box_attrs"] lists follow kept boxes.
 
 Coordinates follow preprocess.Letterbox: a point (x, y) is continuous, pixel (i, j) covers
 [i, i+1) x [j, j+1), so the letterbox fit is a plain scale xy * s. OpenCV samples at integer
@@ -74,6 +75,9 @@ def warp_sample(sample: Sample, affine: np.ndarray, out_hw: tuple[int, int], fli
         boxes, keep = _warp_boxes(np.asarray(sample.boxes, np.float64).reshape(-1, 4), affine, out_hw)
         changes["boxes"] = boxes
         changes["box_classes"] = [c for c, k in zip(sample.box_classes or [], keep) if k]
+        if "box_attrs" in sample.meta:  # per-box lists (e.g. TORSO-21 blurred/concealed) follow the boxes
+            attrs = {k: [a for a, kept in zip(v, keep) if kept] for k, v in sample.meta["box_attrs"].items()}
+            changes["meta"] = {**changes["meta"], "box_attrs": attrs}
     if sample.keypoints is not None:
         kps = np.asarray(sample.keypoints, np.float32).copy()
         if kps.size:
