@@ -144,7 +144,10 @@ class ImageSource:
             raise ImageSourceError(f"every must be >= 1, got {every}")
         if start_s is not None and end_s is not None and end_s < start_s:
             raise ImageSourceError(f"end {end_s} s lies before start {start_s} s")
-        self.every, self.start_s, self.end_s = every, start_s, end_s
+        self.every = every
+        # Integer ns, so that a frame exactly on a window edge counts as inside.
+        self._start_ns = None if start_s is None else round(start_s * 1e9)
+        self._end_ns = None if end_s is None else round(end_s * 1e9)
         self.skipped: Counter[str] = Counter()
         self.notes: list[str] = []
         self._mcap: McapImageReader | None = None
@@ -178,8 +181,8 @@ class ImageSource:
             return [DEFAULT_TOPIC]
         return self._mcap.requested or self._mcap.image_topics()
 
-    def _in_window(self, t_s: float) -> bool:
-        return (self.start_s is None or t_s >= self.start_s) and (self.end_s is None or t_s <= self.end_s)
+    def _in_window(self, offset_ns: int) -> bool:
+        return (self._start_ns is None or offset_ns >= self._start_ns) and (self._end_ns is None or offset_ns <= self._end_ns)
 
     def __iter__(self) -> Iterator[SourceFrame]:
         if self.kind == "folder":
@@ -197,7 +200,7 @@ class ImageSource:
                 index = counts[msg.topic]
                 counts[msg.topic] += 1
                 first_log = msg.log_time_ns if first_log is None else first_log
-                if index % self.every or not self._in_window((msg.log_time_ns - first_log) * 1e-9):
+                if index % self.every or not self._in_window(msg.log_time_ns - first_log):
                     continue
                 yield decode_message(msg, index)
         finally:
@@ -229,12 +232,12 @@ class ImageSource:
                 t0 = time.perf_counter()
                 if not cap.grab():
                     break
-                t_s = cap.get(cv2.CAP_PROP_POS_MSEC) * 1e-3
-                if self.end_s is not None and t_s > self.end_s:
+                t_ns = round(cap.get(cv2.CAP_PROP_POS_MSEC) * 1e6)
+                if self._end_ns is not None and t_ns > self._end_ns:
                     break
-                if index % self.every == 0 and self._in_window(t_s):
+                if index % self.every == 0 and self._in_window(t_ns):
                     ok, image = cap.retrieve()
-                    frame = SourceFrame(index, DEFAULT_TOPIC, f"{self.path.name}#{index}", int(round(t_s * 1e9)), None, image if ok else None)
+                    frame = SourceFrame(index, DEFAULT_TOPIC, f"{self.path.name}#{index}", t_ns, None, image if ok else None)
                     if not ok:
                         frame.error = "undecodable video frame"
                     frame.decode_ms = (time.perf_counter() - t0) * 1e3
