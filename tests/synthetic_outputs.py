@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tasks import TASKS
+from unified_net.data.sample import Sample
 from unified_net.postprocess import cell_to_input, input_to_cell
 from unified_net.vocab import SKELETON
 
@@ -74,3 +76,26 @@ def robot(trunk_xy: tuple[float, float], scale: float = 1.0) -> np.ndarray:
     kps = np.ones((6, 3), dtype=np.float32)
     kps[:, :2] = np.asarray(trunk_xy, dtype=np.float32) + offsets
     return kps
+
+
+def codec_outputs(samples: list[Sample], hw: tuple[int, int], options: dict[str, dict]) -> dict[str, np.ndarray]:
+    """Samples drawn on the (H, W) network canvas -> the raw outputs of a perfect network,
+    made by the real task codecs (segmentation: logits 10 for the label of each cell centre)."""
+    tasks = {name: TASKS[name](name, options[name]) for name in options}
+    per = [{name: t.encode(s, hw) for name, t in tasks.items()} for s in samples]
+    rows = cell_to_input(np.arange(hw[0] // 4), 4).round().astype(int)
+    cols = cell_to_input(np.arange(hw[1] // 4), 4).round().astype(int)
+    out = {}
+    if "robot_pose" in tasks:
+        out["robot_pose.s4"] = np.stack([np.concatenate([p["robot_pose"]["limbs"], p["robot_pose"]["keypoints_s4"]]) for p in per])
+        if "keypoints_s2" in per[0]["robot_pose"]:
+            out["robot_pose.s2"] = np.stack([p["robot_pose"]["keypoints_s2"] for p in per])
+    if "ball_goal" in tasks:
+        out["ball_goal.heatmap"] = np.stack([p["ball_goal"]["heatmap"] for p in per])
+        out["ball_goal.size"] = np.stack([p["ball_goal"]["size"] for p in per])
+    if "field_lines" in tasks:
+        k = len(options["field_lines"].get("classes", (0, 1, 2)))
+        # Ignored (255) cells get all-zero logits: no class wins, the parser picks background.
+        eye = np.concatenate([np.eye(k, dtype=np.float32), np.zeros((256 - k, k), np.float32)])
+        out["field_lines.logits"] = np.stack([10.0 * eye[p["field_lines"]["labels"][np.ix_(rows, cols)]].transpose(2, 0, 1) for p in per])
+    return {key: v.astype(np.float32) for key, v in out.items()}

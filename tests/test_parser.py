@@ -6,7 +6,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from synthetic_outputs import robot
+from synthetic_outputs import codec_outputs, robot
 
 from heads.common import cell_to_pixel, pixel_to_cell
 from tasks import TASKS
@@ -16,21 +16,6 @@ from unified_net.postprocess import cell_to_input, input_to_cell
 from unified_net.preprocess import letterbox
 
 OPTIONS = {name: TASKS[name].Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
-
-
-def encoded_outputs(samples, hw):
-    """Samples on the (H, W) canvas -> raw outputs as a perfect network would give them."""
-    tasks = {name: TASKS[name](name, OPTIONS[name]) for name in OPTIONS}
-    per = [{name: t.encode(s, hw) for name, t in tasks.items()} for s in samples]
-    cells = cell_to_input(np.arange(hw[0] // 4), 4).round().astype(int), cell_to_input(np.arange(hw[1] // 4), 4).round().astype(int)
-    out = {
-        "robot_pose.s4": np.stack([np.concatenate([p["robot_pose"]["limbs"], p["robot_pose"]["keypoints_s4"]]) for p in per]),
-        "robot_pose.s2": np.stack([p["robot_pose"]["keypoints_s2"] for p in per]),
-        "ball_goal.heatmap": np.stack([p["ball_goal"]["heatmap"] for p in per]),
-        "ball_goal.size": np.stack([p["ball_goal"]["size"] for p in per]),
-        "field_lines.logits": np.stack([10.0 * np.eye(3, dtype=np.float32)[p["field_lines"]["labels"][np.ix_(*cells)]].transpose(2, 0, 1) for p in per]),
-    }
-    return {k: v.astype(np.float32) for k, v in out.items()}
 
 
 def scene(orig_hw, net_hw):
@@ -70,7 +55,7 @@ def test_cell_convention_matches_the_codecs():
 @pytest.mark.parametrize("orig_hw,net_hw", [((240, 320), (256, 320)), ((200, 300), (256, 256)), ((480, 640), (384, 512))])
 def test_letterbox_round_trip_of_every_output(orig_hw, net_hw):
     lb, robots, boxes, classes, seg, sample = scene(orig_hw, net_hw)
-    (frame,) = FrameParser(OPTIONS).parse(encoded_outputs([sample], net_hw), [lb], image_ids=["a"])
+    (frame,) = FrameParser(OPTIONS).parse(codec_outputs([sample], net_hw, OPTIONS), [lb], image_ids=["a"])
     assert (frame.width, frame.height, frame.image_id) == (orig_hw[1], orig_hw[0], "a")
     tol = 1.5 / lb.scale  # about a pixel of the canvas
     # Robots
@@ -101,7 +86,7 @@ def test_a_batch_keeps_images_apart():
     lb1, _, _, _, _, s1 = scene((240, 320), net_hw)
     lb2, _, _, _, _, s2 = scene((200, 300), net_hw)
     s2 = s2.copy_with(keypoints=s2.keypoints[:1], boxes=s2.boxes[:1], box_classes=["ball"])
-    f1, f2 = FrameParser(OPTIONS).parse(encoded_outputs([s1, s2], net_hw), [lb1, lb2], topics=["/a", "/b"], stamps=[1, 2])
+    f1, f2 = FrameParser(OPTIONS).parse(codec_outputs([s1, s2], net_hw, OPTIONS), [lb1, lb2], topics=["/a", "/b"], stamps=[1, 2])
     assert (len(f1.robots), len(f2.robots)) == (2, 1)
     assert [d.cls for d in f2.detections] == ["ball"]
     assert (f2.topic, f2.stamp_ns, f2.width) == ("/b", 2, 300)

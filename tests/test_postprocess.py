@@ -57,11 +57,14 @@ def test_plateau_gives_one_peak():
 def test_cell_input_round_trip_and_resize_alignment():
     xy = np.array([[0.0, 0.0], [13.25, 7.5]])
     np.testing.assert_allclose(input_to_cell(cell_to_input(xy, 4), 4), xy, atol=1e-5)
-    # A blob centred on cell (10, 6) of a stride-4 map peaks at input pixel (41.5, 25.5).
+    # A blob centred on cell (10, 6) of a stride-4 map is centred on input coordinate (42, 26):
+    # between pixels 41 and 42 (whose centres are 41.5 and 42.5).
+    np.testing.assert_allclose(cell_to_input(np.array([10, 6]), 4), [42, 26])
     maps = blob((24, 32), 10, 6)[None]
     up = resize_maps(maps, 4, (96, 128))
     assert up.shape == (1, 96, 128)
-    np.testing.assert_allclose(find_peaks(up[0], 0.1)[0, :2], cell_to_input(np.array([10, 6]), 4), atol=0.3)
+    np.testing.assert_allclose(up[0, 25:27, 41:43], up[0, 25, 41])
+    np.testing.assert_allclose(find_peaks(up[0], 0.1)[0, :2] + 0.5, [42, 26], atol=0.6)
 
 
 def test_field_boundary_is_the_topmost_field_pixel_per_column():

@@ -53,8 +53,8 @@ def _to_original(lb: Letterbox, xy: np.ndarray) -> np.ndarray:
 
 def _original_pixel_grid(lb: Letterbox) -> tuple[np.ndarray, np.ndarray]:
     """Network-input coordinates of the centres of the original image's pixel columns and rows."""
-    cols = lb.to_network(np.arange(lb.orig_w, dtype=np.float32) + 0.5) - 0.5
-    rows = lb.to_network(np.arange(lb.orig_h, dtype=np.float32) + 0.5) - 0.5
+    cols = lb.to_network(np.arange(lb.orig_w, dtype=np.float32) + 0.5)
+    rows = lb.to_network(np.arange(lb.orig_h, dtype=np.float32) + 0.5)
     return cols, rows
 
 
@@ -63,7 +63,7 @@ def _inside_content(lb: Letterbox, xy: np.ndarray) -> np.ndarray:
     of slack for anchors on the bottom or right image edge."""
     h, w = lb.content_hw
     slack = STRIDE / 2
-    return (xy[:, 0] >= -slack) & (xy[:, 1] >= -slack) & (xy[:, 0] < w + slack) & (xy[:, 1] < h + slack)
+    return (xy[:, 0] >= 0) & (xy[:, 1] >= 0) & (xy[:, 0] < w + slack) & (xy[:, 1] < h + slack)
 
 
 class FrameParser:

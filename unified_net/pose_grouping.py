@@ -94,15 +94,22 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> t
 
 
 def keypoint_candidates(keypoints: np.ndarray, opts: GroupingOptions) -> list[np.ndarray]:
-    """(6, H, W) fused maps -> per keypoint type an (n, 3) array x, y, peak value (n <= top_k)."""
-    return [find_peaks(k, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel) for k in keypoints]
+    """(6, H, W) fused maps -> per keypoint type an (n, 3) array x, y (input coordinates),
+    peak value (n <= top_k)."""
+    out = []
+    for k in keypoints:
+        peaks = find_peaks(k, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel)
+        peaks[:, :2] += 0.5  # pixel index -> continuous coordinate of its centre
+        out.append(peaks)
+    return out
 
 
 def _sample(maps: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """(C, H, W) maps at float points (nearest pixel, clipped) -> (C, *xs.shape)."""
+    """(C, H, W) per-pixel maps at continuous points (the pixel containing each, clipped)
+    -> (C, *xs.shape)."""
     h, w = maps.shape[1:]
-    xi = np.clip(np.rint(xs).astype(np.int64), 0, w - 1)
-    yi = np.clip(np.rint(ys).astype(np.int64), 0, h - 1)
+    xi = np.clip(np.floor(xs).astype(np.int64), 0, w - 1)
+    yi = np.clip(np.floor(ys).astype(np.int64), 0, h - 1)
     return maps[:, yi, xi]
 
 

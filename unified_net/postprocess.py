@@ -4,11 +4,12 @@
   local maxima by k x k max-pool NMS, threshold, sub-pixel refinement, distance
   suppression and top-k. Non-finite values (NaN, inf) never become peaks; a flat map
   has no peaks.
-- `cell_to_input` / `input_to_cell`: the one convention tying output-map cells to
-  network-input pixels (cell i of a stride-s map is centred on input pixel (i + 0.5) s - 0.5,
-  the half-pixel convention of cv2.resize and of bilinear resizing with align_corners=False).
+- `cell_to_input` / `input_to_cell`: the convention tying output-map cells to network-input
+  coordinates, the same as heads.common: coordinates are continuous, pixel j covers [j, j + 1),
+  and cell u of a stride-s map covers [u s, (u + 1) s), centred on (u + 0.5) s (what bilinear
+  resizing with align_corners=False assumes).
 - `sample_maps` / `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps sampled
-  bilinearly at given input pixels / at every input pixel, consistent with that convention.
+  bilinearly at given input coordinates / at the centre of every input pixel.
 - `field_boundary`: (H, W) label map -> (N, 2) float32 polyline (x, y) of the topmost field
   pixel per sampled column.
 """
@@ -21,12 +22,12 @@ import numpy as np
 
 def cell_to_input(xy: np.ndarray, stride: float) -> np.ndarray:
     """Map-cell coordinates (any shape, x and y alike) -> network-input pixel coordinates."""
-    return (np.asarray(xy, dtype=np.float32) + 0.5) * stride - 0.5
+    return (np.asarray(xy, dtype=np.float32) + 0.5) * stride
 
 
 def input_to_cell(xy: np.ndarray, stride: float) -> np.ndarray:
     """Network-input pixel coordinates (any shape, x and y alike) -> map-cell coordinates."""
-    return (np.asarray(xy, dtype=np.float32) + 0.5) / stride - 0.5
+    return np.asarray(xy, dtype=np.float32) / stride - 0.5
 
 
 def finite_or(maps: np.ndarray, fill: float) -> np.ndarray:
@@ -37,8 +38,8 @@ def finite_or(maps: np.ndarray, fill: float) -> np.ndarray:
 
 
 def sample_maps(maps: np.ndarray, stride: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """(C, h, w) maps of the given stride, sampled bilinearly at the network-input pixel
-    columns xs (W,) and rows ys (H,) -> (C, H, W) float32 (border values replicated)."""
+    """(C, h, w) maps of the given stride, sampled bilinearly at the network-input
+    x coordinates xs (W,) and y coordinates ys (H,) -> (C, H, W) float32 (border replicated)."""
     maps = np.asarray(maps, dtype=np.float32)
     shape = (len(ys), len(xs))
     map_x = np.ascontiguousarray(np.broadcast_to(input_to_cell(xs, stride)[None, :], shape), dtype=np.float32)
@@ -50,8 +51,9 @@ def sample_maps(maps: np.ndarray, stride: float, xs: np.ndarray, ys: np.ndarray)
 
 
 def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.ndarray:
-    """(C, h, w) float maps of the given stride -> (C, H, W) float32 at every input pixel."""
-    return sample_maps(maps, stride, np.arange(out_hw[1], dtype=np.float32), np.arange(out_hw[0], dtype=np.float32))
+    """(C, h, w) float maps of the given stride -> (C, H, W) float32 sampled at the centre of
+    every input pixel: index j of the result stands for coordinate j + 0.5."""
+    return sample_maps(maps, stride, np.arange(out_hw[1], dtype=np.float32) + 0.5, np.arange(out_hw[0], dtype=np.float32) + 0.5)
 
 
 def _local_maxima(values: np.ndarray, kernel: int) -> np.ndarray:
@@ -141,8 +143,8 @@ def find_peaks(
 
 
 def field_boundary(labels: np.ndarray, field_ids: tuple[int, ...] = (1, 2), step: int = 4) -> np.ndarray:
-    """(H, W) integer label map -> (N, 2) float32 polyline (x, y): for every `step`-th column
-    the topmost pixel whose class is in field_ids (lines count as field: the far touch line is
+    """(H, W) integer label map -> (N, 2) float32 polyline (x, y) of pixel indices: for every
+    `step`-th column the topmost pixel whose class is in field_ids (lines count as field: the far touch line is
     the field's top edge). Columns without any field pixel are left out."""
     if step < 1:
         raise ValueError(f"field boundary column step must be >= 1, got {step}")

@@ -1,0 +1,46 @@
+"""`unified-net eval`: checkpoint + labelled data -> printed metrics (the paper's Table 2 row
+for pose) and optionally a JSON file with every metric as a fraction in [0, 1]."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
+    p.add_argument(
+        "--data",
+        action="append",
+        default=None,
+        metavar="KIND:PATH",
+        help="dataset to evaluate on, as in a config: coco_keypoints:ANN.json, yolo:LIST.txt, voc:DIR, seg_masks:DIR, "
+        "synthetic:DIR (repeatable; default: the checkpoint config's data.val sources)",
+    )
+    p.add_argument("--images", default=None, metavar="DIR", help="image folder for sources that cannot infer it (coco_keypoints default: images/ beside the JSON)")
+    p.add_argument("--limit", type=int, default=None, help="evaluate at most this many images")
+    p.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the metrics as JSON to OUT")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from unified_net.config import SourceConfig
+    from unified_net.evaluation import EvaluationError
+    from unified_net.evaluation.run import evaluate, format_report
+
+    sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
+    try:
+        result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads)
+    except EvaluationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(format_report(result))
+    if args.json_out:
+        out = Path(args.json_out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"metrics written to {out}")
+    return 0
