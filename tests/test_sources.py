@@ -283,3 +283,14 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
         assert s.group == s.image_id.split("-")[0]
     ball_free = next(s for s in samples if s.image_id == names[-1])
     assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes
+
+
+def test_malformed_yolo_label_names_file_and_line(shared_data, tmp_path):
+    shutil.copytree(shared_data / "yoeo_custom", tmp_path / "yoeo", ignore=shutil.ignore_patterns("yoeo_segmentations"))
+    label = next((tmp_path / "yoeo" / "labels").glob("*.txt"))
+    label.write_text(label.read_text() + "2 0.5 oops 0.1 0.1\n")
+    with pytest.raises(DataError, match=rf"{label.name}:\d+: expected 'class cx cy w h'"):
+        load("yolo", tmp_path / "yoeo")
+    label.unlink()  # no label file: a negative for every mapped class, not an error
+    samples = load("yolo", tmp_path / "yoeo")
+    assert sorted(len(s.boxes) for s in samples)[0] == 0 and all(s.seg is None for s in samples)

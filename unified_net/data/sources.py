@@ -271,7 +271,7 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                 if (kps[:, 2] > 0).any():
                     poses.append(kps)
             keypoints = np.stack(poses).astype(np.float32) if poses else np.zeros((0, len(KEYPOINT_NAMES), 3), np.float32)
-            spans = [[p[p[:, 2] > 0, 0].min(), p[p[:, 2] > 0, 1].min(), p[p[:, 2] > 0, 0].max(), p[p[:, 2] > 0, 1].max()] for p in keypoints]
+            spans = [[*p[p[:, 2] > 0, :2].min(axis=0), *p[p[:, 2] > 0, :2].max(axis=0)] for p in keypoints]
             return {
                 "keypoints": keypoints,
                 "boxes": _boxes_array(spans),
@@ -424,7 +424,6 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
         raise DataError(f"options.class_map names {unknown}, not in {names_path} ({names})")
     labelled = frozenset(v for v in class_map.values() if v)
 
-    seg_dir = None
     if opts.seg_dir:
         seg_dir = _existing(data_dir / opts.seg_dir, "segmentation folder", want_dir=True)
     else:
@@ -622,7 +621,7 @@ def _decode_mask(mask: np.ndarray, opts: SegMasksOptions, where: Path) -> np.nda
     """(H, W) or (H, W, 3) mask as read -> (H, W) uint8 class indices, 255 where unmatched."""
     encoding = opts.encoding
     if encoding == "auto":
-        grey = mask.ndim == 2 or (mask[..., 0] == mask[..., 1]).all() and (mask[..., 1] == mask[..., 2]).all()
+        grey = mask.ndim == 2 or ((mask[..., 0] == mask[..., 1]).all() and (mask[..., 1] == mask[..., 2]).all())
         encoding = "index" if grey else "bgr_colors"
     if encoding == "index":
         return _lut(opts.index)[mask if mask.ndim == 2 else mask[..., 0]]
