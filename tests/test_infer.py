@@ -1,0 +1,171 @@
+"""`unified-net infer` end to end: a real MCAP log (real frames), the tiny model (configs/tiny.yaml,
+seeded random weights, heads scaled so that the parser finds detections), the real torch
+runner and parser, and the .rrd / .jsonl / .mcap outputs read back with their own readers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+
+import cv2
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+import torch
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from mcap.reader import make_reader
+
+from unified_net import cli, infer
+from unified_net.checkpoint import default_model_path, load_model, save_checkpoint
+from unified_net.config import load_config
+from unified_net.mcap_io import NoImageTopicError, Ros2ImageWriter
+from unified_net.mcap_results import annotations_topic
+from unified_net.model import UnifiedNet
+from unified_net.parser import FrameParser
+from unified_net.preprocess import prepare
+from unified_net.rerun_log import topic_root
+from unified_net.runners import TorchRunner
+
+T0 = 1_700_000_000_000_000_000
+MS = 1_000_000
+CAM = "/head/image/compressed"
+SIDE = "/side/image_raw"
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory, repo_root):
+    cfg = load_config(repo_root / "configs" / "tiny.yaml")
+    torch.manual_seed(0)
+    model = UnifiedNet(cfg).eval()
+    with torch.no_grad():  # untrained heads are near zero; scaled up they give peaks to parse
+        for name, p in model.named_parameters():
+            if name.startswith("heads.") and name.endswith(".2.weight"):
+                p.mul_(50.0)
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_checkpoint(path, model, cfg)
+    return path
+
+
+@pytest.fixture(scope="module")
+def log_mcap(tmp_path_factory, shared_data):
+    """5 JPEG frames + 1 corrupt one on CAM, 2 small raw frames on SIDE."""
+    jpegs = [p.read_bytes() for p in sorted((shared_data / "frames").glob("*.jpg"))]
+    side = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame2146.jpg")), (160, 96))
+    path = tmp_path_factory.mktemp("log") / "match.mcap"
+    with Ros2ImageWriter(path) as w:
+        for i in range(6):
+            t = T0 + i * 100 * MS
+            w.write_compressed(CAM, t, b"\xff\xd8\xff garbage" if i == 2 else jpegs[i % 5], log_time_ns=t + 2 * MS)
+            if i % 3 == 0:
+                w.write_raw(SIDE, t + 10 * MS, side, "bgr8", log_time_ns=t + 12 * MS)
+    return path
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    infer.add_arguments(p)
+    return p.parse_args(argv + ["--no-progress"])
+
+
+def rrd_rows(path, entity: str) -> list[dict]:
+    rows = []
+    for chunk in rrc.RrdReader(path).stream():
+        if chunk.entity_path == entity and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            names = [n for n in batch.schema.names if n not in ("rerun.controls.RowId", "capture_time", "log_time")]
+            rows += [{n: batch.column(n)[i].as_py() for n in names} for i in range(chunk.num_rows)]
+    return sorted(rows, key=lambda r: r["frame"])
+
+
+def test_infer_writes_rrd_jsonl_and_mcap(tmp_path, tiny_ckpt, log_mcap, capsys):
+    out = tmp_path / "out"
+    args = parse_args([str(log_mcap), "--model", str(tiny_ckpt), "--rrd", str(out / "m.rrd"), "--jsonl", str(out / "m.jsonl"), "--mcap-out", str(out / "m.mcap")])
+    assert infer.run(args) == 0
+    report = capsys.readouterr().err
+    assert "frames read 8, decoded 7, processed 7" in report and "skipped 1: corrupt jpeg image" in report
+    assert sorted(p.name for p in out.iterdir()) == ["m.jsonl", "m.mcap", "m.rrd"]  # no partial files left
+
+    lines = [json.loads(line) for line in (out / "m.jsonl").read_text().splitlines()]
+    assert [(d["topic"], d["frame"]) for d in lines] == [(CAM, 0), (SIDE, 0), (CAM, 1), (CAM, 3), (SIDE, 1), (CAM, 4), (CAM, 5)]
+    assert lines[0]["stamp_ns"] == T0 and lines[0]["capture_time"] == "2023-11-14T22:13:20.000000000Z"
+    assert lines[1]["width"] == 160 and lines[0]["width"] == 640
+    assert sum(len(d["detections"]) for d in lines) > 0, "the scaled tiny model should give detections"
+
+    # The JSON results are the parser's on the same image: the pipeline only plumbs them.
+    model, cfg = load_model(tiny_ckpt)
+    jpeg = next(make_reader(open(log_mcap, "rb")).iter_messages(topics=[CAM]))[2].data
+    image = cv2.imdecode(np.frombuffer(jpeg[jpeg.find(b"\xff\xd8"):], np.uint8), cv2.IMREAD_COLOR)
+    x, lb = prepare(image, short_side=cfg.model.input.test_short_side)
+    direct = FrameParser(cfg.tasks).parse(TorchRunner(model)(x), [lb])[0]
+    assert lines[0]["detections"] == [d.to_dict() for d in direct.detections]
+
+    # rerun: detections where the JSON says, per frame, one image row per processed frame.
+    root = topic_root(CAM)
+    points = rrd_rows(out / "m.rrd", f"{root}/ball_goal")
+    cam_lines = [d for d in lines if d["topic"] == CAM]
+    assert [r["frame"] for r in points] == [d["frame"] for d in cam_lines]
+    for row, d in zip(points, cam_lines):
+        got = np.array(row["Points2D:positions"] or np.zeros((0, 2))).reshape(-1, 2)
+        assert np.allclose(got, [[det["x"], det["y"]] for det in d["detections"]] or np.zeros((0, 2)), atol=0.01)
+    assert len(rrd_rows(out / "m.rrd", f"{topic_root(SIDE)}/image")) == 2
+
+    # MCAP out: the camera messages copied verbatim, annotations stamped like their images.
+    src = {(c.topic, m.log_time): m.data for _, c, m in make_reader(open(log_mcap, "rb")).iter_messages()}
+    copied, annotations = 0, []
+    for schema, channel, message in make_reader(open(out / "m.mcap", "rb")).iter_messages():
+        if channel.topic in (CAM, SIDE):
+            assert message.data == src[(channel.topic, message.log_time)]
+            copied += 1
+        elif channel.topic == annotations_topic(CAM):
+            assert schema.name == "foxglove.ImageAnnotations"
+            annotations.append(ImageAnnotations.FromString(message.data))
+    assert copied == 7 and len(annotations) == 5
+    for ann, d in zip(annotations, cam_lines):
+        assert all(c.timestamp.seconds * 10**9 + c.timestamp.nanos == d["stamp_ns"] for c in ann.circles)
+        assert len(ann.circles) == len(d["detections"])
+        assert [(round(c.position.x, 2), round(c.position.y, 2)) for c in ann.circles] == [(det["x"], det["y"]) for det in d["detections"]]
+
+
+def test_interrupt_keeps_valid_outputs_of_frames_done(tmp_path, tiny_ckpt, log_mcap):
+    out = tmp_path / "out"
+    args = parse_args([str(log_mcap), "--model", str(tiny_ckpt), "--rrd", str(out / "m.rrd"), "--jsonl", str(out / "m.jsonl")])
+
+    def ctrl_c(n: int) -> None:
+        if n == 2:  # a real SIGINT, as a terminal sends on Ctrl-C
+            signal.raise_signal(signal.SIGINT)
+
+    summary = infer.infer(args, on_frame=ctrl_c)
+    assert summary.interrupted and 2 <= summary.processed < 7
+    assert sorted(p.name for p in out.iterdir()) == ["m.jsonl", "m.rrd"]
+    lines = [json.loads(line) for line in (out / "m.jsonl").read_text().splitlines()]
+    assert len(lines) == summary.processed
+    images = rrd_rows(out / "m.rrd", f"{topic_root(CAM)}/image") + rrd_rows(out / "m.rrd", f"{topic_root(SIDE)}/image")
+    assert len(images) == summary.processed
+
+
+def test_failure_in_the_reader_thread_removes_partial_outputs(tmp_path, tiny_ckpt, log_mcap):
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log_mcap.read_bytes()[:40])  # a summary-less stub: found to be imageless while reading
+    out = tmp_path / "out"
+    args = parse_args([str(cut), "--model", str(tiny_ckpt), "--jsonl", str(out / "m.jsonl")])
+    with pytest.raises(NoImageTopicError, match="no image topic"):
+        infer.infer(args)
+    assert list(out.iterdir()) == []
+
+
+def test_cli_reports_real_rosbag_without_images(shared_data, tiny_ckpt, capsys):
+    path = shared_data / "mcap" / "rosbag2__talker.mcap"
+    assert cli.main(["infer", str(path), "--model", str(tiny_ckpt)]) == 2
+    err = capsys.readouterr().err
+    assert "no image topic" in err and "/rosout (rcl_interfaces/msg/Log)" in err and "Traceback" not in err
+
+
+def test_cli_without_default_model_says_what_to_do(log_mcap, capsys):
+    try:
+        default_model_path()
+        pytest.skip("a default model is shipped")
+    except ValueError:
+        pass
+    assert cli.main(["infer", str(log_mcap)]) == 2
+    assert "--model" in capsys.readouterr().err
