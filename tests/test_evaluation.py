@@ -3,14 +3,23 @@ precision/recall/F1 and box AP, segmentation IoU from a known confusion matrix."
 
 import json
 
+import cv2
 import numpy as np
 import pytest
-from synthetic_outputs import robot
+import torch
+from synthetic_outputs import codec_outputs, robot
 
+from tasks import TASKS
+from unified_net.checkpoint import save_checkpoint
+from unified_net.cli import main
+from unified_net.config import SourceConfig, load_config
 from unified_net.evaluation import EvaluationError
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
 from unified_net.evaluation.detection import DetectionEvaluator, average_precision, greedy_match
+from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
+from unified_net.model import build_model
+from unified_net.preprocess import letterbox
 from unified_net.results import Detection, RobotPose
 
 
@@ -145,3 +154,115 @@ def test_known_confusion_matrix_gives_known_ious():
     assert empty.result(["background", "field", "lines"])["IoU"] == {"background": 1.0, "field": None, "lines": None}
     with pytest.raises(ValueError, match="differ in size"):
         cm.add(np.zeros((2, 2)), np.zeros((3, 2)))
+
+
+# ---------------------------------------------------------------------------------------
+# End to end: real images through prepare -> network maps -> parser -> metrics
+
+OPTIONS = {name: TASKS[name].Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
+
+
+def oracle_runner(samples):
+    """A stand-in network that returns, for each image in turn, the maps the task codecs encode
+    from its labels on the letterboxed canvas: a perfect network."""
+    pending = iter(samples)
+
+    def run(batch):
+        s = next(pending)
+        hw = tuple(batch.shape[2:])
+        canvas, lb = letterbox(s.image, hw)
+        ch, cw = lb.content_hw
+
+        def on_canvas(mask, fill):
+            out = np.full(hw, fill, np.uint8)
+            out[:ch, :cw] = cv2.resize(mask, (cw, ch), interpolation=cv2.INTER_NEAREST)
+            return out
+
+        kps = None if s.keypoints is None else np.concatenate([s.keypoints[..., :2] * lb.scale, s.keypoints[..., 2:]], -1)
+        moved = s.copy_with(
+            image=canvas,
+            keypoints=kps,
+            boxes=None if s.boxes is None else s.boxes * lb.scale,
+            seg=None if s.seg is None else on_canvas(s.seg, 255),
+            valid=None if s.valid is None else on_canvas(s.valid, 0),
+        )
+        return codec_outputs([moved], hw, OPTIONS)
+
+    return run
+
+
+@pytest.fixture(scope="module")
+def real_samples(shared_data):
+    return load_samples(
+        [
+            SourceConfig(kind="coco_keypoints", path=str(shared_data / "hrp" / "robot_keypoints_train.json"), limit=16),
+            SourceConfig(kind="yolo", path=str(shared_data / "yoeo_custom" / "train.txt")),
+        ],
+        progress=False,
+    )
+
+
+def test_perfect_maps_on_real_images_score_perfectly(real_samples):
+    result = evaluate_samples(oracle_runner(real_samples), OPTIONS, real_samples, test_short_side=384)
+    assert result["num_images"] == len(real_samples)
+    assert result["robot_pose"]["AP"] == pytest.approx(1.0) and result["robot_pose"]["AR"] == pytest.approx(1.0)
+    assert result["ball_goal"]["F1"] == 1.0 and result["ball_goal"]["box_AP50"] == pytest.approx(1.0)
+    seg = result["field_lines"]
+    assert seg["IoU"]["field"] > 0.95 and seg["IoU"]["lines"] > 0.5 and seg["pixel_accuracy"] > 0.95
+    assert "100.0" in format_report(result)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory, repo_root):
+    tiny = repo_root / "configs" / "tiny.yaml"
+    if not tiny.is_file():
+        pytest.skip("configs/tiny.yaml is missing")
+    torch.manual_seed(0)
+    cfg = load_config(tiny)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_checkpoint(path, build_model(cfg), cfg)
+    pose_only = load_config(tiny)
+    pose_only.tasks = {"ball_goal": pose_only.tasks["ball_goal"]}
+    other = path.with_name("ball_only.pt")
+    save_checkpoint(other, build_model(pose_only), pose_only)
+    return path, other
+
+
+def test_eval_cli_writes_every_metric_as_a_fraction(tiny_checkpoint, shared_data, tmp_path, capsys):
+    out = tmp_path / "metrics.json"
+    hrp = shared_data / "hrp" / "robot_keypoints_train.json"
+    yoeo = shared_data / "yoeo_custom" / "train.txt"
+    rc = main(["eval", "--checkpoint", str(tiny_checkpoint[0]), "--data", f"yolo:{yoeo}", "--data", f"coco_keypoints:{hrp}", "--limit", "4", "--json", str(out), "--no-progress"])
+    assert rc == 0
+    result = json.loads(out.read_text())
+    assert result["num_images"] == 4
+    assert set(result["robot_pose"]) == set(METRICS)
+    assert {"precision", "recall", "F1", "box_AP50", "per_class"} <= set(result["ball_goal"])
+    assert set(result["field_lines"]["IoU"]) == {"background", "field", "lines"}
+
+    def fractions(node):
+        if isinstance(node, dict):
+            for v in node.values():
+                yield from fractions(v)
+        elif isinstance(node, float):
+            yield node
+
+    assert all(0.0 <= v <= 1.0 for v in fractions({k: v for k, v in result.items() if k != "num_images"}))
+    assert "AP50" in capsys.readouterr().out
+
+
+def test_eval_cli_bad_input_gives_one_clear_line(tiny_checkpoint, shared_data, tmp_path, capsys):
+    hrp = shared_data / "hrp" / "robot_keypoints_train.json"
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"images": [], "annotations": [], "categories": []}))
+    (tmp_path / "images").mkdir()
+    cases = [
+        (["--checkpoint", str(tiny_checkpoint[1]), "--data", f"coco_keypoints:{hrp}", "--limit", "2"], "no robot_pose task"),
+        (["--checkpoint", str(tiny_checkpoint[0]), "--data", f"coco_keypoints:{empty}"], "no images"),
+        (["--checkpoint", str(tiny_checkpoint[0])], "no validation sources"),
+        (["--checkpoint", str(tmp_path / "missing.pt"), "--data", f"coco_keypoints:{hrp}"], "not found"),
+    ]
+    for args, message in cases:
+        assert main(["eval", *args, "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
