@@ -169,3 +169,27 @@ def test_cli_without_default_model_says_what_to_do(log_mcap, capsys):
         pass
     assert cli.main(["infer", str(log_mcap)]) == 2
     assert "--model" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def tiny_onnx(tmp_path_factory, tiny_ckpt):
+    from unified_net.export import export_onnx
+
+    model, cfg = load_model(tiny_ckpt)
+    path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
+    export_onnx(model, cfg, path, check=False, log=lambda *a: None)
+    return path
+
+
+def test_onnx_backend_gives_the_torch_results(tmp_path, tiny_ckpt, tiny_onnx, log_mcap):
+    results = {}
+    for name, model in (("torch", tiny_ckpt), ("onnx", tiny_onnx)):
+        args = parse_args([str(log_mcap), "--model", str(model), "--jsonl", str(tmp_path / f"{name}.jsonl"), "--threads", "1"])
+        assert infer.run(args) == 0
+        results[name] = [json.loads(line) for line in (tmp_path / f"{name}.jsonl").read_text().splitlines()]
+    assert len(results["onnx"]) == len(results["torch"]) == 7
+    for a, b in zip(results["torch"], results["onnx"]):
+        assert (a["topic"], a["frame"]) == (b["topic"], b["frame"])
+        pa = {(d["class"], round(d["x"]), round(d["y"])) for d in a["detections"]}
+        pb = {(d["class"], round(d["x"]), round(d["y"])) for d in b["detections"]}
+        assert len(pa ^ pb) <= max(1, len(pa) // 10), (pa ^ pb)

@@ -217,20 +217,26 @@ def _partial(path: Path) -> Path:
 
 
 def load_runner(model: Path | None, backend: str | None, threads: int | None):
-    """-> (runner, FrameParser, test short side) for a checkpoint or an ONNX file."""
-    from unified_net.checkpoint import load_model
+    """-> (runner, FrameParser, test short side) for a checkpoint, an ONNX file or, with
+    model None, the shipped default model."""
+    from unified_net.checkpoint import CheckpointError, default_model_path, load_model
     from unified_net.parser import FrameParser
 
-    if backend is None:
-        backend = "onnx" if model is not None and model.suffix.lower() == ".onnx" else "torch"
+    path = Path(model) if model is not None else default_model_path()
+    is_onnx = path.suffix.lower() == ".onnx"
+    backend = backend or ("onnx" if is_onnx else "torch")
+    if (backend == "onnx") != is_onnx:
+        raise CheckpointError(f"{path}: --backend {backend} needs {'an .onnx model' if backend == 'onnx' else 'a checkpoint (.pt/.safetensors)'}")
     if backend == "onnx":
-        from unified_net.onnx_runner import load_onnx
+        from unified_net.onnx_runner import OnnxRunner
 
-        runner, cfg = load_onnx(model, threads=threads)
+        # No spinning: idle ONNX Runtime workers would take the cores from the decoder thread.
+        runner = OnnxRunner(path, threads=threads, spinning=False)
+        cfg = runner.config
     else:
         from unified_net.runners import TorchRunner
 
-        net, cfg = load_model(model)
+        net, cfg = load_model(path)
         runner = TorchRunner(net, threads=threads)
     return runner, FrameParser(cfg.tasks), cfg.model.input.test_short_side
 
