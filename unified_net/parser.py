@@ -187,7 +187,7 @@ class FrameParser:
         for r in grouped:
             kps = r.keypoints.copy()
             present = kps[:, 2] > 0
-            kps[present, :2] = np.clip(_to_original(lb, kps[present, :2]), 0, [lb.orig_w - 1, lb.orig_h - 1])
+            kps[present, :2] = np.clip(_to_original(lb, kps[present, :2]), 0, [lb.orig_w, lb.orig_h])
             poses.append(RobotPose(kps, r.score))
         return tuple(poses)
 
