@@ -1,0 +1,276 @@
+"""`unified-net bench`: speed of the network per backend, beside the paper's PoseNet.
+
+In: one or more configs (random weights unless --checkpoint), input sizes "WxH", thread
+counts, runs. Out: a markdown table like the paper's Tables 1/3 (params, GFLOPs = 2 x MACs
+counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency ratio against
+the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
+graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
+pipeline (decode + network + parse + rerun logging on an MCAP log), then the targets with
+PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+BASELINE_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_pose.yaml"
+DEFAULT_LOG = Path("logs/sample_match.mcap")
+FP32_CEILING_GFLOPS = 370.0  # practical ONNX Runtime FP32 ceiling on the 2-core dev machine
+TARGET_SIZE, TARGET_THREADS = "512x384", 2
+BACKEND_LABELS = {"torch": "torch eager FP32", "onnx": "ORT FP32", "onnx-int8": "ORT INT8", "pipeline": "log pipeline (ORT FP32)"}
+
+
+@dataclass
+class Row:
+    model: str
+    input: str
+    backend: str
+    threads: int
+    params: int
+    gmacs: float
+    latency_ms: float
+    fps: float
+
+
+def parse_sizes(text: str) -> list[tuple[int, int]]:
+    """'512x384,384x384' -> [(width, height), ...]; each a positive multiple of 32."""
+    sizes = []
+    for item in text.split(","):
+        w, sep, h = item.strip().lower().partition("x")
+        if not sep or not w.isdigit() or not h.isdigit():
+            raise ValueError(f"--sizes {item!r}: expected WIDTHxHEIGHT, e.g. 512x384")
+        if int(w) % 32 or int(h) % 32 or not int(w) or not int(h):
+            raise ValueError(f"--sizes {item!r}: width and height must be positive multiples of 32")
+        sizes.append((int(w), int(h)))
+    return sizes
+
+
+def parse_threads(text: str) -> list[int]:
+    try:
+        threads = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--threads {text!r}: expected a comma-separated list of integers, e.g. 1,2") from None
+    if any(t < 1 for t in threads):
+        raise ValueError(f"--threads {text!r}: thread counts must be >= 1")
+    return threads
+
+
+def count_gmacs(model, hw: tuple[int, int]) -> float:
+    """Multiply-accumulates of one (1, 3, H, W) forward in G (FLOP counter / 2)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        model(torch.zeros(1, 3, *hw))
+    return counter.get_total_flops() / 2e9
+
+
+def median_ms(fn, x: np.ndarray, runs: int, warmup: int) -> float:
+    for _ in range(warmup):
+        fn(x)
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn(x)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: int, gmacs: float, ms: float) -> Row:
+    return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
+
+
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path) -> float | None:
+    """Milliseconds per frame of the whole log pipeline (decode + network + parse + rerun
+    logging) over `log`, through infer.run_pipeline; None when there are no frames."""
+    from unified_net.image_sources import ImageSource
+    from unified_net.infer import run_pipeline
+    from unified_net.onnx_runner import OnnxRunner
+    from unified_net.parser import FrameParser
+    from unified_net.rerun_log import RerunLogger
+
+    source = ImageSource(log)
+    runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
+    with RerunLogger(workdir / "bench.rrd", source.topics) as rrd:
+        summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
+    return summary.wall_s * 1e3 / summary.processed if summary.processed else None
+
+
+def _random_frames(hw: tuple[int, int], n: int = 8):
+    """Calibration stand-ins for random-weight speed runs (ranges do not change the speed)."""
+    from unified_net.preprocess import letterbox, normalize
+    from unified_net.quantize import CalibrationFrame
+
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(n):
+        image = rng.integers(0, 256, (*hw, 3), dtype=np.uint8)
+        canvas, lb = letterbox(image, hw)
+        frames.append(CalibrationFrame(f"random{i}", normalize(canvas), lb))
+    return frames
+
+
+def bench_model(name: str, model, cfg, sizes, threads, runs: int, warmup: int, workdir: Path, published: bool, int8: bool, log: Path | None, calib: str | None, say=print) -> list[Row]:
+    """All rows of one model: torch, ONNX FP32, [INT8], [pipeline] per size and thread count."""
+    from unified_net.export import export_onnx
+    from unified_net.model import count_parameters
+    from unified_net.onnx_runner import OnnxRunner
+    from unified_net.runners import TorchRunner
+
+    model = model.eval()
+    params = count_parameters(model)
+    first_hw = (sizes[0][1], sizes[0][0])
+    fp32 = export_onnx(model, cfg, workdir / f"{name}.onnx", first_hw, fast=not published, log=say)
+    say(f"{name}: exported {'published' if published else 'CPU-friendly'} graph")
+    int8_path = None
+    if int8:
+        from unified_net.quantize import calibration_frames, quantize_int8
+
+        frames = calibration_frames(calib, first_hw, 16) if calib else _random_frames(first_hw)
+        int8_path = quantize_int8(fp32, workdir / f"{name}.int8.onnx", frames, log=say)
+    rows = []
+    for size in sizes:
+        hw = (size[1], size[0])
+        gmacs = count_gmacs(model, hw)
+        x = np.random.default_rng(0).standard_normal((1, 3, *hw)).astype(np.float32)
+        for t in threads:
+            rows.append(_row(name, size, "torch", t, params, gmacs, median_ms(TorchRunner(model, threads=t), x, runs, warmup)))
+            rows.append(_row(name, size, "onnx", t, params, gmacs, median_ms(OnnxRunner(fp32, threads=t), x, runs, warmup)))
+            if int8_path is not None:
+                rows.append(_row(name, size, "onnx-int8", t, params, gmacs, median_ms(OnnxRunner(int8_path, threads=t), x, runs, warmup)))
+            if log is not None:
+                ms = pipeline_ms(fp32, cfg, log, size, t, workdir)
+                if ms is not None:
+                    rows.append(_row(name, size, "pipeline", t, params, gmacs, ms))
+            say("  " + ", ".join(f"{r.backend} {r.latency_ms:.1f} ms" for r in rows if r.input == f"{size[0]}x{size[1]}" and r.threads == t))
+    return rows
+
+
+# ---------------------------------------------------------------------------------------
+# table and targets
+
+
+def _find(rows: list[Row], model: str, backend: str, size: str, threads: int) -> Row | None:
+    return next((r for r in rows if (r.model, r.backend, r.input, r.threads) == (model, backend, size, threads)), None)
+
+
+def markdown_table(rows: list[Row], baseline: str, backbones: dict[str, str]) -> str:
+    head = "| Method | Input | Backbone | Params | GFLOPs | Backend | Threads | Latency (ms) | FPS | GFLOP/s | vs paper PoseNet |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        base = _find(rows, baseline, "onnx", r.input, r.threads)
+        ratio = f"{r.latency_ms / base.latency_ms:.2f}x" if base and base.latency_ms > 0 else "-"
+        method = "paper PoseNet (as published)" if r.model == baseline else r.model
+        lines.append(
+            f"| {method} | {r.input} | {backbones.get(r.model, '-')} | {r.params / 1e6:.2f} M | {2 * r.gmacs:.1f} | {BACKEND_LABELS[r.backend]} "
+            f"| {r.threads} | {r.latency_ms:.1f} | {r.fps:.1f} | {2 * r.gmacs / r.latency_ms * 1e3:.0f} | {ratio} |"
+        )
+    return "\n".join(lines)
+
+
+def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
+    """The issue's targets at 512x384 / 2 threads (else the first size and thread count
+    measured, said so), one PASS/MISS line each per model."""
+    size, threads = TARGET_SIZE, TARGET_THREADS
+    if not any(r.input == size and r.threads == threads for r in rows):
+        size, threads = rows[0].input, rows[0].threads
+    lines = [f"targets at {size}, {threads} threads" + ("" if (size, threads) == (TARGET_SIZE, TARGET_THREADS) else f" (the targets are set for {TARGET_SIZE}, {TARGET_THREADS} threads)") + ":"]
+
+    def check(label: str, value: float | None, limit: float, higher_is_better: bool, unit: str = "x") -> None:
+        if value is None:
+            lines.append(f"- {label}: not measured")
+            return
+        ok = value >= limit if higher_is_better else value <= limit
+        lines.append(f"- {label}: {value:.2f}{unit} ({'>=' if higher_is_better else '<='} {limit:g}{unit}) {'PASS' if ok else 'MISS'}")
+
+    base = _find(rows, baseline, "onnx", size, threads)
+    for m in models:
+        torch_r, onnx_r, int8_r = (_find(rows, m, b, size, threads) for b in ("torch", "onnx", "onnx-int8"))
+        check(f"{m} ORT FP32 latency / paper PoseNet as published", onnx_r.latency_ms / base.latency_ms if onnx_r and base else None, 1.1, False)
+        check(f"{m} ORT FP32 speed-up over torch eager", torch_r.latency_ms / onnx_r.latency_ms if torch_r and onnx_r else None, 1.5, True)
+        check(f"{m} INT8 speed-up over ORT FP32", onnx_r.latency_ms / int8_r.latency_ms if onnx_r and int8_r else None, 2.5, True)
+        util = 2 * onnx_r.gmacs / onnx_r.latency_ms * 1e3 / FP32_CEILING_GFLOPS * 100 if onnx_r else None
+        check(f"{m} ORT FP32 share of {FP32_CEILING_GFLOPS:g} GFLOP/s", util, 60, True, " %")
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# command
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", action="append", required=True, help="model config (repeatable); its file stem names the rows")
+    parser.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
+    parser.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
+    parser.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
+    parser.add_argument("--threads", default=str(TARGET_THREADS), help="intra-op thread counts, comma-separated (e.g. 1,2)")
+    parser.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed runs first")
+    parser.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
+    parser.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
+    parser.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
+    parser.add_argument("--json", help="write the rows as a JSON list to this file")
+
+
+def _load(config: str, checkpoint: str | None, seed: int = 0):
+    import torch
+
+    from unified_net.checkpoint import load_model
+    from unified_net.config import load_config
+    from unified_net.model import build_model
+
+    if checkpoint:
+        return load_model(checkpoint)
+    cfg = load_config(config)
+    cfg.model.pretrained = None  # speed does not depend on the weights
+    torch.manual_seed(seed)
+    return build_model(cfg, log=lambda *_: None).eval(), cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)
+    if args.runs < 1:
+        raise ValueError(f"--runs {args.runs}: must be >= 1")
+    if args.checkpoint and len(args.config) != 1:
+        raise ValueError("--checkpoint goes with exactly one --config")
+    log = Path(args.log) if args.log else None
+    if log is not None and not log.is_file():
+        print(f"note: {log} not found; no pipeline rows")
+        log = None
+    baseline = Path(args.baseline).stem
+    models = [Path(c).stem for c in args.config if Path(c).stem != baseline]
+    torch_threads = torch.get_num_threads()
+    rows: list[Row] = []
+    backbones: dict[str, str] = {}
+    with tempfile.TemporaryDirectory(prefix="unified-net-bench-") as tmp:
+        specs = [(args.baseline, None, True)] + [(c, args.checkpoint, False) for c in args.config if Path(c).stem != baseline]
+        for config, checkpoint, is_baseline in specs:
+            model, cfg = _load(config, checkpoint)
+            name = Path(config).stem
+            backbones[name] = cfg.model.backbone
+            rows += bench_model(
+                name, model, cfg, sizes, threads, args.runs, args.warmup, Path(tmp), published=is_baseline,
+                int8=not is_baseline and not args.no_int8, log=None if is_baseline else log, calib=args.calib,
+            )
+    torch.set_num_threads(torch_threads)
+    print()
+    print(markdown_table(rows, baseline, backbones))
+    print()
+    print("\n".join(targets(rows, baseline, models)))
+    print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=1))
+        print(f"wrote {args.json}")
+    return 0

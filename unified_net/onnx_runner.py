@@ -1,0 +1,79 @@
+"""ONNX Runtime runner: (B, 3, H, W) float32 normalised RGB -> dict[output name, ndarray].
+
+Reads the config and names embedded by unified_net.export, so an .onnx file is all a
+robot needs. `load_any(path)` opens a .pt/.safetensors checkpoint (torch) or an .onnx
+model (ONNX Runtime) behind the same runner interface.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from unified_net.checkpoint import CheckpointError
+from unified_net.config import Config, validate_tree
+
+
+class OnnxRunner:
+    """CPU provider, full graph optimisation (enables the AVX-512 blocked conv layout),
+    `threads` intra-op threads (None: ONNX Runtime's default). `spinning=False` stops idle
+    worker threads from busy-waiting: slower by a little, but leaves the cores to JPEG
+    decoding and other processes on a shared CPU."""
+
+    def __init__(self, path: str | Path, threads: int | None = None, spinning: bool = True):
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path}: ONNX model not found")
+        opts = ort.SessionOptions()
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        if threads:
+            opts.intra_op_num_threads = int(threads)
+            opts.inter_op_num_threads = 1
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+        opts.log_severity_level = 3  # warnings about unused initialisers are noise here
+        try:
+            self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # ORT raises its own exception types for unreadable graphs
+            raise CheckpointError(f"{self.path}: not a loadable ONNX model ({type(err).__name__}: {str(err)[:200]})") from None
+        self.input_name = self.session.get_inputs()[0].name
+        self.output_names = [o.name for o in self.session.get_outputs()]
+        self.metadata = self._read_metadata()
+
+    def _read_metadata(self) -> dict:
+        import json
+
+        from unified_net.export import METADATA_PREFIX
+
+        props = self.session.get_modelmeta().custom_metadata_map
+        return {k[len(METADATA_PREFIX):]: json.loads(v) for k, v in props.items() if k.startswith(METADATA_PREFIX)}
+
+    @property
+    def config(self) -> Config:
+        """The resolved config embedded at export time."""
+        if "config" not in self.metadata:
+            raise CheckpointError(f"{self.path}: ONNX model has no unified-net config in its metadata (export it with `unified-net export`)")
+        return validate_tree(self.metadata["config"], str(self.path))
+
+    def __call__(self, batch: np.ndarray) -> dict[str, np.ndarray]:
+        x = np.ascontiguousarray(batch, dtype=np.float32)
+        if x.ndim != 4 or x.shape[1] != 3 or x.shape[2] % 32 or x.shape[3] % 32:
+            raise ValueError(f"{self.path}: input must be (B, 3, H, W) with H, W multiples of 32, got {x.shape}")
+        return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x})))
+
+
+def load_any(path: str | Path, threads: int | None = None, spinning: bool = True):
+    """A model file -> (runner, Config): .onnx via ONNX Runtime, .pt/.safetensors via torch."""
+    path = Path(path)
+    if path.suffix == ".onnx":
+        runner = OnnxRunner(path, threads=threads, spinning=spinning)
+        return runner, runner.config
+    if path.suffix in (".pt", ".pth", ".safetensors"):
+        from unified_net.checkpoint import load_model
+        from unified_net.runners import TorchRunner
+
+        model, cfg = load_model(path)
+        return TorchRunner(model, threads=threads), cfg
+    raise CheckpointError(f"{path}: unknown model file type {path.suffix!r} (expected .onnx, .pt or .safetensors)")
