@@ -134,8 +134,9 @@ def test_detections_poses_and_segmentation_sit_where_the_frames_put_them(logged)
     fmt = seg["SegmentationImage:format"][0]
     assert (fmt["width"], fmt["height"]) == (frames[0].width, frames[0].height)
     assert np.array_equal(np.array(seg["SegmentationImage:buffer"][0], np.uint8), frames[0].segmentation.ravel())
-    strip = temporal[f"{ROOT}/field_boundary"][0]["LineStrips2D:strips"][0]
-    assert np.allclose(strip, frames[0].field_boundary)
+    boundary = temporal[f"{ROOT}/field_boundary"][0]
+    assert np.allclose(boundary["LineStrips2D:strips"][0], frames[0].field_boundary)
+    assert boundary["LineStrips2D:colors"] == [0xFF00FFFF]
 
 
 def test_rerun_cli_verifies_the_file(logged):

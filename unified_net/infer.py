@@ -181,10 +181,10 @@ def run_pipeline(
         summary.interrupted = True
     finally:
         bar.close()
-        # Let the writer finish what already went through the network, then stop reading.
-        if not stop.is_set():
-            outputs.put(_DONE)
-            consumer.join()
+        # Let the writer finish what already went through the network (unless it failed:
+        # _put gives up once the writer sets `stop`), then stop the reader.
+        _put(outputs, _DONE, stop)
+        consumer.join()
         stop.set()
         producer.join(timeout=10)
         summary.wall_s = time.perf_counter() - start

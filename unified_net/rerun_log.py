@@ -32,6 +32,8 @@ from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CL
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
+# Packed 0xRRGGBBAA: rerun converts tuples per call, a packed array is a cheap copy.
+_BOUNDARY_RGBA = np.array([(BOUNDARY_COLOR[0] << 24) | (BOUNDARY_COLOR[1] << 16) | (BOUNDARY_COLOR[2] << 8) | 0xFF], dtype=np.uint32)
 
 
 def topic_root(topic: str) -> str:
@@ -161,7 +163,7 @@ class RerunLogger:
         self._log_or_clear(f"{root}/field_lines", seg)
         boundary = None
         if frame.field_boundary is not None and len(frame.field_boundary) >= 2:
-            boundary = rr.LineStrips2D([np.asarray(frame.field_boundary, dtype=np.float32)], colors=[BOUNDARY_COLOR], radii=1.5)
+            boundary = rr.LineStrips2D([np.asarray(frame.field_boundary, dtype=np.float32)], colors=_BOUNDARY_RGBA, radii=1.5)
         self._log_or_clear(f"{root}/field_boundary", boundary)
 
         for stage, ms in timings_ms.items():
