@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import warnings
 from pathlib import Path
 
@@ -271,6 +272,8 @@ def write_metadata(path: str | Path, props: dict[str, str]) -> None:
 def _export_graph(model: nn.Module, out: Path, hw: tuple[int, int], names: list[str], log) -> str:
     """torch.onnx.export with dynamic batch/H/W; returns which exporter produced the file."""
     x = torch.zeros(1, 3, *hw)
+    # The exporter logs a warning per torchvision op it cannot register; none are used here.
+    logging.getLogger("torch.onnx._internal.exporter._registration").setLevel(logging.ERROR)
     try:
         from torch.export import Dim
 

@@ -131,22 +131,45 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
 # accuracy change INT8 vs FP32
 
 
+# Largest accepted drop per labelled metric (the issue's targets: pose AP 1 point, F1 and IoU 0.01).
+MAX_DROP = 0.01
+
+
 @dataclass
 class Agreement:
-    """INT8 against FP32 on the held-out frames. Without labels (or without an evaluation
-    module) FP32's parsed results serve as the reference: detection F1, segmentation IoU per
-    class and the share of FP32 keypoints INT8 reproduces within `match_distance` px."""
+    """INT8 against FP32 on the held-out frames. `agreement`: FP32's parsed results serve as
+    the reference (detection F1, segmentation IoU per class, the share of FP32 keypoints INT8
+    reproduces within the match distance). `labelled`: metric -> (FP32, INT8) from
+    unified_net.evaluation on the held-out frames that carry labels (empty without labels)."""
 
     frames: int
-    reference: str  # "fp32" (agreement) or "labels"
     raw_relative_error: dict[str, float] = field(default_factory=dict)
-    metrics: dict[str, float] = field(default_factory=dict)
+    agreement: dict[str, float] = field(default_factory=dict)
+    labelled: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
-        out = [f"INT8 vs FP32 on {self.frames} held-out frames (reference: {'FP32 outputs' if self.reference == 'fp32' else 'labels'})"]
+        out = [f"INT8 vs FP32 on {self.frames} held-out frames"]
         out += [f"  raw max relative error {k}: {v:.4f}" for k, v in self.raw_relative_error.items()]
-        out += [f"  {k}: {v:.4f}" for k, v in self.metrics.items()]
+        out += [f"  agreement with FP32 results, {k}: {v:.4f}" for k, v in self.agreement.items()]
+        for k, (a, b) in self.labelled.items():
+            verdict = "PASS" if a - b <= MAX_DROP else "MISS"
+            out.append(f"  {k} on labels: FP32 {a:.4f}, INT8 {b:.4f} (change {b - a:+.4f}, allowed drop {MAX_DROP}) {verdict}")
+        if not self.labelled:
+            out.append("  (no labelled held-out frames: accuracy on labels not measured)")
         return out
+
+
+def labelled_metrics(result: dict) -> dict[str, float]:
+    """unified_net.evaluation result -> the headline numbers: pose AP, detection F1, IoU per class."""
+    out = {}
+    if "robot_pose" in result and result["robot_pose"].get("AP") is not None:
+        out["pose AP"] = result["robot_pose"]["AP"]
+    if "ball_goal" in result and result["ball_goal"].get("F1") is not None:
+        out["detection F1"] = result["ball_goal"]["F1"]
+    for c, v in result.get("field_lines", {}).get("IoU", {}).items():
+        if v is not None:
+            out[f"IoU {c}"] = v
+    return out
 
 
 def _match_points(ref: list[tuple[float, float]], got: list[tuple[float, float]], radius: float) -> int:
@@ -221,4 +244,15 @@ def compare_int8(fp32_runner, int8_runner, frames: list[CalibrationFrame], cfg: 
             errors[k] = max(errors.get(k, 0.0), relative_error(b[k], a[k]))
         ref_frames += parser.parse(a, [f.letterbox])
         got_frames += parser.parse(b, [f.letterbox])
-    return Agreement(len(frames), "fp32", errors, frame_agreement(ref_frames, got_frames, match_distance))
+    result = Agreement(len(frames), errors, frame_agreement(ref_frames, got_frames, match_distance))
+    samples = [f.sample for f in frames if f.sample is not None]
+    if samples:
+        from unified_net.evaluation import EvaluationError
+        from unified_net.evaluation.run import evaluate_samples
+
+        try:
+            a, b = (labelled_metrics(evaluate_samples(r, cfg.tasks, samples, min(frames[0].batch.shape[2:]), "calibration hold-out")) for r in (fp32_runner, int8_runner))
+        except EvaluationError:  # held-out samples without labels of the model's tasks
+            a, b = {}, {}
+        result.labelled = {k: (a[k], b[k]) for k in a if k in b}
+    return result

@@ -1,0 +1,228 @@
+"""Export: CPU-friendly rewrite (torch), ONNX Runtime parity through the parser, metadata,
+INT8 quantization and the export CLI, on the tiny config with lively random weights."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from toy_data import make_toy_samples
+from unified_net import export_cli
+from unified_net.checkpoint import CheckpointError, save_checkpoint
+from unified_net.config import load_config, validate_tree
+from unified_net.export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
+from unified_net.model import build_model
+from unified_net.onnx_runner import OnnxRunner, load_any
+from unified_net.parser import FrameParser
+from unified_net.preprocess import prepare
+from unified_net.vocab import KEYPOINT_NAMES, SKELETON
+
+HW = (128, 160)
+
+
+def lively(model: nn.Module, seed: int = 0) -> nn.Module:
+    """Random weights with real structure: He-init convs (the paper's N(0, 0.001) decoder
+    init gives near-constant maps), random BN statistics (so folding is tested), and output
+    convs rescaled so every map varies around 0.3 with std 0.3: peaks above the parsers'
+    thresholds exist, and the grouping finds robots."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+                fan_in = m.weight[0].numel() if isinstance(m, nn.Conv2d) else m.weight[:, 0].numel()
+                m.weight.normal_(0, (2 / fan_in) ** 0.5, generator=g)
+                if m.bias is not None:
+                    m.bias.uniform_(-0.1, 0.1, generator=g)
+            elif isinstance(m, nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.5, 0.5, generator=g)
+                m.running_var.uniform_(0.5, 2.0, generator=g)
+                m.weight.uniform_(0.5, 1.5, generator=g)
+                m.bias.uniform_(-0.2, 0.2, generator=g)
+        model.eval()
+        x = torch.from_numpy(np.concatenate([prepare(s.image, net_hw=HW)[0] for s in make_toy_samples(4, seed=seed)]))
+        finals = {name: seq[-1] for name, seq in model.named_modules() if isinstance(seq, nn.Sequential) and name.startswith("heads.") and isinstance(seq[-1], nn.Conv2d)}
+        for name, conv in finals.items():
+            seen = []
+            hook = conv.register_forward_hook(lambda mod, inp, out: seen.append(out))
+            model(x)
+            hook.remove()
+            out = seen[0]
+            std = out.std((0, 2, 3)).clamp(min=1e-6)
+            conv.weight.mul_((0.3 / std).view(-1, 1, 1, 1))
+            conv.bias.copy_(conv.bias * 0.3 / std - out.mean((0, 2, 3)) * 0.3 / std + 0.3)
+    return model
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    cfg = load_config("configs/tiny.yaml")
+    torch.manual_seed(0)
+    return lively(build_model(cfg)), cfg
+
+
+@pytest.fixture(scope="module")
+def exported(tiny, tmp_path_factory):
+    model, cfg = tiny
+    path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
+    export_onnx(model, cfg, path, HW)  # checks ORT against torch at batch 1 and 2 itself
+    return path
+
+
+def toy_batch(n: int, seed: int = 3):
+    samples = make_toy_samples(n, seed=seed)
+    prepared = [prepare(s.image, net_hw=HW) for s in samples]
+    return np.concatenate([p[0] for p in prepared]), [p[1] for p in prepared]
+
+
+def test_convt_as_conv_is_exact():
+    ct = nn.ConvTranspose2d(5, 7, 3, 1, 1)
+    x = torch.randn(2, 5, 9, 11)
+    with torch.no_grad():
+        assert torch.allclose(convt_as_conv(ct)(x), ct(x), atol=1e-6)
+    with pytest.raises(ExportError, match="stride-1"):
+        convt_as_conv(nn.ConvTranspose2d(5, 7, 2, 2))
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {},
+        {"robot_pose": {"multi_scale": True, "limb_encoding": "paf", "s2_planes": 24}, "field_lines": {}},
+        {"robot_pose": {"multi_scale": False}},
+    ],
+    ids=["tiny", "paf", "single-scale"],
+)
+def test_cpu_friendly_matches_model(overrides):
+    tree = load_config("configs/tiny.yaml").model_dump(mode="json")
+    if overrides:
+        tree["tasks"] = overrides
+    cfg = validate_tree(tree)
+    torch.manual_seed(1)
+    model = lively(build_model(cfg), seed=1)
+    fast = cpu_friendly(model)
+    errors = check_cpu_friendly(model, fast, HW)
+    assert set(errors) == set(torch_outputs(model, np.zeros((1, 3, *HW), np.float32)))
+    assert max(errors.values()) < 1e-5
+    names = [type(m).__name__ for m in fast.modules()]
+    assert "ConvTranspose2d" not in names
+    backbone_bns = [m for m in fast.backbone.modules() if isinstance(m, nn.BatchNorm2d)]
+    assert not backbone_bns
+    if cfg.tasks["robot_pose"]["multi_scale"]:
+        assert fast.heads["robot_pose"].s2_step.in_channels % 16 == 0
+
+
+def test_cpu_friendly_rewrite_changes_nothing_in_the_original(tiny):
+    model, _ = tiny
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    cpu_friendly(model)
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+def test_onnx_matches_torch_through_the_parser(tiny, exported, batch):
+    model, cfg = tiny
+    x, lbs = toy_batch(batch)
+    ref = torch_outputs(model, x)
+    got = OnnxRunner(exported, threads=2)(x)
+    assert list(got) == list(ref)  # output names are the model's keys, in order
+    errors = compare_outputs(got, ref)
+    assert max(errors.values()) < 1e-4, errors
+    parser = FrameParser(cfg.tasks)
+    want, have = parser.parse(ref, lbs), parser.parse(got, lbs)
+    assert sum(len(f.detections) for f in want) > 0 and sum(len(f.robots) for f in want) > 0, "maps too flat to test the parser"
+    for a, b in zip(want, have):
+        assert [d.cls for d in a.detections] == [d.cls for d in b.detections]
+        for da, db in zip(a.detections, b.detections):
+            assert abs(da.x - db.x) < 0.5 and abs(da.y - db.y) < 0.5
+        assert len(a.robots) == len(b.robots)
+        for ra, rb in zip(a.robots, b.robots):
+            assert np.array_equal(ra.present(), rb.present())
+            assert np.abs(ra.keypoints[:, :2] - rb.keypoints[:, :2]).max() < 0.5
+        assert np.mean(a.segmentation == b.segmentation) > 0.999
+
+
+def test_onnx_takes_other_sizes(tiny, exported):
+    model, _ = tiny
+    x = np.random.default_rng(0).standard_normal((2, 3, 96, 224)).astype(np.float32)
+    got = OnnxRunner(exported)(x)
+    assert got["robot_pose.s2"].shape == (2, 7, 48, 112)
+    assert max(compare_outputs(got, torch_outputs(model, x)).values()) < 1e-4
+    with pytest.raises(ValueError, match="multiples of 32"):
+        OnnxRunner(exported)(np.zeros((1, 3, 100, 128), np.float32))
+
+
+def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
+    _, cfg = tiny
+    meta = read_metadata(exported)
+    assert meta["graph"] == "cpu-friendly"
+    assert meta["keypoint_names"] == list(KEYPOINT_NAMES)
+    assert meta["skeleton"] == [list(l) for l in SKELETON]
+    assert meta["class_names"]["ball_goal"] == cfg.tasks["ball_goal"]["classes"]
+    assert meta["input"]["color"] == "RGB" and (meta["input"]["height"], meta["input"]["width"]) == HW
+    assert np.allclose(meta["input"]["mean"], [0.485, 0.456, 0.406]) and np.allclose(meta["input"]["std"], [0.229, 0.224, 0.225])
+    runner, loaded = load_any(exported, threads=1)
+    assert isinstance(runner, OnnxRunner) and runner.metadata["config"] == meta["config"]
+    assert loaded.model_dump() == cfg.model_dump()
+
+
+def test_int8_quantization_close_to_fp32(tiny, exported, tmp_path):
+    from unified_net.quantize import CalibrationFrame, compare_int8, quantize_int8, split_holdout
+
+    _, cfg = tiny
+    frames = []
+    for s in make_toy_samples(12, seed=5):
+        x, lb = prepare(s.image, net_hw=HW)
+        frames.append(CalibrationFrame(s.image_id, x, lb, s))
+    calib, held = split_holdout(frames)
+    assert len(held) == 3 and len(calib) == 9
+    q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", calib)
+    int8 = OnnxRunner(q)
+    assert read_metadata(q)["graph"] == "int8" and int8.output_names == OnnxRunner(exported).output_names
+    result = compare_int8(OnnxRunner(exported), int8, held, cfg)
+    assert set(result.raw_relative_error) == set(int8.output_names)
+    assert max(result.raw_relative_error.values()) < 0.15, result.raw_relative_error
+    assert 0 < min(result.raw_relative_error.values())  # really quantized
+    assert result.agreement["detection_f1"] > 0.5
+    assert {"pose AP", "detection F1", "IoU field"} <= set(result.labelled)  # toy samples carry labels
+    assert any("on labels" in line for line in result.lines())
+
+
+def test_export_cli_with_int8(tiny, tmp_path, capsys):
+    model, cfg = tiny
+    ckpt = tmp_path / "tiny.pt"
+    save_checkpoint(ckpt, model, cfg)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, s in enumerate(make_toy_samples(8, seed=7)):
+        cv2.imwrite(str(folder / f"{i:02d}.png"), s.image)
+    parser = argparse.ArgumentParser()
+    export_cli.add_arguments(parser)
+    out = tmp_path / "model.onnx"
+    args = parser.parse_args(["--checkpoint", str(ckpt), "--out", str(out), "--height", "96", "--width", "128", "--int8", "--calib", str(folder)])
+    assert export_cli.run(args) == 0
+    text = capsys.readouterr().out
+    assert "INT8 vs FP32 on 2 held-out frames" in text and "agreement with FP32" in text
+    assert read_metadata(out)["input"]["height"] == 96
+    _, loaded = load_any(export_cli.int8_path(out))
+    assert json.dumps(loaded.tasks, sort_keys=True) == json.dumps(cfg.tasks, sort_keys=True)
+
+
+def test_export_cli_errors(tmp_path):
+    parser = argparse.ArgumentParser()
+    export_cli.add_arguments(parser)
+    with pytest.raises(ValueError, match="--calib"):
+        export_cli.run(parser.parse_args(["--checkpoint", "x.pt", "--out", str(tmp_path / "m.onnx"), "--int8"]))
+    with pytest.raises(CheckpointError, match="not found"):
+        export_cli.run(parser.parse_args(["--checkpoint", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "m.onnx")]))
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(CheckpointError, match="bad.onnx"):
+        OnnxRunner(bad)
+    with pytest.raises(CheckpointError, match="unknown model file type"):
+        load_any(tmp_path / "model.bin")
