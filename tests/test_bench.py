@@ -1,0 +1,74 @@
+"""The benchmark end to end on the tiny config beside the paper's PoseNet: every backend row,
+every table column, the JSON rows, the targets. No times are asserted."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import cv2
+import pytest
+
+from toy_data import make_toy_samples
+from unified_net import bench
+from unified_net.mcap_io import Ros2ImageWriter
+
+JSON_KEYS = {"model", "input", "backend", "threads", "params", "gmacs", "latency_ms", "fps"}
+COLUMNS = ["Method", "Input", "Backbone", "Params", "GFLOPs", "Backend", "Threads", "Latency (ms)", "FPS", "GFLOP/s", "vs paper PoseNet"]
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+@pytest.fixture
+def toy_log(tmp_path):
+    path = tmp_path / "match.mcap"
+    with Ros2ImageWriter(path) as w:
+        for i, s in enumerate(make_toy_samples(3, seed=2)):
+            ok, jpeg = cv2.imencode(".jpg", s.image)
+            assert ok
+            w.write_compressed("/camera/image/compressed", 1_000_000_000 + i * 33_000_000, jpeg.tobytes())
+    return path
+
+
+def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
+    out = tmp_path / "bench.json"
+    args = _args("--config", "configs/tiny.yaml", "--sizes", "160x128", "--threads", "1", "--runs", "2", "--warmup", "1", "--log", str(toy_log), "--json", str(out))
+    assert bench.run(args) == 0
+    text = capsys.readouterr().out
+    header = next(line for line in text.splitlines() if line.startswith("| Method"))
+    assert [c.strip() for c in header.strip("|").split("|")] == COLUMNS
+    table = [line for line in text.splitlines() if line.startswith("| ") and not line.startswith("| Method")]
+    assert all(line.count("|") == len(COLUMNS) + 1 for line in table)
+    assert any(line.startswith("| paper PoseNet (as published) | 160x128 | resnet18 | 12.78 M") for line in table)
+    rows = json.loads(out.read_text())
+    assert all(set(r) == JSON_KEYS for r in rows)
+    got = {(r["model"], r["backend"]) for r in rows}
+    assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "pipeline")}
+    assert all(r["input"] == "160x128" and r["threads"] == 1 and r["latency_ms"] > 0 and r["fps"] > 0 for r in rows)
+    tiny = [r for r in rows if r["model"] == "tiny"]
+    paper = [r for r in rows if r["model"] == "paper_pose"]
+    assert paper[0]["gmacs"] > tiny[0]["gmacs"] > 0 and abs(paper[0]["params"] - 12.78e6) < 0.01e6
+    targets = [line for line in text.splitlines() if line.startswith("- tiny")]
+    assert len(targets) == 4 and all(line.endswith(("PASS", "MISS")) for line in targets)
+
+
+def test_gmacs_of_the_paper_posenet_match_the_paper():
+    # The paper's 28.0 GFLOPs at 512x384 are 2 x MACs of the multi-scale ResNet-18 PoseNet.
+    model, _ = bench._load(str(bench.BASELINE_CONFIG), None)
+    assert 2 * bench.count_gmacs(model, (384, 512)) == pytest.approx(28.0, abs=0.6)
+
+
+def test_bench_arguments_are_checked():
+    assert bench.parse_sizes("512x384, 320x256") == [(512, 384), (320, 256)]
+    with pytest.raises(ValueError, match="WIDTHxHEIGHT"):
+        bench.parse_sizes("512")
+    with pytest.raises(ValueError, match="multiples of 32"):
+        bench.parse_sizes("500x384")
+    with pytest.raises(ValueError, match="threads"):
+        bench.parse_threads("two")
+    with pytest.raises(ValueError, match="exactly one --config"):
+        bench.run(_args("--config", "a.yaml", "--config", "b.yaml", "--checkpoint", "x.pt"))
