@@ -1,0 +1,1173 @@
+"""Synthetic RoboCup humanoid scenes with exact labels for detection, segmentation and pose.
+
+In: a numpy Generator (every random choice comes from it), image width/height in pixels,
+league "kid" (9 x 6 m field) or "adult" (14 x 9 m). Out: a `Sample` with image (H, W, 3)
+uint8 BGR, boxes (N, 4) float32 xyxy pixels of the *visible* projection of each ball /
+goal post / robot, keypoints (R, 6, 3) float32 (x, y, v) in vocab.KEYPOINT_NAMES order
+aligned with the robot boxes, seg (H, W) uint8 (0 background, 1 field, 2 lines).
+
+World frame: metres, origin at the centre mark, x along the field towards a goal, y to the
+left, z up. Pixels follow the project convention: pixel (i, j) covers [i, i+1) x [j, j+1),
+so its centre is (i + 0.5, j + 0.5).
+
+How an image is made: the ground and the hall walls are ray-cast per pixel (numpy): every
+pixel's ray hits the floor or a wall; floor hits look up a top-down field texture (stripes,
+grass noise, anti-aliased lines, carpet extent) with cv2.remap, which also gives the exact
+field and line masks. Robots, people, clutter and goals are convex solids (boxes and
+octagonal prisms) projected with the camera model and filled with OpenCV in painter's
+order (far objects first, then far parts first); the ball is shaded per pixel with its
+patch pattern. An id buffer drawn with the same polygons gives the visible boxes and the
+keypoint occlusions, so the labels agree with the pixels by construction.
+
+Label choices:
+- Things standing on the carpet (robots, ball, goals) are *field* in `seg`: the mask is the
+  ground class behind them, except that lines they hide become field (a hidden line is not
+  visible). People and clutter stand beyond the carpet, so what is behind them is background.
+- Keypoint v: 2 visible, 1 hidden by another part of the same robot (labelled, e.g. a hand
+  behind the own trunk), 0 out of frame or hidden by another object (x = y = 0 then).
+- A ball / post / robot gets a box when at least MIN_VISIBLE_PIXELS of it are visible.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from unified_net.config import SourceConfig
+from unified_net.data.sample import Sample
+from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
+
+MIN_VISIBLE_PIXELS = 6
+NEAR = 0.05  # metres: geometry closer to the camera plane is not drawn
+TEXTURE_RES = 0.01  # metres per texel of the top-down field texture
+TEXTURE_MARGIN = 2.0  # metres of floor beyond the carpet kept in the texture
+
+
+class SynthError(ValueError):
+    """Bad input to the renderer or a synthetic dataset folder that cannot be read; the
+    message names the file or argument and the problem."""
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Field dimensions in metres from the RoboCup humanoid league rules (letters as in the
+    rules' field drawing). Lengths of rectangles are to the outer edges of their lines."""
+
+    name: str
+    length: float  # A
+    width: float  # B
+    goal_depth: float  # C
+    goal_width: float  # D, between the inner edges of the posts
+    goal_area_length: float  # E
+    goal_area_width: float  # F
+    penalty_mark_distance: float  # G, from the goal line
+    centre_circle_diameter: float  # H
+    border: float  # I, carpet beyond the outer lines
+    penalty_area_length: float  # J
+    penalty_area_width: float  # K
+    goal_height: float
+    post_diameter: float
+    ball_diameter: float
+    robot_height: tuple[float, float]
+    camera_height: tuple[float, float]
+    line_width: float = 0.05
+
+
+LEAGUES = {
+    "kid": FieldSpec("kid", 9.0, 6.0, 0.6, 2.6, 1.0, 3.0, 1.5, 1.5, 1.0, 2.0, 5.0, 1.2, 0.10, 0.15, (0.40, 0.95), (0.35, 0.90)),
+    "adult": FieldSpec("adult", 14.0, 9.0, 0.6, 2.6, 1.0, 4.0, 2.1, 3.0, 1.0, 3.0, 6.0, 1.8, 0.12, 0.21, (1.20, 1.80), (1.00, 1.65)),
+}
+
+
+def league_spec(league: str) -> FieldSpec:
+    if league not in LEAGUES:
+        raise SynthError(f"unknown league {league!r}; known leagues: {', '.join(LEAGUES)}")
+    return LEAGUES[league]
+
+
+# ----------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera with radial distortion. Intrinsics from the horizontal field of view:
+    fx = fy = (width / 2) / tan(hfov / 2), principal point at the image centre. Pose: optical
+    centre `position` (x, y, z) in world metres, `yaw` (pan, radians, 0 looks along +x,
+    positive turns left), `pitch` (tilt, positive looks down), `roll` (about the optical axis).
+    Distortion on normalised coordinates: r_d = r (1 + k1 r^2 + k2 r^4), continued linearly
+    beyond the radius where it stops growing, so that no far point folds back into view."""
+
+    width: int
+    height: int
+    hfov: float
+    position: tuple[float, float, float]
+    yaw: float
+    pitch: float
+    roll: float = 0.0
+    k1: float = 0.0
+    k2: float = 0.0
+
+    def __post_init__(self) -> None:
+        # Plain Python floats: numpy float64 scalars would promote every float32 pixel array.
+        for name in ("hfov", "yaw", "pitch", "roll", "k1", "k2"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        object.__setattr__(self, "position", tuple(float(v) for v in self.position))
+
+    @cached_property
+    def fx(self) -> float:
+        return self.width / 2.0 / math.tan(self.hfov / 2.0)
+
+    @property
+    def cx(self) -> float:
+        return self.width / 2.0
+
+    @property
+    def cy(self) -> float:
+        return self.height / 2.0
+
+    @cached_property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) world -> camera; rows are the camera's right, down and forward axes."""
+        cy, sy, cp, sp = math.cos(self.yaw), math.sin(self.yaw), math.cos(self.pitch), math.sin(self.pitch)
+        forward = np.array([cp * cy, cp * sy, -sp])
+        right = np.array([sy, -cy, 0.0])
+        down = np.cross(forward, right)
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        return np.stack([cr * right + sr * down, -sr * right + cr * down, forward])
+
+    @cached_property
+    def _radial_limit(self) -> tuple[float, float]:
+        """(r_lim, r_d(r_lim)): where d r_d / d r falls to 0.1 (inf when it never does)."""
+        if self.k1 == 0.0 and self.k2 == 0.0:
+            return math.inf, math.inf
+        r = np.linspace(0.0, 6.0, 6001)
+        slope = 1 + 3 * self.k1 * r**2 + 5 * self.k2 * r**4
+        low = np.nonzero(slope < 0.1)[0]
+        if len(low) == 0:
+            return math.inf, math.inf
+        r_lim = float(r[low[0]])
+        return r_lim, r_lim * (1 + self.k1 * r_lim**2 + self.k2 * r_lim**4)
+
+    def distort(self, r: np.ndarray) -> np.ndarray:
+        """Undistorted normalised radius -> distorted radius (monotonic)."""
+        r_lim, rd_lim = self._radial_limit
+        rd = r * (1 + self.k1 * r**2 + self.k2 * r**4)
+        if math.isinf(r_lim):
+            return rd
+        return np.where(r <= r_lim, rd, rd_lim + (r - r_lim))
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) world -> (N, 3) camera coordinates (x right, y down, z forward)."""
+        return (np.asarray(points, dtype=np.float64) - np.asarray(self.position)) @ self.rotation.T
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) world points -> (uv (N, 2) pixels, depth (N,) metres along the optical
+        axis). Points with depth <= NEAR get uv = nan."""
+        pc = self.to_camera(points)
+        z = pc[:, 2]
+        safe = np.where(z > NEAR, z, 1.0)
+        xn, yn = pc[:, 0] / safe, pc[:, 1] / safe
+        if self.k1 or self.k2:
+            r = np.hypot(xn, yn)
+            scale = self.distort(r) / np.maximum(r, 1e-12)
+            xn, yn = xn * scale, yn * scale
+        uv = np.stack([self.fx * xn + self.cx, self.fx * yn + self.cy], axis=1)
+        uv[z <= NEAR] = np.nan
+        return uv, z
+
+    def undistort_radius(self, rd: np.ndarray) -> np.ndarray:
+        """Distorted normalised radius -> undistorted radius (inverse of `distort`)."""
+        r_lim = self._radial_limit[0]
+        top = 6.0 if math.isinf(r_lim) else r_lim + 1.0
+        r = np.linspace(0.0, top, 4001)
+        return np.interp(rd, self.distort(r), r)
+
+    def pixel_rays(self, grid_w: int | None = None, grid_h: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World ray directions (not normalised) on a grid_h x grid_w grid of sample points
+        spread over the image as cv2.resize places pixel centres (default: every pixel
+        centre): three (grid_h, grid_w) float32 arrays dx, dy, dz."""
+        w, h = self.width, self.height
+        gw, gh = grid_w or w, grid_h or h
+        xn = ((((np.arange(gw) + 0.5) * (w / gw) - self.cx) / self.fx)[None, :]).astype(np.float32)
+        yn = ((((np.arange(gh) + 0.5) * (h / gh) - self.cy) / self.fx)[:, None]).astype(np.float32)
+        if self.k1 or self.k2:
+            # The undistortion factor is smooth: solve it on a 4x coarser grid placed where
+            # cv2.resize expects its samples, then upsample bilinearly.
+            cw, ch = max(2, -(-gw // 4)), max(2, -(-gh // 4))
+            cu = ((np.arange(cw) + 0.5) * (w / cw) - self.cx) / self.fx
+            cv = ((np.arange(ch) + 0.5) * (h / ch) - self.cy) / self.fx
+            rd = np.sqrt(cu[None, :] ** 2 + cv[:, None] ** 2)
+            factor = (self.undistort_radius(rd) / np.maximum(rd, 1e-12)).astype(np.float32)
+            factor = cv2.resize(factor, (gw, gh), interpolation=cv2.INTER_LINEAR)
+            xn, yn = xn * factor, yn * factor
+        rot = self.rotation.astype(np.float32)
+        return tuple(np.broadcast_to(xn * rot[0, i] + yn * rot[1, i] + rot[2, i], (gh, gw)) for i in range(3))
+
+    def to_dict(self) -> dict:
+        return {
+            "width": self.width, "height": self.height, "hfov_deg": round(math.degrees(self.hfov), 4),
+            "fx": round(self.fx, 4), "fy": round(self.fx, 4), "cx": self.cx, "cy": self.cy,
+            "k1": round(self.k1, 6), "k2": round(self.k2, 6),
+            "position": [round(float(v), 4) for v in self.position],
+            "yaw": round(self.yaw, 5), "pitch": round(self.pitch, 5), "roll": round(self.roll, 5),
+        }
+
+
+# ----------------------------------------------------------------------------- field texture
+
+
+def _field_lines(spec: FieldSpec) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Line segments (centre lines, world metres) of the markings except the centre circle."""
+    half_l, half_w, lw = spec.length / 2, spec.width / 2, spec.line_width / 2
+    xo, yo = half_l - lw, half_w - lw
+    segs = [((-xo, -yo), (xo, -yo)), ((xo, -yo), (xo, yo)), ((xo, yo), (-xo, yo)), ((-xo, yo), (-xo, -yo)), ((0.0, -yo), (0.0, yo))]
+    for sign in (-1.0, 1.0):
+        for depth, width in ((spec.goal_area_length, spec.goal_area_width), (spec.penalty_area_length, spec.penalty_area_width)):
+            x_in = sign * (half_l - depth + lw)
+            y = width / 2 - lw
+            segs += [((sign * xo, -y), (x_in, -y)), ((x_in, -y), (x_in, y)), ((x_in, y), (sign * xo, y))]
+        px = sign * (half_l - spec.penalty_mark_distance)
+        segs += [((px - 0.05, 0.0), (px + 0.05, 0.0)), ((px, -0.05), (px, 0.05))]
+    segs.append(((-0.05, 0.0), (0.05, 0.0)))  # centre mark across the halfway line
+    return segs
+
+
+@dataclass(frozen=True)
+class FieldTexture:
+    """Top-down texture of the hall floor around the carpet, uint8 channels: grass shade
+    (128 = mean, stripes + noise) times grass coverage / 255, grass coverage, line coverage
+    (255 = full; grass + line <= 255, the rest is hall floor). With the shade premultiplied,
+    every colour is a linear function of the three channels. Texel (row, col) is centred on world
+    (x0 + (col + 0.5) res, y0 + (row + 0.5) res)."""
+
+    texels: np.ndarray
+    x0: float
+    y0: float
+    res: float
+
+
+STRIPE_WEIGHTS = (0.5, 0.25, 0.0)  # texture variants: share of mowing stripes in the grass shade
+
+
+@lru_cache(maxsize=6)
+def field_texture(league: str, variant: int = 0) -> FieldTexture:
+    """The texture of a league's field (variant: index into STRIPE_WEIGHTS), built once per
+    process from a fixed seed."""
+    spec = league_spec(league)
+    res = TEXTURE_RES
+    half_x = spec.length / 2 + spec.border + TEXTURE_MARGIN
+    half_y = spec.width / 2 + spec.border + TEXTURE_MARGIN
+    cols, rows = int(round(2 * half_x / res)), int(round(2 * half_y / res))
+    x0, y0 = -half_x, -half_y
+    xs = x0 + (np.arange(cols, dtype=np.float32) + 0.5) * res
+    ys = y0 + (np.arange(rows, dtype=np.float32) + 0.5) * res
+
+    # Mowing stripes across the field, 18 along its length, with soft edges.
+    stripe_w = spec.length / 18
+    phase = np.abs(((xs + spec.length / 2) / stripe_w) % 2.0 - 1.0)  # triangle wave in [0, 1]
+    stripe = np.clip((phase - 0.5) * 20, -1, 1)
+    rng = np.random.default_rng(7)
+    noise = np.zeros((rows, cols), np.float32)
+    for scale, weight in ((64, 0.45), (16, 0.3), (4, 0.15), (1, 0.1)):
+        small = rng.standard_normal((max(2, rows // scale), max(2, cols // scale))).astype(np.float32)
+        noise += weight * cv2.resize(small, (cols, rows), interpolation=cv2.INTER_CUBIC)
+    noise /= 3 * noise.std()
+    sw = STRIPE_WEIGHTS[variant]
+    shade = np.clip(128 + 127 * (sw * stripe[None, :] + (1 - sw) * noise), 0, 255).astype(np.uint8)
+
+    lines = np.zeros((rows, cols), np.uint8)
+    shift = 3
+
+    def tex(x: float, y: float) -> tuple[int, int]:
+        return int(round(((x - x0) / res - 0.5) * (1 << shift))), int(round(((y - y0) / res - 0.5) * (1 << shift)))
+
+    thickness = max(1, int(round(spec.line_width / res)))
+    for a, b in _field_lines(spec):
+        cv2.line(lines, tex(*a), tex(*b), 255, thickness, cv2.LINE_AA, shift)
+    radius = (spec.centre_circle_diameter / 2 - spec.line_width / 2) / res
+    cv2.circle(lines, tex(0.0, 0.0), int(round(radius * (1 << shift))), 255, thickness, cv2.LINE_AA, shift)
+
+    carpet = np.zeros((rows, cols), np.uint8)
+    inside_x = np.abs(xs) <= spec.length / 2 + spec.border
+    inside_y = np.abs(ys) <= spec.width / 2 + spec.border
+    carpet[np.ix_(inside_y, inside_x)] = 255
+    lines[carpet == 0] = 0
+    grass = (carpet.astype(np.uint16) * (255 - lines) // 255).astype(np.uint8)
+    shaded = (shade.astype(np.uint16) * grass // 255).astype(np.uint8)
+    return FieldTexture(np.ascontiguousarray(np.stack([shaded, grass, lines], axis=2)), x0, y0, res)
+
+
+# ----------------------------------------------------------------------------- solids
+
+# Box corners k have signs (bit0, bit1, bit2) along the box axes; faces list corners cyclically.
+_BOX_SIGNS = np.array([[(k & 1) * 2 - 1, (k >> 1 & 1) * 2 - 1, (k >> 2 & 1) * 2 - 1] for k in range(8)], dtype=np.float64)
+_BOX_FACES = np.array([[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6], [0, 1, 3, 2], [4, 5, 7, 6]])
+_BOX_FACE_AXIS = np.array([0, 0, 1, 1, 2, 2])
+_BOX_FACE_SIGN = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+_OCT = 8
+_PRISM_FACES = np.array(
+    [[i, (i + 1) % _OCT, _OCT + (i + 1) % _OCT, _OCT + i] for i in range(_OCT)]
+    + [[_OCT + 0, _OCT + 1, _OCT + 2, _OCT + 3], [_OCT + 0, _OCT + 3, _OCT + 4, _OCT + 7], [_OCT + 4, _OCT + 5, _OCT + 6, _OCT + 7]]
+    + [[0, 1, 2, 3], [0, 3, 4, 7], [4, 5, 6, 7]]
+)
+
+
+@dataclass
+class Solid:
+    """A convex polyhedron: verts (V, 3) world, faces (F, 4) vertex indices, outward unit
+    normals (F, 3), one BGR colour (0-255) and the id written to the id buffer."""
+
+    verts: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    colour: np.ndarray
+    pid: int
+
+
+def box_solids(centres: np.ndarray, axes: np.ndarray, halfs: np.ndarray, colours: np.ndarray, pids: list[int]) -> list[Solid]:
+    """Boxes: centres (P, 3), axes (P, 3, 3) with the unit axes as columns, half sizes (P, 3)."""
+    corners = centres[:, None, :] + np.einsum("pij,pkj->pki", axes, _BOX_SIGNS[None] * halfs[:, None, :])
+    normals = axes[:, :, _BOX_FACE_AXIS].transpose(0, 2, 1) * _BOX_FACE_SIGN[None, :, None]
+    return [Solid(corners[p], _BOX_FACES, normals[p], colours[p], pids[p]) for p in range(len(centres))]
+
+
+def prism_solid(a: np.ndarray, b: np.ndarray, radius: float, colour: np.ndarray, pid: int) -> Solid:
+    """An octagonal prism (a round post or bar) with its axis from a to b."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    axis = (b - a) / np.linalg.norm(b - a)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(axis, ref)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    ang = (np.arange(_OCT) + 0.5) * 2 * math.pi / _OCT
+    ring = radius / math.cos(math.pi / _OCT) * (np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
+    verts = np.concatenate([a + ring, b + ring])
+    mid = (np.arange(_OCT) + 1.0) * 2 * math.pi / _OCT
+    sides = np.cos(mid)[:, None] * e1 + np.sin(mid)[:, None] * e2
+    normals = np.concatenate([sides, np.repeat(axis[None], 3, 0), np.repeat(-axis[None], 3, 0)])
+    return Solid(verts, _PRISM_FACES, normals, np.asarray(colour, float), pid)
+
+
+# ----------------------------------------------------------------------------- humanoids
+
+# Parts of a humanoid, in drawing-id order; keypoints sit inside these parts.
+PARTS = ("head", "trunk", "r_upper_arm", "r_lower_arm", "l_upper_arm", "l_lower_arm", "r_thigh", "r_shank", "r_foot", "l_thigh", "l_shank", "l_foot")
+KEYPOINT_PART = (0, 1, 3, 5, 8, 11)
+# A keypoint counts as visible (v=2) when its pixel shows one of these parts of its robot.
+KEYPOINT_VISIBLE_PARTS = ((0,), (1,), (3, 2), (5, 4), (8, 7), (11, 10))
+_DIM_NAMES = ("foot_h", "foot_len", "foot_w", "shank", "thigh", "leg_t", "hip_w", "trunk_h", "trunk_w", "trunk_d", "neck", "head_w", "head_d", "head_h", "upper_arm", "lower_arm", "arm_t")
+_ROBOT_DIMS = np.array([0.035, 0.17, 0.09, 0.21, 0.20, 0.075, 0.065, 0.27, 0.25, 0.15, 0.03, 0.16, 0.15, 0.15, 0.17, 0.18, 0.06])
+_HUMAN_DIMS = np.array([0.04, 0.15, 0.06, 0.24, 0.24, 0.07, 0.055, 0.30, 0.24, 0.12, 0.03, 0.09, 0.11, 0.12, 0.18, 0.20, 0.05])
+
+
+@dataclass
+class Look:
+    """How one humanoid looks: dims (metres, _DIM_NAMES order), colours (12, 3) per part."""
+
+    dims: np.ndarray
+    colours: np.ndarray
+
+    @cached_property
+    def d(self) -> dict[str, float]:
+        return dict(zip(_DIM_NAMES, (float(v) for v in self.dims)))
+
+
+def _scaled_dims(proportions: np.ndarray, height: float) -> np.ndarray:
+    """Body proportions -> dims in metres for a humanoid of the given standing height."""
+    d = dict(zip(_DIM_NAMES, proportions))
+    tall = d["foot_h"] + d["shank"] + d["thigh"] + d["trunk_h"] + d["neck"] + d["head_h"]
+    return proportions * (height / tall)
+
+
+@dataclass
+class Pose:
+    """Joint angles in radians, index 0 = right side, 1 = left side. hip/shoulder pitch > 0
+    swings the limb forward, knee/elbow > 0 bends it, shoulder roll > 0 lifts the arm sideways."""
+
+    hip: np.ndarray
+    knee: np.ndarray
+    shoulder: np.ndarray
+    shoulder_roll: np.ndarray
+    elbow: np.ndarray
+    lean: float = 0.0
+    head_yaw: float = 0.0
+    fall: str | None = None  # "front", "back", "right", "left": lying on that side
+
+
+@dataclass
+class Humanoid:
+    look: Look
+    pose: Pose
+    x: float
+    y: float
+    yaw: float
+    kind: str = "robot"  # "robot" (labelled) or "person" (clutter)
+    pose_name: str = "standing"
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+_FALL_ROTATIONS = {
+    "front": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),  # +z (up) -> +x: lying face down
+    "back": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]),
+    "right": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),  # up -> -y: lying on its right side
+    "left": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
+}
+
+
+def humanoid_geometry(h: Humanoid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Forward kinematics: (centres (12, 3), axes (12, 3, 3), halfs (12, 3)) of PARTS in the
+    world and the 6 keypoints (6, 3): head centre, trunk centre, hand (end of the lower
+    arm), foot centre. The lowest corner touches the ground."""
+    d, p = h.look.d, h.pose
+    sl, cl = math.sin(p.lean), math.cos(p.lean)
+    up, fwd, ey = np.array([sl, 0.0, cl]), np.array([cl, 0.0, -sl]), np.array([0.0, 1.0, 0.0])
+    th, tw, at, lt = d["trunk_h"], d["trunk_w"], d["arm_t"], d["leg_t"]
+    # Segments in PARTS order 2, 3, 4, 5 (arms) and 6, 7, 9, 10 (legs): start, unit direction, length.
+    starts, dirs, lengths, thick = [], [], [], []
+    hands, feet = [], []
+    for side, sign in ((0, -1.0), (1, 1.0)):
+        shoulder = up * (0.9 * th) + np.array([0.0, sign * (tw / 2 + at / 2), 0.0])
+        cr, sr = math.cos(p.shoulder_roll[side]), math.sin(p.shoulder_roll[side])
+        for pitch, length, t in ((p.shoulder[side], d["upper_arm"], at), (p.shoulder[side] + p.elbow[side], d["lower_arm"], 0.9 * at)):
+            # pitch is relative to the leaning trunk; roll lifts the arm out to its own side.
+            dirs.append((math.sin(pitch - p.lean) * cr, sign * sr, -math.cos(pitch - p.lean) * cr))
+            starts.append(shoulder if len(starts) % 2 == 0 else starts[-1] + np.array(dirs[-2]) * lengths[-1])
+            lengths.append(length)
+            thick.append(t)
+        hands.append(starts[-1] + np.array(dirs[-1]) * (0.85 * lengths[-1]))
+    for side, sign in ((0, -1.0), (1, 1.0)):
+        hip = np.array([0.0, sign * d["hip_w"], 0.0])
+        a, k = p.hip[side], p.knee[side]
+        thigh = (math.sin(a), 0.0, -math.cos(a))
+        shank = (math.sin(a - k), 0.0, -math.cos(a - k))
+        knee = hip + np.array(thigh) * d["thigh"]
+        ankle = knee + np.array(shank) * d["shank"]
+        starts += [hip, knee]
+        dirs += [thigh, shank]
+        lengths += [d["thigh"], d["shank"]]
+        thick += [lt, 0.9 * lt]
+        feet.append(ankle + np.array([0.2 * d["foot_len"], 0.0, -d["foot_h"] / 2]))
+    a0, starts, lengths, thick = np.array(dirs), np.array(starts), np.array(lengths), np.array(thick)
+    a1 = ey[None] - a0[:, 1:2] * a0
+    a1 /= np.linalg.norm(a1, axis=1, keepdims=True)
+    a2 = np.stack([a0[:, 1] * a1[:, 2] - a0[:, 2] * a1[:, 1], a0[:, 2] * a1[:, 0] - a0[:, 0] * a1[:, 2], a0[:, 0] * a1[:, 1] - a0[:, 1] * a1[:, 0]], axis=1)
+    seg_axes = np.stack([a0, a1, a2], axis=2)
+    seg_centres = starts + a0 * (lengths / 2)[:, None]
+    seg_halfs = np.stack([lengths / 2, thick / 2, thick / 2], axis=1)
+
+    chy, shy = math.cos(p.head_yaw), math.sin(p.head_yaw)
+    trunk_c = up * (th / 2)
+    head_c = up * (th + d["neck"] + d["head_h"] / 2)
+    centres = np.empty((12, 3))
+    axes = np.empty((12, 3, 3))
+    halfs = np.empty((12, 3))
+    centres[0], axes[0], halfs[0] = head_c, np.stack([chy * fwd + shy * ey, -shy * fwd + chy * ey, up], axis=1), (d["head_d"] / 2, d["head_w"] / 2, d["head_h"] / 2)
+    centres[1], axes[1], halfs[1] = trunk_c, np.stack([fwd, ey, up], axis=1), (d["trunk_d"] / 2, tw / 2, th / 2)
+    seg_parts = [2, 3, 4, 5, 6, 7, 9, 10]
+    centres[seg_parts], axes[seg_parts], halfs[seg_parts] = seg_centres, seg_axes, seg_halfs
+    centres[[8, 11]], axes[[8, 11]], halfs[[8, 11]] = feet, np.eye(3), (d["foot_len"] / 2, d["foot_w"] / 2, d["foot_h"] / 2)
+    keypoints = np.stack([head_c, trunk_c, hands[0], hands[1], feet[0], feet[1]])
+
+    rot = _rot_z(h.yaw) @ _FALL_ROTATIONS[p.fall] if p.fall else _rot_z(h.yaw)
+    centres, keypoints = centres @ rot.T, keypoints @ rot.T
+    axes = rot @ axes
+    lowest = np.min(centres[:, 2] - np.abs(axes[:, 2, :] * halfs).sum(axis=1))
+    offset = np.array([h.x, h.y, -lowest])
+    return centres + offset, axes, halfs, keypoints + offset
+
+
+def sample_pose(rng: np.random.Generator, name: str) -> Pose:
+    """A random pose of one kind: standing, walking, kicking or fallen."""
+    u = rng.uniform
+    knee = u(0.1, 0.5)
+    pose = Pose(
+        hip=np.full(2, knee / 2), knee=np.full(2, knee), shoulder=u(-0.2, 0.3, 2), shoulder_roll=u(0.05, 0.35, 2),
+        elbow=u(0.0, 0.8, 2), lean=u(-0.05, 0.15), head_yaw=u(-0.6, 0.6),
+    )
+    if name == "walking":
+        return walking_pose(pose, u(0, 2 * math.pi), u(0.25, 0.5))
+    if name == "kicking":
+        side = int(rng.integers(2))
+        pose.hip[side], pose.knee[side] = u(0.5, 1.1), u(0.1, 0.7)
+        pose.shoulder_roll[:] = u(0.3, 0.9, 2)
+        pose.lean = u(-0.15, 0.05)
+    if name == "fallen":
+        pose.hip, pose.knee = u(-0.3, 1.2, 2), u(0.0, 1.5, 2)
+        pose.shoulder, pose.shoulder_roll, pose.elbow = u(-1.5, 2.5, 2), u(0.0, 1.2, 2), u(0.0, 1.5, 2)
+        pose.fall = ("front", "back", "right", "left")[int(rng.integers(4))]
+    return pose
+
+
+def walking_pose(base: Pose, phase: float, amplitude: float) -> Pose:
+    """Gait at `phase` (radians): legs swing in anti-phase, the swing leg bends its knee,
+    arms swing against the legs."""
+    s = math.sin(phase)
+    knee0 = float(base.knee.mean())
+    hip = np.array([knee0 / 2 + amplitude * s, knee0 / 2 - amplitude * s])
+    knee = np.array([knee0 + 1.4 * amplitude * max(0.0, math.cos(phase)), knee0 + 1.4 * amplitude * max(0.0, -math.cos(phase))])
+    shoulder = np.array([-0.8 * amplitude * s, 0.8 * amplitude * s])
+    return Pose(hip=hip, knee=knee, shoulder=shoulder, shoulder_roll=base.shoulder_roll.copy(), elbow=base.elbow.copy(), lean=base.lean, head_yaw=base.head_yaw)
+
+
+_ROBOT_PALETTE = np.array([[30, 30, 30], [60, 60, 65], [200, 200, 200], [235, 235, 235], [150, 150, 155], [40, 90, 200], [200, 120, 30], [30, 30, 160], [120, 40, 40], [90, 160, 200]], float)
+_TEAM_COLOURS = np.array([[200, 60, 30], [40, 40, 210], [200, 40, 200], [210, 200, 40]], float)
+_SKIN = np.array([[60, 90, 140], [80, 120, 180], [110, 150, 210], [40, 60, 100]], float)
+
+
+def sample_robot_look(rng: np.random.Generator, spec: FieldSpec) -> Look:
+    height = rng.uniform(*spec.robot_height)
+    dims = _scaled_dims(_ROBOT_DIMS * rng.uniform(0.85, 1.15, len(_ROBOT_DIMS)), height)
+    body, limbs = _ROBOT_PALETTE[rng.integers(len(_ROBOT_PALETTE), size=2)]
+    colours = np.tile(limbs, (12, 1))
+    colours[[0, 1]] = body
+    if rng.random() < 0.7:
+        colours[1] = _TEAM_COLOURS[rng.integers(len(_TEAM_COLOURS))]
+    colours[[8, 11]] = _ROBOT_PALETTE[rng.integers(len(_ROBOT_PALETTE))]
+    return Look(dims, np.clip(colours * rng.uniform(0.85, 1.15, (12, 1)), 0, 255))
+
+
+def sample_person_look(rng: np.random.Generator) -> Look:
+    dims = _scaled_dims(_HUMAN_DIMS * rng.uniform(0.9, 1.1, len(_HUMAN_DIMS)), rng.uniform(1.5, 1.95))
+    shirt, trousers = rng.uniform(20, 230, 3), rng.uniform(20, 160, 3)
+    skin = _SKIN[rng.integers(len(_SKIN))]
+    colours = np.array([skin, shirt, shirt, skin, shirt, skin, trousers, trousers, [30, 30, 30], trousers, trousers, [30, 30, 30]], float)
+    return Look(dims, colours)
+
+
+# ----------------------------------------------------------------------------- world
+
+
+@dataclass
+class Ball:
+    position: np.ndarray  # centre (3,)
+    orientation: np.ndarray  # (3, 3) ball frame -> world
+    base: np.ndarray  # BGR
+    patch: np.ndarray
+
+
+@dataclass
+class World:
+    """Everything that stays fixed while a match is recorded: field, hall, lighting,
+    appearance, people and clutter. Colours BGR 0-255 before white balance."""
+
+    spec: FieldSpec
+    grass: np.ndarray
+    line: np.ndarray
+    floor: np.ndarray
+    texture_variant: int  # index into STRIPE_WEIGHTS
+    grass_contrast: float  # relative brightness swing of the grass shade
+    room: tuple[float, float, float]  # half length, half width, wall height (m)
+    wall_texture: np.ndarray  # (rows, cols, 3) float32: columns along the perimeter, row 0 at the ceiling
+    light_dir: np.ndarray  # unit vector the light travels along (z < 0)
+    ambient: float
+    diffuse: float
+    shadow: float
+    gain: np.ndarray  # (3,) white balance times exposure
+    vignette: float
+    noise_std: float
+    goal_colour: np.ndarray
+    net_colour: np.ndarray
+    people: list[Humanoid] = field(default_factory=list)
+    clutter: list[Solid] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        # Plain floats and float32 colours keep the per-pixel arithmetic in float32.
+        for name in ("grass_contrast", "ambient", "diffuse", "shadow", "vignette", "noise_std"):
+            setattr(self, name, float(getattr(self, name)))
+        self.room = tuple(float(v) for v in self.room)
+        for name in ("grass", "line", "floor", "gain", "goal_colour", "net_colour"):
+            setattr(self, name, np.asarray(getattr(self, name), np.float32))
+
+    @cached_property
+    def goals(self) -> tuple[list["Solid"], list["Solid"], np.ndarray]:
+        return goal_solids(self)
+
+
+_ICO = _unit(np.array([[0, 1, p] for p in (-1.618, 1.618)] + [[0, -1, p] for p in (-1.618, 1.618)]
+                      + [[1, p, 0] for p in (-1.618, 1.618)] + [[-1, p, 0] for p in (-1.618, 1.618)]
+                      + [[p, 0, 1] for p in (-1.618, 1.618)] + [[p, 0, -1] for p in (-1.618, 1.618)], dtype=np.float32))
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
+    q *= np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return q
+
+
+def _wall_texture(rng: np.random.Generator, perimeter: float, wall_h: float) -> np.ndarray:
+    """A hall wall unrolled along the perimeter (5 cm per texel): base paint, a darker
+    audience band at the bottom, banners, doors and windows, ceiling in the top rows."""
+    cols, rows = max(64, int(perimeter / 0.05)), max(16, int(wall_h / 0.05))
+    base = rng.uniform(70, 210) * rng.uniform(0.8, 1.2, 3)
+    tex = np.empty((rows, cols, 3), np.float32)
+    tex[:] = base
+    band = int(rows * rng.uniform(0.1, 0.35))
+    blocks = cv2.resize(rng.uniform(20, 200, (2, max(2, cols // 8), 3)).astype(np.float32), (cols, band), interpolation=cv2.INTER_NEAREST)
+    tex[rows - band:] = blocks
+    for _ in range(int(rng.integers(6, 20))):
+        w, h = int(rng.integers(10, 120)), int(rng.integers(4, max(5, rows // 2)))
+        x, y = int(rng.integers(0, cols)), int(rng.integers(0, max(1, rows - h)))
+        colour = rng.uniform(30, 255, 3) if rng.random() < 0.7 else np.full(3, rng.uniform(200, 255))
+        cv2.rectangle(tex, (x, y), (x + w, y + h), colour.tolist(), -1)
+    tex[:2] = rng.uniform(20, 90)
+    return tex
+
+
+def sample_world(rng: np.random.Generator, league: str = "kid") -> World:
+    """Random hall, field look and lighting; people and clutter between carpet and walls."""
+    spec = league_spec(league)
+    u = rng.uniform
+    grass = np.array([u(20, 70), u(95, 175), u(15, 75)])
+    carpet_x, carpet_y = spec.length / 2 + spec.border, spec.width / 2 + spec.border
+    room = (carpet_x + u(1.0, 5.0), carpet_y + u(1.0, 5.0), u(3.0, 8.0))
+    elevation, azimuth = u(math.radians(35), math.radians(88)), u(-math.pi, math.pi)
+    light = -np.array([math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)])
+    world = World(
+        spec=spec, grass=grass, line=np.full(3, u(205, 250)) * u(0.95, 1.05, 3), floor=u(50, 170) * u(0.8, 1.2, 3),
+        texture_variant=int(rng.integers(len(STRIPE_WEIGHTS))), grass_contrast=u(0.1, 0.45), room=room,
+        wall_texture=_wall_texture(rng, 4 * (room[0] + room[1]), room[2]), light_dir=light,
+        ambient=u(0.5, 0.75), diffuse=u(0.25, 0.5), shadow=u(0.1, 0.45),
+        gain=u(0.75, 1.25) * u(0.88, 1.12, 3), vignette=u(0.0, 0.35), noise_std=u(1.0, 5.0),
+        goal_colour=np.full(3, u(215, 250)), net_colour=np.full(3, u(170, 235)),
+    )
+    for _ in range(int(rng.integers(2, 12))):
+        x, y = _beyond_carpet(rng, spec, room, 0.3)
+        pose = sample_pose(rng, "walking" if rng.random() < 0.4 else "standing")
+        pose.shoulder_roll[:] = u(0.02, 0.15, 2)
+        world.people.append(Humanoid(sample_person_look(rng), pose, x, y, u(-math.pi, math.pi), kind="person"))
+    for _ in range(int(rng.integers(2, 10))):
+        x, y = _beyond_carpet(rng, spec, room, 0.5)
+        size = np.array([u(0.2, 1.6), u(0.2, 0.8), u(0.1, 1.0)])
+        box = box_solids(np.array([[x, y, size[2] / 2]]), _rot_z(u(0, math.pi))[None], size[None] / 2, u(20, 230, (1, 3)), [1])
+        world.clutter += box
+    return world
+
+
+def _beyond_carpet(rng: np.random.Generator, spec: FieldSpec, room: tuple[float, float, float], wall_gap: float) -> tuple[float, float]:
+    """A floor point between the carpet edge and the walls."""
+    cx, cy = spec.length / 2 + spec.border, spec.width / 2 + spec.border
+    while True:
+        x, y = rng.uniform(-room[0] + wall_gap, room[0] - wall_gap), rng.uniform(-room[1] + wall_gap, room[1] - wall_gap)
+        if abs(x) > cx + 0.2 or abs(y) > cy + 0.2:
+            return x, y
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def goal_solids(world: World) -> tuple[list[Solid], list[Solid], np.ndarray]:
+    """(posts (4 solids, pid 3..6), crossbars and net frame (pid 1), net line segments
+    (S, 2, 3)) of both goals."""
+    spec = world.spec
+    r = spec.post_diameter / 2
+    posts, frame, net = [], [], []
+    half_l, gy, gh, depth = spec.length / 2, spec.goal_width / 2 + r, spec.goal_height, spec.goal_depth
+    pid = 3
+    for sign in (1.0, -1.0):
+        x = sign * (half_l - spec.line_width / 2)
+        for y in (-gy, gy):
+            posts.append(prism_solid([x, y, 0.0], [x, y, gh + r], r, world.goal_colour, pid))
+            pid += 1
+        frame.append(prism_solid([x, -gy - r, gh], [x, gy + r, gh], r, world.goal_colour, 1))
+        xb = x + sign * depth
+        thin = 0.02
+        for a, b in (([xb, -gy, 0], [xb, -gy, gh]), ([xb, gy, 0], [xb, gy, gh]), ([xb, -gy, gh], [xb, gy, gh]), ([x, -gy, gh], [xb, -gy, gh]), ([x, gy, gh], [xb, gy, gh])):
+            frame.append(prism_solid(a, b, thin, world.goal_colour * 0.9, 1))
+        step = 0.15
+        for y in np.arange(-gy, gy + 1e-6, step):  # back and top, vertical strands
+            net += [[[xb, y, 0], [xb, y, gh]], [[x, y, gh], [xb, y, gh]]]
+        for z in np.arange(0.0, gh + 1e-6, step):
+            net += [[[xb, -gy, z], [xb, gy, z]], [[x, -gy, z], [xb, -gy, z]], [[x, gy, z], [xb, gy, z]]]
+        for t in np.arange(0.0, 1.0 + 1e-6, step / depth):
+            xt = x + (xb - x) * t
+            net += [[[xt, -gy, 0], [xt, -gy, gh]], [[xt, gy, 0], [xt, gy, gh]], [[xt, -gy, gh], [xt, gy, gh]]]
+    return posts, frame, np.asarray(net, float)
+
+
+@dataclass
+class Frame:
+    """One frame to render: the world, the camera, the robots and the ball (None: no ball),
+    motion blur as (length px, angle rad) or None."""
+
+    world: World
+    camera: Camera
+    robots: list[Humanoid]
+    ball: Ball | None
+    blur: tuple[float, float] | None = None
+
+
+@dataclass
+class Rendered:
+    image: np.ndarray
+    seg: np.ndarray
+    boxes: np.ndarray
+    box_classes: list[str]
+    keypoints: np.ndarray
+    robot_index: list[int]  # which Frame.robots each keypoint row belongs to
+
+
+def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Ray-cast floor and walls: (image (H, W, 3) float32, seg (H, W) uint8).
+
+    The rays are cast on a half-resolution grid and the texture coordinates upsampled
+    bilinearly (the pixel -> floor map is smooth; the error is a small fraction of a pixel
+    footprint below the horizon). Image and masks come from the same full-resolution
+    texture lookup, so they agree exactly with each other."""
+    w, h = cam.width, cam.height
+    gw, gh = -(-w // 2), -(-h // 2)
+    dx, dy, dz = cam.pixel_rays(gw, gh)
+    px, py, pz = cam.position
+    lx, ly, wall_h = world.room
+    tex = field_texture(world.spec.name, world.texture_variant)
+    inv = 1.0 / tex.res
+    # Floor hit distance, capped beyond the room (remap works in fixed point).
+    t = np.minimum(pz / np.maximum(-dz, 1e-6), 2 * (lx + ly))
+    hx, hy = px + t * dx, py + t * dy
+    # > 0 exactly where the ray meets the floor inside the room, i.e. before any wall.
+    margin = np.where(dz < 0, np.minimum(lx - np.abs(hx), ly - np.abs(hy)), -1.0).astype(np.float32)
+    size = (w, h)
+    map_x = cv2.resize((hx - tex.x0) * inv - 0.5, size, interpolation=cv2.INTER_LINEAR)
+    map_y = cv2.resize((hy - tex.y0) * inv - 0.5, size, interpolation=cv2.INTER_LINEAR)
+    looked = cv2.remap(tex.texels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0))
+
+    # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
+    # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x3 transform.
+    k = world.grass_contrast
+    g, ln, fl = world.grass / 255, world.line / 255, world.floor
+    mix = np.stack([g * k, g * (1 - k / 2) - fl / 255, ln - fl / 255, fl], axis=1).astype(np.float32)
+    image = cv2.transform(looked.astype(np.float32), mix)
+
+    seg = ((looked[..., 1] + looked[..., 2]) > 127).astype(np.uint8) + (looked[..., 2] > 127)
+    if margin.min() <= 0:
+        ground = cv2.resize(margin, size, interpolation=cv2.INTER_LINEAR) > 0
+        seg *= ground
+        # Walls only on the grid rows that can reach a wall pixel (one spare row each side).
+        rows = np.nonzero(margin.min(axis=1) <= 0)[0]
+        r0, r1 = max(0, rows[0] - 1), min(gh, rows[-1] + 2)
+        sx, sy, sz = dx[r0:r1], dy[r0:r1], dz[r0:r1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = (np.copysign(lx, sx) - px) / sx
+            ty = (np.copysign(ly, sy) - py) / sy
+        tw = np.minimum(np.minimum(tx, ty), 4 * (lx + ly))
+        wx, wy, wz = px + tw * sx, py + tw * sy, pz + tw * sz
+        # Along-wall coordinate: x + y runs continuously round the corners; the y walls are
+        # shifted by a perimeter so that opposite walls show different parts of the strip.
+        along = wx + wy + np.where(tx < ty, 0.0, 2 * (lx + ly))
+        wt = world.wall_texture
+        wmx = ((along + (lx + ly)) * (wt.shape[1] / (4 * (lx + ly))) - 0.5).astype(np.float32)
+        wmy = np.clip((wall_h - wz) * (wt.shape[0] / wall_h) - 0.5, -1, wt.shape[0]).astype(np.float32)
+        walls = np.zeros((gh, gw, 3), np.float32)
+        walls[r0:r1] = cv2.remap(wt, wmx, wmy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        f0, f1 = max(0, (r0 * h) // gh - 2), min(h, -(-(r1 * h) // gh) + 2)
+        walls_full = cv2.resize(walls, size, interpolation=cv2.INTER_LINEAR)
+        np.copyto(image[f0:f1], walls_full[f0:f1], where=~ground[f0:f1, :, None])
+    return image, seg
+
+
+def _shadows(image: np.ndarray, ground_mask: np.ndarray, cam: Camera, world: World, solids: list[Solid], ball: Ball | None) -> None:
+    """Darken the floor where the light's projection of the solids and the ball lands."""
+    light = world.light_dir
+    polys = [s.verts for s in solids]
+    if ball is not None:
+        ang = np.linspace(0, 2 * math.pi, 12, endpoint=False)
+        r = world.spec.ball_diameter / 2
+        polys.append(ball.position + r * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1))
+    if not polys:
+        return
+    counts = [len(p) for p in polys]
+    verts = np.concatenate(polys)
+    ground = verts - (verts[:, 2:3] / light[2]) * light[None, :]
+    ground[:, 2] = 0.0
+    uv, z = cam.project(ground)
+    mask = np.zeros(image.shape[:2], np.uint8)
+    start = 0
+    h, w = mask.shape
+    for n in counts:
+        pts, depth = uv[start:start + n], z[start:start + n]
+        start += n
+        if depth.min() <= NEAR:
+            continue
+        if pts[:, 0].max() < 0 or pts[:, 1].max() < 0 or pts[:, 0].min() > w or pts[:, 1].min() > h:
+            continue
+        hull = cv2.convexHull(np.round((pts - 0.5) * 16).astype(np.int32))
+        cv2.fillConvexPoly(mask, hull, 255, cv2.LINE_8, 4)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    if not len(rows):
+        return
+    r0, r1 = rows[0], rows[-1] + 1
+    k = max(3, int(w / 160) | 1)
+    soft = cv2.blur(mask, (k, k))[r0:r1].astype(np.float32) * (world.shadow / 255.0)
+    soft *= ground_mask[r0:r1]
+    image[r0:r1] *= (1.0 - soft)[..., None]
+
+
+def _draw_ball(image: np.ndarray, idbuf: np.ndarray, cam: Camera, world: World, ball: Ball, pid: int) -> None:
+    """Per-pixel shaded sphere with 12 dark patches, anti-aliased rim."""
+    radius = world.spec.ball_diameter / 2
+    pts = np.stack([ball.position, ball.position + radius * cam.rotation[0]])
+    uv, z = cam.project(pts)
+    if z[0] <= NEAR + radius:
+        return
+    (uc, vc), rp = uv[0], float(np.linalg.norm(uv[1] - uv[0]))
+    h, w = idbuf.shape
+    x0, x1 = max(0, int(uc - rp - 1)), min(w, int(uc + rp + 2))
+    y0, y1 = max(0, int(vc - rp - 1)), min(h, int(vc + rp + 2))
+    if x0 >= x1 or y0 >= y1 or rp < 0.3:
+        return
+    gx = ((np.arange(x0, x1, dtype=np.float32) + 0.5) - uc) / rp
+    gy = ((np.arange(y0, y1, dtype=np.float32) + 0.5) - vc) / rp
+    d2 = gx[None, :] ** 2 + gy[:, None] ** 2
+    alpha = np.clip((1 - np.sqrt(d2)) * rp + 0.5, 0, 1)
+    nz = -np.sqrt(np.maximum(0, 1 - d2))
+    n_cam = np.stack([np.broadcast_to(gx[None, :], d2.shape), np.broadcast_to(gy[:, None], d2.shape), nz], axis=-1)
+    n_world = n_cam @ cam.rotation.astype(np.float32)
+    n_ball = n_world @ ball.orientation.astype(np.float32)
+    patch = (n_ball @ _ICO.T).max(axis=-1) > 0.93
+    lambert = np.maximum(0, -(n_world @ world.light_dir.astype(np.float32)))
+    shade = world.ambient + world.diffuse * 1.3 * lambert
+    colour = np.where(patch[..., None], ball.patch.astype(np.float32), ball.base.astype(np.float32)) * shade[..., None]
+    a = alpha[..., None]
+    region = image[y0:y1, x0:x1]
+    region += a * (colour - region)
+    idbuf[y0:y1, x0:x1][d2 < 1] = pid
+
+
+def _draw_net(image: np.ndarray, cam: Camera, world: World, net: np.ndarray) -> None:
+    # Split strands into ~0.3 m pieces so that lens distortion bends them.
+    pieces = 4
+    t = np.linspace(0, 1, pieces + 1)
+    pts = net[:, :1] + (net[:, 1:] - net[:, :1]) * t[None, :, None]
+    seg = np.stack([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 3)
+    uv, z = cam.project(seg)
+    uv = uv.reshape(-1, 2, 2)
+    ok = np.isfinite(uv).all(axis=(1, 2))
+    h, w = image.shape[:2]
+    inside = ok & (uv[..., 0].max(axis=1) > 0) & (uv[..., 0].min(axis=1) < w) & (uv[..., 1].max(axis=1) > 0) & (uv[..., 1].min(axis=1) < h)
+    if inside.any():
+        lines = np.round((uv[inside] - 0.5) * 16).astype(np.int32)
+        cv2.polylines(image, list(lines), False, (world.net_colour * world.ambient * 1.2).tolist(), 1, cv2.LINE_8, 4)
+
+
+def _project_solids(solids: list[Solid], cam: Camera, world: World):
+    """Project all solids at once: vertex uv (V, 2) and depth (V,), vertex points for
+    OpenCV (int32, 4 fractional bits), per face: facing the camera, shaded BGR colour and
+    its polygon (F, 4, 2)."""
+    verts = np.concatenate([s.verts for s in solids])
+    uv, z = cam.project(verts)
+    pts = np.round(np.nan_to_num(uv - 0.5, nan=-1e5) * 16).clip(-2**28, 2**28).astype(np.int32)
+    faces = np.concatenate([s.faces + off for s, off in zip(solids, np.cumsum([0] + [len(s.verts) for s in solids[:-1]]))])
+    normals = np.concatenate([s.normals for s in solids])
+    centres = verts[faces].mean(axis=1)
+    facing = np.einsum("fi,fi->f", np.asarray(cam.position)[None] - centres, normals) > 0
+    light = world.ambient + world.diffuse * np.maximum(0, -(normals @ world.light_dir)) + 0.08 * np.maximum(0, normals[:, 2])
+    colours = np.concatenate([np.repeat(s.colour[None], len(s.faces), 0) for s in solids]) * light[:, None]
+    return uv, z, pts, facing, colours, pts[faces]
+
+
+def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
+    """Draw one frame and derive its labels (see the module docstring for the rules)."""
+    world, cam = frame.world, frame.camera
+    h, w = cam.height, cam.width
+    image, seg = _ground_and_walls(world, cam)
+    ground_mask = (seg > 0).astype(np.float32)  # shadows land on the carpet only
+
+    # Objects: (depth, kind, payload). Robots get ids 10 + 12 r + part.
+    robot_geo = [humanoid_geometry(r) for r in frame.robots]
+    robot_solids = [box_solids(c, a, hs, r.look.colours, [10 + 12 * i + p for p in range(12)]) for i, (r, (c, a, hs, _)) in enumerate(zip(frame.robots, robot_geo))]
+    people_solids = []
+    for person in world.people:
+        c, a, hs, _ = humanoid_geometry(person)
+        people_solids.append(box_solids(c, a, hs, person.look.colours, [1] * 12))
+    posts, goal_frame, net = world.goals
+    _shadows(image, ground_mask, cam, world, [s for group in robot_solids for s in group] + posts, frame.ball)
+
+    # Draw groups: (solids, ids). Robots, posts, the ball keep their label ids; every other
+    # object gets its own id from 130 on, so that occlusion tests can tell objects apart.
+    groups: list[tuple[list[Solid], list[int]]] = [(g, [s.pid for s in g]) for g in robot_solids]
+    groups += [([p], [p.pid]) for p in posts]
+    others = people_solids + [[c] for c in world.clutter] + [goal_frame]
+    groups += [(g, [min(255, 130 + k)] * len(g)) for k, g in enumerate(others)]
+    all_solids = [s for g, _ in groups for s in g]
+    uv, z, pts, facing, colours, polys = _project_solids(all_solids, cam, world)
+    origin = np.asarray(cam.position)
+
+    objects = []  # (distance, kind, payload), drawn far to near
+    spans = {}
+    vstart, fstart = 0, 0
+    for g, ids in groups:
+        entries = []
+        for s, pid in zip(g, ids):
+            entries.append((vstart, vstart + len(s.verts), fstart, fstart + len(s.faces), pid))
+            spans[id(s)] = (vstart, vstart + len(s.verts))
+            vstart += len(s.verts)
+            fstart += len(s.faces)
+        centre = np.concatenate([s.verts for s in g]).mean(axis=0)
+        objects.append((float(np.linalg.norm(centre - origin)), "solids", entries))
+    if frame.ball is not None:
+        objects.append((float(np.linalg.norm(frame.ball.position - origin)), "ball", None))
+    for sign in (1.0, -1.0):
+        back = np.array([sign * (world.spec.length / 2 + world.spec.goal_depth), 0.0, world.spec.goal_height / 2])
+        objects.append((float(np.linalg.norm(back - origin)), "net", net[net[:, 0, 0] * sign > 0]))
+    objects.sort(key=lambda o: -o[0])
+    starts = np.cumsum([0] + [len(s.verts) for s in all_solids[:-1]])
+    depth_mean, depth_min = np.zeros(len(z)), np.zeros(len(z))  # indexed by a solid's first vertex
+    depth_mean[starts] = np.add.reduceat(z, starts) / np.diff(np.append(starts, len(z)))
+    depth_min[starts] = np.minimum.reduceat(z, starts)
+
+    idbuf = np.zeros((h, w), np.uint8)
+    rank = np.zeros(256, np.int32)  # drawing order per id, to tell nearer occluders
+    for order_i, (_, kind, payload) in enumerate(objects):
+        if kind == "ball":
+            rank[2] = order_i
+            _draw_ball(image, idbuf, cam, world, frame.ball, 2)
+        elif kind == "net":
+            _draw_net(image, cam, world, payload)
+        else:
+            for v0, v1, f0, f1, pid in sorted(payload, key=lambda e: -depth_mean[e[0]]):
+                rank[pid] = order_i
+                if depth_min[v0] <= NEAR:
+                    continue
+                p = uv[v0:v1]
+                if p[:, 0].max() < 0 or p[:, 1].max() < 0 or p[:, 0].min() > w or p[:, 1].min() > h:
+                    continue
+                cv2.fillConvexPoly(idbuf, cv2.convexHull(pts[v0:v1]), pid, cv2.LINE_8, 4)
+                for f in range(f0, f1):
+                    if facing[f]:
+                        cv2.fillConvexPoly(image, polys[f], colours[f].tolist(), cv2.LINE_8, 4)
+
+    # Lines hidden by a standing object become field; people and clutter stand off the carpet.
+    seg[(idbuf > 0) & (seg == 2)] = 1
+    boxes, classes = [], []
+    def visible_box(lo: int, hi: int, region: tuple[int, int, int, int]) -> list[float] | None:
+        x0, y0, x1, y1 = region
+        sub = idbuf[y0:y1, x0:x1]
+        hit = (sub >= lo) & (sub <= hi)
+        if hit.sum() < MIN_VISIBLE_PIXELS:
+            return None
+        cols, rows = np.nonzero(hit.any(axis=0))[0], np.nonzero(hit.any(axis=1))[0]
+        return [float(x0 + cols[0]), float(y0 + rows[0]), float(x0 + cols[-1] + 1), float(y0 + rows[-1] + 1)]
+
+    def region_of(points_uv: np.ndarray, pad: float) -> tuple[int, int, int, int] | None:
+        p = points_uv[np.isfinite(points_uv).all(axis=1)]
+        if not len(p):
+            return None
+        x0, y0 = np.floor(p.min(axis=0) - pad).astype(int)
+        x1, y1 = np.ceil(p.max(axis=0) + pad).astype(int)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        return (x0, y0, x1, y1) if x0 < x1 and y0 < y1 else None
+
+    if frame.ball is not None:
+        r = world.spec.ball_diameter / 2
+        buv, _ = cam.project(frame.ball.position[None] + r * np.concatenate([np.eye(3), -np.eye(3)]) * 1.5)
+        reg = region_of(buv, 3)
+        box = visible_box(2, 2, reg) if reg else None
+        if box:
+            boxes.append(box)
+            classes.append("ball")
+    for post in posts:
+        v0, v1 = spans[id(post)]
+        if z[v0:v1].min() <= NEAR:
+            continue
+        reg = region_of(uv[v0:v1], 2)
+        box = visible_box(post.pid, post.pid, reg) if reg else None
+        if box:
+            boxes.append(box)
+            classes.append("goalpost")
+    keypoints, robot_index = [], []
+    for i, (group, (_, _, _, kp_world)) in enumerate(zip(robot_solids, robot_geo)):
+        first, last = spans[id(group[0])], spans[id(group[-1])]
+        span_uv = uv[first[0]:last[1]]
+        reg = region_of(span_uv, 2)
+        lo, hi = 10 + 12 * i, 10 + 12 * i + 11
+        box = visible_box(lo, hi, reg) if reg else None
+        if not box:
+            continue
+        boxes.append(box)
+        classes.append("robot")
+        robot_index.append(i)
+        kuv, kz = cam.project(kp_world)
+        kps = np.zeros((6, 3), np.float32)
+        own_rank = rank[lo]
+        for k in range(6):
+            x, y = kuv[k]
+            if not (kz[k] > NEAR and 0 <= x < w and 0 <= y < h):
+                continue
+            shown = int(idbuf[int(y), int(x)])
+            if lo <= shown <= hi:
+                v = 2 if shown - lo in KEYPOINT_VISIBLE_PARTS[k] else 1
+            elif shown != 0 and rank[shown] > own_rank:
+                continue  # a nearer object hides it
+            else:
+                v = 2  # the rim of its own part: nothing nearer covers it
+            kps[k] = (x, y, v)
+        keypoints.append(kps)
+
+    image = _finish(image, world, cam, frame.blur, rng)
+    return Rendered(
+        image=image, seg=seg,
+        boxes=np.asarray(boxes, np.float32).reshape(-1, 4), box_classes=classes,
+        keypoints=np.asarray(keypoints, np.float32).reshape(-1, 6, 3), robot_index=robot_index,
+    )
+
+
+@lru_cache(maxsize=8)
+def _radial_map(w: int, h: int) -> np.ndarray:
+    x = (np.arange(w, dtype=np.float32) + 0.5 - w / 2) / (w / 2)
+    y = (np.arange(h, dtype=np.float32) + 0.5 - h / 2) / (w / 2)
+    return x[None, :] ** 2 + y[:, None] ** 2
+
+
+_NOISE_CHUNK = 1 << 20
+
+
+@lru_cache(maxsize=64)
+def _noise_chunk(index: int) -> np.ndarray:
+    return np.random.default_rng([1234, index]).standard_normal(_NOISE_CHUNK).astype(np.float32)
+
+
+@lru_cache(maxsize=4)
+def _noise_bank(chunks: int) -> np.ndarray:
+    return np.concatenate([_noise_chunk(i) for i in range(chunks)])
+
+
+def _sensor_noise(n: int, rng: np.random.Generator) -> np.ndarray:
+    """n unit Gaussian values: a random window of a fixed bank (drawing fresh normals for
+    every pixel costs more than the rest of the frame). The bank is made of seeded chunks,
+    so its content never depends on which sizes were asked for before."""
+    bank = _noise_bank(max(4, -(-n // _NOISE_CHUNK) + 1))
+    start = int(rng.integers(0, len(bank) - n))
+    return bank[start:start + n]
+
+
+def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, float] | None, rng: np.random.Generator) -> np.ndarray:
+    """Motion blur, exposure/white balance with vignetting, sensor noise -> uint8 BGR."""
+    if blur is not None and blur[0] >= 1.5:
+        length, angle = blur
+        k = int(math.ceil(length)) | 1
+        kernel = np.zeros((k, k), np.float32)
+        c = k // 2
+        dxl, dyl = math.cos(angle) * length / 2, math.sin(angle) * length / 2
+        cv2.line(kernel, (int(round((c - dxl) * 16)), int(round((c - dyl) * 16))), (int(round((c + dxl) * 16)), int(round((c + dyl) * 16))), 1.0, 1, cv2.LINE_AA, 4)
+        kernel /= kernel.sum()
+        image = cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REFLECT)
+    h, w = image.shape[:2]
+    image = cv2.transform(image, np.diag(world.gain).astype(np.float32))
+    if world.vignette > 0.02:
+        image *= (1.0 - world.vignette * _radial_map(w, h))[..., None]
+    image = cv2.scaleAdd(_sensor_noise(image.size, rng).reshape(image.shape), world.noise_std, image)
+    return cv2.convertScaleAbs(image)  # noise below 0 folds back to a small positive value
+
+
+# ----------------------------------------------------------------------------- random scenes
+
+
+def sample_camera(rng: np.random.Generator, spec: FieldSpec, width: int, height: int) -> Camera:
+    """A robot's head camera somewhere on the carpet, looking down at the field."""
+    u = rng.uniform
+    hfov = math.radians(u(55, 95))
+    k1 = u(-0.22, 0.0) if hfov > math.radians(70) else u(-0.06, 0.02)
+    k2 = u(-0.02, 0.02) if k1 else 0.0
+    cam = Camera(width, height, hfov, (u(-spec.length / 2, spec.length / 2), u(-spec.width / 2 - 0.3, spec.width / 2 + 0.3), u(*spec.camera_height)),
+                 yaw=u(-math.pi, math.pi), pitch=u(0.12, 0.85), roll=rng.normal(0, 0.03), k1=k1, k2=k2)
+    # Keep the distortion monotonic well beyond the image corner.
+    corner = math.hypot(width / 2, height / 2) / cam.fx
+    while math.isfinite(cam._radial_limit[0]) and cam._radial_limit[0] < 1.25 * corner:
+        cam = Camera(width, height, hfov, cam.position, cam.yaw, cam.pitch, cam.roll, cam.k1 / 2, cam.k2 / 2)
+    return cam
+
+
+def _in_view_point(rng: np.random.Generator, cam: Camera, near: float, far: float) -> tuple[float, float]:
+    dist = rng.uniform(near, far)
+    bearing = cam.yaw + rng.uniform(-0.6, 0.6) * cam.hfov
+    return cam.position[0] + dist * math.cos(bearing), cam.position[1] + dist * math.sin(bearing)
+
+
+def sample_frame(rng: np.random.Generator, width: int = 640, height: int = 480, league: str = "kid") -> Frame:
+    """A random still: camera, 0-8 robots (most in view) in random poses, a ball (mostly)."""
+    spec = league_spec(league)
+    world = sample_world(rng, league)
+    cam = sample_camera(rng, spec, width, height)
+    scale = spec.robot_height[1]
+    # Robots and ball stay on the field or just beyond its lines (not behind the goals).
+    lim_x, lim_y = spec.length / 2 + 0.2, spec.width / 2 + 0.4
+    taken = [(cam.position[0], cam.position[1])]
+    robots = []
+    for _ in range(int(rng.integers(0, 9))):
+        for _try in range(20):
+            if rng.random() < 0.75:
+                x, y = _in_view_point(rng, cam, 0.6 * scale, 8 * scale)
+            else:
+                x, y = rng.uniform(-lim_x, lim_x), rng.uniform(-lim_y, lim_y)
+            if abs(x) < lim_x and abs(y) < lim_y and all(math.hypot(x - a, y - b) > 0.55 * scale for a, b in taken):
+                break
+        else:
+            continue
+        taken.append((x, y))
+        name = ("standing", "walking", "kicking", "fallen")[int(rng.choice(4, p=[0.3, 0.35, 0.15, 0.2]))]
+        robots.append(Humanoid(sample_robot_look(rng, spec), sample_pose(rng, name), x, y, rng.uniform(-math.pi, math.pi), pose_name=name))
+    ball = None
+    if rng.random() < 0.9:
+        r = spec.ball_diameter / 2
+        for _try in range(20):
+            x, y = _in_view_point(rng, cam, 0.3, 9 * scale) if rng.random() < 0.8 else (rng.uniform(-lim_x, lim_x), rng.uniform(-lim_y, lim_y))
+            if abs(x) < lim_x and abs(y) < lim_y and all(math.hypot(x - a, y - b) > 0.2 * scale for a, b in taken):
+                ball = sample_ball(rng, np.array([x, y, r]))
+                break
+    blur = (rng.uniform(2, 9), rng.uniform(0, math.pi)) if rng.random() < 0.3 else None
+    return Frame(world, cam, robots, ball, blur)
+
+
+def sample_ball(rng: np.random.Generator, position: np.ndarray) -> Ball:
+    base = np.full(3, rng.uniform(215, 250))
+    patch = np.full(3, rng.uniform(10, 50)) if rng.random() < 0.8 else rng.uniform(20, 200, 3)
+    return Ball(np.asarray(position, float), random_rotation(rng), base, patch)
+
+
+def to_sample(frame: Frame, rendered: Rendered, group: str = "", image_id: str = "", source: str = "synthetic") -> Sample:
+    return Sample(
+        image=rendered.image, source=source, image_id=image_id, group=group,
+        boxes=rendered.boxes, box_classes=rendered.box_classes, det_labelled=frozenset(DETECTION_CLASSES),
+        keypoints=rendered.keypoints, seg=rendered.seg, valid=None,
+        meta={"camera": frame.camera.to_dict(), "league": frame.world.spec.name},
+    )
+
+
+def render_scene(rng: np.random.Generator, width: int = 640, height: int = 480, league: str = "kid", group: str = "") -> Sample:
+    """One random labelled scene (see the module docstring); deterministic in the rng state."""
+    if width < 16 or height < 16:
+        raise SynthError(f"image size {width}x{height} is too small (at least 16x16)")
+    frame = sample_frame(rng, width, height, league)
+    return to_sample(frame, render_frame(frame, rng), group=group)
+
+
+def bench_synth(n: int = 50, width: int = 640, height: int = 480, league: str = "kid") -> float:
+    """Images per second of render_scene on one core (OpenCV threads set to 1)."""
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        render_scene(np.random.default_rng(0), width, height, league)  # build the cached texture
+        start = time.perf_counter()
+        for i in range(n):
+            render_scene(np.random.default_rng([0, i]), width, height, league)
+        return n / (time.perf_counter() - start)
+    finally:
+        cv2.setNumThreads(threads)
