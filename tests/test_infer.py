@@ -184,7 +184,7 @@ def tiny_onnx(tmp_path_factory, tiny_ckpt):
 def test_onnx_backend_gives_the_torch_results(tmp_path, tiny_ckpt, tiny_onnx, log_mcap):
     results = {}
     for name, model in (("torch", tiny_ckpt), ("onnx", tiny_onnx)):
-        args = parse_args([str(log_mcap), "--model", str(model), "--jsonl", str(tmp_path / f"{name}.jsonl"), "--threads", "1"])
+        args = parse_args([str(log_mcap), "--model", str(model), "--jsonl", str(tmp_path / f"{name}.jsonl")])
         assert infer.run(args) == 0
         results[name] = [json.loads(line) for line in (tmp_path / f"{name}.jsonl").read_text().splitlines()]
     assert len(results["onnx"]) == len(results["torch"]) == 7
