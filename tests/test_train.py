@@ -61,7 +61,8 @@ def eval_losses(trainer, batch):
 def test_overfitting_a_handful_of_scenes_halves_every_task_loss(tmp_path):
     cfg = tiny_cfg(max_steps=70)
     samples = make_toy_samples(4, seed=3)
-    trainer = Trainer(cfg, tmp_path, train_sources=[samples], progress=False, log=lambda *a: None)
+    # The same 4 scenes 20 times per epoch: few epoch-end checkpoints, many steps.
+    trainer = Trainer(cfg, tmp_path, train_sources=[samples * 20], progress=False, log=lambda *a: None)
     batch = collate([trainer.train_set[i] for i in range(4)])
     before = eval_losses(trainer, batch)
     trainer.run()

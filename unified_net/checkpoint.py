@@ -39,12 +39,23 @@ def atomic_write(path: Path, write) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)  # makes the rename itself survive a power cut
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
         raise
+
+
+def _fsync_dir(folder: Path) -> None:
+    if os.name != "posix":
+        return  # directories cannot be opened for fsync on Windows
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def task_metadata(cfg: Config) -> dict[str, Any]:
@@ -106,16 +117,17 @@ def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float3
     cfg.model.pretrained = None  # the checkpoint holds the weights
     model = UnifiedNet(cfg)
     state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in ckpt["model"].items()}
-    missing, unexpected = model.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise CheckpointError(
-            f"{path}: weights do not match the architecture in its config "
-            f"({len(missing)} missing, e.g. {missing[:3]}; {len(unexpected)} unexpected, e.g. {unexpected[:3]})"
-        )
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as err:
-        raise CheckpointError(f"{path}: weights do not match the architecture in its config: {str(err)[:300]}") from None
+        own = model.state_dict()
+        missing = [k for k in own if k not in state]
+        unexpected = [k for k in state if k not in own]
+        shapes = [k for k in state if k in own and own[k].shape != state[k].shape]
+        raise CheckpointError(
+            f"{path}: weights do not match the architecture in its config "
+            f"({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} of another shape, e.g. {(missing + unexpected + shapes)[:3]})"
+        ) from None
     return model.eval(), cfg
 
 
