@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from heads.common import cell_to_pixel, gaussian_peaks, local_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.common import gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 
 SIZE_SCALE = 64.0
 CENTRE_ANCHORED = frozenset({"ball"})  # every other class is anchored at its bottom centre
@@ -46,7 +46,7 @@ class BlobHead(nn.Module):
 
 
 class BlobCodec:
-    """Encode boxes into blob/size targets and decode maps back into detections."""
+    """Encode boxes into blob/size targets (decoding lives in unified_net.parser)."""
 
     stride = 4
 
@@ -80,25 +80,3 @@ class BlobCodec:
                         size[1, v, u] = (boxes[i, 3] - boxes[i, 1]) / SIZE_SCALE
                         size_mask[0, v, u] = 1.0
         return {"heatmap": heat, "class_weight": class_weight, "mask": pool_mask(valid, hw, s), "size": size, "size_mask": size_mask}
-
-    def decode(self, heatmap: np.ndarray, size: np.ndarray | None, threshold: float = 0.3, min_distance: float = 12.0):
-        """(C, h, w) heatmap [+ (2, h, w) size] -> [(class, score, x, y, box or None)] in input
-        pixels, strongest first; peaks of one class closer than min_distance px are merged."""
-        out = []
-        for ci, cname in enumerate(self.classes):
-            kept: list[tuple[float, float, float]] = []
-            for score, u, v in local_peaks(heatmap[ci], threshold):
-                x, y = cell_to_pixel(np.array([u, v]), self.stride)
-                if any((x - kx) ** 2 + (y - ky) ** 2 < min_distance**2 for _, kx, ky in kept):
-                    continue
-                kept.append((score, float(x), float(y)))
-            for score, x, y in kept:
-                box = None
-                if size is not None:
-                    iu = int(np.clip(round(float(pixel_to_cell(x, self.stride))), 0, heatmap.shape[2] - 1))
-                    iv = int(np.clip(round(float(pixel_to_cell(y, self.stride))), 0, heatmap.shape[1] - 1))
-                    bw, bh = max(0.0, float(size[0, iv, iu])) * SIZE_SCALE, max(0.0, float(size[1, iv, iu])) * SIZE_SCALE
-                    box = box_from_anchor(cname, x, y, bw, bh)
-                out.append((cname, min(1.0, score), x, y, box))
-        out.sort(key=lambda d: -d[1])
-        return out

@@ -12,6 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from unified_net.postprocess import input_to_cell as pixel_to_cell  # noqa: F401  (one convention, one place)
+
 
 def output_conv(in_ch: int, out_ch: int) -> nn.Sequential:
     """BN -> ReLU -> 3x3 conv: the paper's head block (linear output, no activation)."""
@@ -21,14 +23,6 @@ def output_conv(in_ch: int, out_ch: int) -> nn.Sequential:
 def cell_centres(n: int, stride: int) -> np.ndarray:
     """(n,) input-pixel coordinates of the centres of n output cells at `stride`."""
     return (np.arange(n, dtype=np.float32) + 0.5) * stride
-
-
-def pixel_to_cell(xy: np.ndarray, stride: int) -> np.ndarray:
-    return np.asarray(xy, dtype=np.float32) / stride - 0.5
-
-
-def cell_to_pixel(uv: np.ndarray, stride: int) -> np.ndarray:
-    return (np.asarray(uv, dtype=np.float32) + 0.5) * stride
 
 
 def pool_mask(valid: np.ndarray | None, hw: tuple[int, int], stride: int) -> np.ndarray:
@@ -57,33 +51,6 @@ def gaussian_peaks(centres: np.ndarray, sigmas: np.ndarray, hw: tuple[int, int])
         g = np.exp(-(ys[:, None] ** 2 + xs[None, :] ** 2) / (2 * s * s))
         np.maximum(out[y0:y1, x0:x1], g, out=out[y0:y1, x0:x1])
     return out
-
-
-def _log_parabola_offset(left: float, centre: float, right: float) -> float:
-    """Sub-cell offset of a peak from three samples: exact for a Gaussian (a parabola in log)."""
-    if min(left, centre, right) <= 0:
-        return 0.0
-    l, c, r = np.log(left), np.log(centre), np.log(right)
-    denom = l - 2 * c + r
-    return float(np.clip(0.5 * (l - r) / denom, -0.5, 0.5)) if denom < 0 else 0.0
-
-
-def local_peaks(heatmap: np.ndarray, threshold: float, kernel: int = 3) -> list[tuple[float, float, float]]:
-    """(h, w) map -> [(score, u, v)] local maxima >= threshold, strongest first, refined to
-    sub-cell precision by a log-parabola fit per axis; u, v in cell units. NaN never peaks."""
-    m = np.nan_to_num(np.asarray(heatmap, np.float32), nan=-np.inf, posinf=-np.inf)
-    t = torch.from_numpy(m)[None, None]
-    pooled = torch.nn.functional.max_pool2d(t, kernel, 1, kernel // 2)[0, 0].numpy()
-    ys, xs = np.nonzero((m >= pooled) & (m >= threshold) & np.isfinite(m))
-    h, w = m.shape
-    peaks = []
-    for y, x in zip(ys, xs):
-        c = float(m[y, x])
-        du = _log_parabola_offset(float(m[y, x - 1]), c, float(m[y, x + 1])) if 0 < x < w - 1 else 0.0
-        dv = _log_parabola_offset(float(m[y - 1, x]), c, float(m[y + 1, x])) if 0 < y < h - 1 else 0.0
-        peaks.append((c, x + du, y + dv))
-    peaks.sort(key=lambda p: -p[0])
-    return peaks
 
 
 def masked_mean(per_sample: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:

@@ -54,8 +54,3 @@ class SegmentationCodec:
         ce = F.cross_entropy(up, labels, weight=class_weights, ignore_index=SEG_IGNORE, reduction="none")
         counted = (labels != SEG_IGNORE).float()
         return (ce * counted).sum((1, 2)) / counted.sum((1, 2)).clamp(min=1.0)
-
-    @staticmethod
-    def decode(logits: np.ndarray) -> np.ndarray:
-        """(K, h, w) logits -> (h, w) uint8 class ids (NaN -> background 0)."""
-        return np.nan_to_num(logits, nan=-np.inf).argmax(0).astype(np.uint8)

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from heads.blob import BlobCodec, anchor_points
-from heads.common import cell_to_pixel, local_peaks, pixel_to_cell, pool_mask
+from heads.common import pixel_to_cell, pool_mask
+from unified_net.parser import FrameParser
+from unified_net.postprocess import cell_to_input, find_peaks
+from unified_net.preprocess import Letterbox
 from heads.pose import PoseCodec
 from heads.segmentation import SegmentationCodec
 from unified_net.vocab import DETECTION_CLASSES, SKELETON
@@ -17,15 +20,18 @@ def test_blob_round_trip_recovers_anchor_and_box():
     boxes = np.array([[50.3, 40.7, 70.1, 61.2], [120.0, 30.0, 140.0, 100.0], [200.5, 20.0, 230.0, 110.5]], np.float32)
     classes = ["ball", "goalpost", "robot"]
     t = codec.encode(boxes, classes, frozenset(classes), None, (128, 256))
-    dets = codec.decode(t["heatmap"], t["size"], threshold=0.5)
+    # Decode the targets through the one decoding path: the parser.
+    parser = FrameParser({"ball_goal": {"classes": classes, "threshold": 0.5}})
+    (frame,) = parser.parse({"ball_goal.heatmap": t["heatmap"][None], "ball_goal.size": t["size"][None]}, [Letterbox(128, 256, 128, 256, 1.0)])
+    dets = frame.detections
     assert len(dets) == 3
     anchors = anchor_points(boxes, classes)
     for cls, anchor, box in zip(classes, anchors, boxes):
-        (d,) = [d for d in dets if d[0] == cls]
-        assert np.hypot(d[2] - anchor[0], d[3] - anchor[1]) < 1.0, (cls, d, anchor)
+        (d,) = [d for d in dets if d.cls == cls]
+        assert np.hypot(d.x - anchor[0], d.y - anchor[1]) < 1.0, (cls, d, anchor)
         # Box sizes are stored at the nearest cell: exact in size, the position follows the anchor.
-        assert abs((d[4][2] - d[4][0]) - (box[2] - box[0])) < 1e-3
-        assert abs((d[4][3] - d[4][1]) - (box[3] - box[1])) < 1e-3
+        assert abs((d.box[2] - d.box[0]) - (box[2] - box[0])) < 1e-3
+        assert abs((d.box[3] - d.box[1]) - (box[3] - box[1])) < 1e-3
 
 
 def test_blob_unlabelled_classes_get_zero_weight():
@@ -43,8 +49,8 @@ def test_pose_keypoint_round_trip_within_one_pixel(stride):
     kps = np.concatenate([rng.uniform(20, 180, (1, 6, 2)), np.ones((1, 6, 1))], 2).astype(np.float32)
     maps = codec.keypoint_maps(kps, (192, 224), stride)
     for j in range(6):
-        score, u, v = local_peaks(maps[j], 0.5)[0]
-        x, y = cell_to_pixel(np.array([u, v]), stride)
+        u, v, score = find_peaks(maps[j], 0.5)[0]
+        x, y = cell_to_input(np.array([u, v]), stride)
         assert np.hypot(x - kps[0, j, 0], y - kps[0, j, 1]) < 1.0
     assert np.allclose(maps[6], 1 - maps[:6].max(0))
 

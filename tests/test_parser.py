@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from synthetic_outputs import codec_outputs, robot
 
-from heads.common import cell_to_pixel, pixel_to_cell
+from heads.common import cell_centres
 from tasks import TASKS
 from unified_net.data.sample import Sample
 from unified_net.parser import FrameParser, ParseError
@@ -47,9 +47,9 @@ def scene(orig_hw, net_hw):
 
 
 def test_cell_convention_matches_the_codecs():
-    uv = np.array([[0.0, 3.0], [7.25, 1.5]])
-    np.testing.assert_allclose(cell_to_input(uv, 4), cell_to_pixel(uv, 4))
-    np.testing.assert_allclose(input_to_cell(uv, 2), pixel_to_cell(uv, 2))
+    # The target encoders place Gaussians at cell_centres; the parser maps peaks back with cell_to_input.
+    np.testing.assert_allclose(cell_centres(5, 4), cell_to_input(np.arange(5.0), 4))
+    np.testing.assert_allclose(input_to_cell(cell_centres(5, 2), 2), np.arange(5.0), atol=1e-6)
 
 
 @pytest.mark.parametrize("orig_hw,net_hw", [((240, 320), (256, 320)), ((200, 300), (256, 256)), ((480, 640), (384, 512))])
