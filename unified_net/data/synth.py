@@ -191,26 +191,21 @@ class Camera:
         r = np.linspace(0.0, top, 4001)
         return np.interp(rd, self.distort(r), r)
 
-    def pixel_rays(self, grid_w: int | None = None, grid_h: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World ray directions (not normalised) on a grid_h x grid_w grid of sample points
-        spread over the image as cv2.resize places pixel centres (default: every pixel
-        centre): three (grid_h, grid_w) float32 arrays dx, dy, dz."""
-        w, h = self.width, self.height
-        gw, gh = grid_w or w, grid_h or h
-        xn = ((((np.arange(gw) + 0.5) * (w / gw) - self.cx) / self.fx)[None, :]).astype(np.float32)
-        yn = ((((np.arange(gh) + 0.5) * (h / gh) - self.cy) / self.fx)[:, None]).astype(np.float32)
+    def pixel_rays(self, xs: np.ndarray | None = None, ys: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World ray directions (not normalised) through the image points of the grid
+        xs x ys (pixel coordinates; default: every pixel centre): three (len(ys), len(xs))
+        float32 arrays dx, dy, dz."""
+        xs = np.arange(self.width) + 0.5 if xs is None else np.asarray(xs, float)
+        ys = np.arange(self.height) + 0.5 if ys is None else np.asarray(ys, float)
+        xn = ((xs - self.cx) / self.fx).astype(np.float32)[None, :]
+        yn = ((ys - self.cy) / self.fx).astype(np.float32)[:, None]
         if self.k1 or self.k2:
-            # The undistortion factor is smooth: solve it on a 4x coarser grid placed where
-            # cv2.resize expects its samples, then upsample bilinearly.
-            cw, ch = max(2, -(-gw // 4)), max(2, -(-gh // 4))
-            cu = ((np.arange(cw) + 0.5) * (w / cw) - self.cx) / self.fx
-            cv = ((np.arange(ch) + 0.5) * (h / ch) - self.cy) / self.fx
-            rd = np.sqrt(cu[None, :] ** 2 + cv[:, None] ** 2)
+            rd = np.sqrt(xn * xn + yn * yn)
             factor = (self.undistort_radius(rd) / np.maximum(rd, 1e-12)).astype(np.float32)
-            factor = cv2.resize(factor, (gw, gh), interpolation=cv2.INTER_LINEAR)
             xn, yn = xn * factor, yn * factor
         rot = self.rotation.astype(np.float32)
-        return tuple(np.broadcast_to(xn * rot[0, i] + yn * rot[1, i] + rot[2, i], (gh, gw)) for i in range(3))
+        shape = (len(ys), len(xs))
+        return tuple(np.broadcast_to(xn * rot[0, i] + yn * rot[1, i] + rot[2, i], shape) for i in range(3))
 
     def to_dict(self) -> dict:
         return {
@@ -733,8 +728,14 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     footprint below the horizon). Image and masks come from the same full-resolution
     texture lookup, so they agree exactly with each other."""
     w, h = cam.width, cam.height
-    gw, gh = -(-w // 2), -(-h // 2)
-    dx, dy, dz = cam.pixel_rays(gw, gh)
+    # Grid samples at pixel coordinates -1, 1, 3, ...: a 2x bilinear resize puts them exactly on
+    # the pixel centres, with one spare sample beyond every border (no edge clamping).
+    gw, gh = -(-w // 2) + 2, -(-h // 2) + 2
+    dx, dy, dz = cam.pixel_rays(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1)
+
+    def upsample(grid: np.ndarray) -> np.ndarray:
+        return cv2.resize(grid, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2]
+
     px, py, pz = cam.position
     lx, ly, wall_h = world.room
     tex = field_texture(world.spec.name, world.texture_variant)
@@ -744,9 +745,8 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     hx, hy = px + t * dx, py + t * dy
     # > 0 exactly where the ray meets the floor inside the room, i.e. before any wall.
     margin = np.where(dz < 0, np.minimum(lx - np.abs(hx), ly - np.abs(hy)), -1.0).astype(np.float32)
-    size = (w, h)
-    map_x = cv2.resize((hx - tex.x0) * inv - 0.5, size, interpolation=cv2.INTER_LINEAR)
-    map_y = cv2.resize((hy - tex.y0) * inv - 0.5, size, interpolation=cv2.INTER_LINEAR)
+    map_x = upsample((hx - tex.x0) * inv - 0.5)
+    map_y = upsample((hy - tex.y0) * inv - 0.5)
     looked = cv2.remap(tex.texels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0))
 
     # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
@@ -758,7 +758,7 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
 
     seg = ((looked[..., 1] + looked[..., 2]) > 127).astype(np.uint8) + (looked[..., 2] > 127)
     if margin.min() <= 0:
-        ground = cv2.resize(margin, size, interpolation=cv2.INTER_LINEAR) > 0
+        ground = upsample(margin) > 0
         seg *= ground
         # Walls only on the grid rows that can reach a wall pixel (one spare row each side).
         rows = np.nonzero(margin.min(axis=1) <= 0)[0]
@@ -777,9 +777,8 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
         wmy = np.clip((wall_h - wz) * (wt.shape[0] / wall_h) - 0.5, -1, wt.shape[0]).astype(np.float32)
         walls = np.zeros((gh, gw, 3), np.float32)
         walls[r0:r1] = cv2.remap(wt, wmx, wmy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        f0, f1 = max(0, (r0 * h) // gh - 2), min(h, -(-(r1 * h) // gh) + 2)
-        walls_full = cv2.resize(walls, size, interpolation=cv2.INTER_LINEAR)
-        np.copyto(image[f0:f1], walls_full[f0:f1], where=~ground[f0:f1, :, None])
+        f0, f1 = max(0, 2 * r0 - 2), min(h, 2 * r1 - 2)  # full rows that see only computed samples
+        np.copyto(image[f0:f1], upsample(walls)[f0:f1], where=~ground[f0:f1, :, None])
     return image, seg
 
 
