@@ -69,17 +69,26 @@ class MatchSimulation:
         self.eye = u(*spec.camera_height)
         r = spec.ball_diameter / 2
         self.ball = sample_ball(rng, np.array([u(-1.5, 1.5), u(-1.0, 1.0), r]))
-        self.ball_velocity = np.array([u(-0.8, 0.8), u(-0.6, 0.6), 0.0])
-        self.observer = np.array([u(-spec.length / 3, -0.5), u(-spec.width / 3, spec.width / 3)])
-        self.heading = math.atan2(-self.observer[1], -self.observer[0] + 1e-9) + u(-0.3, 0.3)
-        self.pan, self.tilt = 0.0, 0.5
+        angle = u(-math.pi, math.pi)
+        self.ball_velocity = np.array([math.cos(angle), math.sin(angle), 0.0]) * u(0.5, 1.5)
+        # The observer starts a couple of metres from the ball, facing it.
+        around = u(-math.pi, math.pi)
+        self.observer = self.ball.position[:2] + 2.0 * self.scale * np.array([math.cos(around), math.sin(around)])
+        self.heading = around + math.pi
+        self.pan, self.tilt = 0.0, 0.4
         self.walk_phase = 0.0
+        self.time = 0.0
         self.players: list[_Player] = []
         for i in range(int(rng.integers(4, 7))):
-            x, y = u(-spec.length / 2 + 0.5, spec.length / 2 - 0.5), u(-spec.width / 2 + 0.3, spec.width / 2 - 0.3)
+            if i < 3:  # some play near the ball, the others anywhere on the field
+                a, d = u(-math.pi, math.pi), u(0.8, 3.0) * self.scale
+                x, y = self.ball.position[0] + d * math.cos(a), self.ball.position[1] + d * math.sin(a)
+            else:
+                x, y = u(-spec.length / 2 + 0.5, spec.length / 2 - 0.5), u(-spec.width / 2 + 0.3, spec.width / 2 - 0.3)
+            x, y = float(np.clip(x, -self.limit[0], self.limit[0])), float(np.clip(y, -self.limit[1], self.limit[1]))
             base = sample_pose(rng, "standing")
             body = Humanoid(sample_robot_look(rng, spec), base, x, y, u(-math.pi, math.pi), pose_name="walking")
-            player = _Player(body, base, speed=u(0.15, 0.3) * self.scale / 0.95 * 1.2, phase=u(0, 2 * math.pi), chaser=i < 2)
+            player = _Player(body, base, speed=u(0.2, 0.35) * self.scale / 0.95, phase=u(0, 2 * math.pi), chaser=i < 2)
             player.target = self._waypoint()
             self.players.append(player)
 
@@ -174,20 +183,22 @@ class MatchSimulation:
         self.ball_velocity[:2] = (speed * math.cos(angle), speed * math.sin(angle))
 
     def _step_observer(self, dt: float) -> None:
+        self.time += dt
         to_ball = self.ball.position[:2] - self.observer
         dist = float(np.hypot(*to_ball))
         wanted = math.atan2(to_ball[1], to_ball[0])
         turn = (wanted - self.heading + math.pi) % (2 * math.pi) - math.pi
         self.heading += max(-0.6 * dt, min(0.6 * dt, turn))
-        walking = dist > 1.2 * self.scale
-        if walking:
-            self.observer += np.array([math.cos(self.heading), math.sin(self.heading)]) * 0.2 * self.scale * dt
+        if dist > 2.0 * self.scale:
+            self.observer += np.array([math.cos(self.heading), math.sin(self.heading)]) * 0.25 * self.scale * dt
             self.walk_phase += 2 * math.pi * 1.8 * dt
-        # The head tracks the ball through a first-order lag, within its joint limits.
+        # The head tracks the ball through a first-order lag within its joint limits; with the
+        # ball near, it also scans left and right to see the field.
         rel = (wanted - self.heading + math.pi) % (2 * math.pi) - math.pi
-        pan = max(-1.4, min(1.4, rel))
-        tilt = max(0.1, min(1.0, math.atan2(self.eye - self.ball.position[2], max(dist, 0.1))))
-        k = 1 - math.exp(-dt / 0.25)
+        scan = 0.8 * math.sin(2 * math.pi * self.time / 7.0) if dist < 2.5 * self.scale else 0.0
+        pan = max(-1.4, min(1.4, rel + scan))
+        tilt = max(0.12, min(0.65, math.atan2(self.eye - self.ball.position[2], max(dist, 0.1))))
+        k = 1 - math.exp(-dt / 0.3)
         self.pan += k * (pan - self.pan)
         self.tilt += k * (tilt - self.tilt)
 
