@@ -354,10 +354,10 @@ def prism_solid(a: np.ndarray, b: np.ndarray, radius: float, colour: np.ndarray,
 
 # ----------------------------------------------------------------------------- humanoids
 
-# Parts of a humanoid, in drawing-id order; keypoints sit inside these parts.
+# Parts of a humanoid, in drawing-id order; keypoints sit inside the head, trunk, lower arms
+# (hands) and feet. A keypoint counts as visible (v=2) when its pixel shows one of these parts
+# of its own robot (its part or the neighbouring one).
 PARTS = ("head", "trunk", "r_upper_arm", "r_lower_arm", "l_upper_arm", "l_lower_arm", "r_thigh", "r_shank", "r_foot", "l_thigh", "l_shank", "l_foot")
-KEYPOINT_PART = (0, 1, 3, 5, 8, 11)
-# A keypoint counts as visible (v=2) when its pixel shows one of these parts of its robot.
 KEYPOINT_VISIBLE_PARTS = ((0,), (1,), (3, 2), (5, 4), (8, 7), (11, 10))
 _DIM_NAMES = ("foot_h", "foot_len", "foot_w", "shank", "thigh", "leg_t", "hip_w", "trunk_h", "trunk_w", "trunk_d", "neck", "head_w", "head_d", "head_h", "upper_arm", "lower_arm", "arm_t")
 _ROBOT_DIMS = np.array([0.035, 0.17, 0.09, 0.21, 0.20, 0.075, 0.065, 0.27, 0.25, 0.15, 0.03, 0.16, 0.15, 0.15, 0.17, 0.18, 0.06])
@@ -400,12 +400,13 @@ class Pose:
 
 @dataclass
 class Humanoid:
+    """A robot or a person: look, joint angles, position on the floor (m) and heading (rad)."""
+
     look: Look
     pose: Pose
     x: float
     y: float
     yaw: float
-    kind: str = "robot"  # "robot" (labelled) or "person" (clutter)
     pose_name: str = "standing"
 
 
@@ -648,7 +649,7 @@ def sample_world(rng: np.random.Generator, league: str = "kid") -> World:
         x, y = _beyond_carpet(rng, spec, room, 0.3)
         pose = sample_pose(rng, "walking" if rng.random() < 0.4 else "standing")
         pose.shoulder_roll[:] = u(0.02, 0.15, 2)
-        world.people.append(Humanoid(sample_person_look(rng), pose, x, y, u(-math.pi, math.pi), kind="person"))
+        world.people.append(Humanoid(sample_person_look(rng), pose, x, y, u(-math.pi, math.pi)))
     for _ in range(int(rng.integers(2, 10))):
         x, y = _beyond_carpet(rng, spec, room, 0.5)
         size = np.array([u(0.2, 1.6), u(0.2, 0.8), u(0.1, 1.0)])
@@ -669,24 +670,25 @@ def _beyond_carpet(rng: np.random.Generator, spec: FieldSpec, room: tuple[float,
 # ----------------------------------------------------------------------------- rendering
 
 
-def goal_solids(world: World) -> tuple[list[Solid], list[Solid], np.ndarray]:
-    """(posts (4 solids, pid 3..6), crossbars and net frame (pid 1), net line segments
-    (S, 2, 3)) of both goals."""
-    spec = world.spec
+@lru_cache(maxsize=4)
+def _goal_geometry(league: str) -> tuple[tuple[Solid, ...], tuple[Solid, ...], np.ndarray]:
+    """Colourless goal solids of a league (built once): see goal_solids."""
+    spec = league_spec(league)
     r = spec.post_diameter / 2
+    white = np.full(3, 255.0)
     posts, frame, net = [], [], []
     half_l, gy, gh, depth = spec.length / 2, spec.goal_width / 2 + r, spec.goal_height, spec.goal_depth
     pid = 3
     for sign in (1.0, -1.0):
         x = sign * (half_l - spec.line_width / 2)
         for y in (-gy, gy):
-            posts.append(prism_solid([x, y, 0.0], [x, y, gh + r], r, world.goal_colour, pid))
+            posts.append(prism_solid([x, y, 0.0], [x, y, gh + r], r, white, pid))
             pid += 1
-        frame.append(prism_solid([x, -gy - r, gh], [x, gy + r, gh], r, world.goal_colour, 1))
+        frame.append(prism_solid([x, -gy - r, gh], [x, gy + r, gh], r, white, 1))
         xb = x + sign * depth
         thin = 0.02
         for a, b in (([xb, -gy, 0], [xb, -gy, gh]), ([xb, gy, 0], [xb, gy, gh]), ([xb, -gy, gh], [xb, gy, gh]), ([x, -gy, gh], [xb, -gy, gh]), ([x, gy, gh], [xb, gy, gh])):
-            frame.append(prism_solid(a, b, thin, world.goal_colour * 0.9, 1))
+            frame.append(prism_solid(a, b, thin, white, 1))
         step = 0.15
         for y in np.arange(-gy, gy + 1e-6, step):  # back and top, vertical strands
             net += [[[xb, y, 0], [xb, y, gh]], [[x, y, gh], [xb, y, gh]]]
@@ -695,7 +697,18 @@ def goal_solids(world: World) -> tuple[list[Solid], list[Solid], np.ndarray]:
         for t in np.arange(0.0, 1.0 + 1e-6, step / depth):
             xt = x + (xb - x) * t
             net += [[[xt, -gy, 0], [xt, -gy, gh]], [[xt, gy, 0], [xt, gy, gh]], [[xt, -gy, gh], [xt, gy, gh]]]
-    return posts, frame, np.asarray(net, float)
+    return tuple(posts), tuple(frame), np.asarray(net, float)
+
+
+def goal_solids(world: World) -> tuple[list[Solid], list[Solid], np.ndarray]:
+    """(posts (4 solids, pid 3..6), crossbars and net frame (pid 1), net line segments
+    (S, 2, 3)) of both goals, in the world's goal colour."""
+    posts, frame, net = _goal_geometry(world.spec.name)
+
+    def paint(solids: tuple[Solid, ...]) -> list[Solid]:
+        return [Solid(s.verts, s.faces, s.normals, world.goal_colour, s.pid) for s in solids]
+
+    return paint(posts), paint(frame), net
 
 
 @dataclass
@@ -1163,7 +1176,9 @@ def bench_synth(n: int = 50, width: int = 640, height: int = 480, league: str = 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        render_scene(np.random.default_rng(0), width, height, league)  # build the cached texture
+        for variant in range(len(STRIPE_WEIGHTS)):  # textures are built once per process
+            field_texture(league, variant)
+        render_scene(np.random.default_rng(0), width, height, league)
         start = time.perf_counter()
         for i in range(n):
             render_scene(np.random.default_rng([0, i]), width, height, league)
