@@ -794,7 +794,10 @@ def load_synthetic_source(cfg: SourceConfig, progress: bool = True, max_bad_frac
     without the renderer); split and limit apply to its samples like to any source."""
     from unified_net.data.synth import load_synthetic
 
-    return SampleList(_select(list(load_synthetic(cfg)), cfg), [])
+    scenes = load_synthetic(cfg)
+    if cfg.split == "all" and cfg.path == "generate":
+        return scenes  # rendered on demand (lazy): fresh scenes cost no memory
+    return SampleList(_select(list(scenes), cfg), [])
 
 
 LOADERS: dict[str, Callable[..., SampleList]] = {
