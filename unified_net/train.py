@@ -1,7 +1,9 @@
 """Masked joint training from a config: one forward per mixed batch, per-task losses.
 
-Input: a validated Config (+ optional in-memory sources for tests). Output: a run folder with
-config.yaml (resolved), metrics.jsonl, last.pt and best.pt (atomic writes, resumable).
+Input: a validated Config (+ optional in-memory sources for tests), in one process or as one
+rank of a torchrun job; train.batch_size is the global batch. Output (rank 0 only): a run
+folder with config.yaml (resolved), metrics.jsonl, last.pt and best.pt (atomic writes, exactly
+resumable: weights, optimiser, LR schedule, sampler position, epoch/step, RNG states).
 """
 
 from __future__ import annotations
@@ -67,13 +69,21 @@ def seed_everything(seed: int, deterministic: bool) -> None:
 
 
 def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]), "numpy": np.random.get_state()[1].tolist()}
+    """Global RNGs (torch, CUDA when present, Python, NumPy) as plain data for a checkpoint."""
+    _, keys, pos, has_gauss, cached = np.random.get_state()
+    state = {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]), "numpy": {"keys": keys.tolist(), "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.cuda.get_rng_state()
+    return state
 
 
 def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     random.setstate((3, tuple(state["python"]), None))
-    np.random.set_state(("MT19937", np.array(state["numpy"], dtype=np.uint32), 624, 0, 0.0))
+    n = state["numpy"]
+    np.random.set_state(("MT19937", np.array(n["keys"], dtype=np.uint32), n["pos"], n["has_gauss"], n["cached"]))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state(state["cuda"])
 
 
 def load_sources(specs, split_default: str, log) -> list[Sequence[Sample]]:
@@ -97,24 +107,45 @@ def make_sampler(sizes: list[int], weights: list[float], seed: int, rank: int, w
     return MixedSampler(sizes, weights, num_samples=None, seed=seed, rank=rank, world_size=world)
 
 
+def parameter_group(name: str) -> str:
+    """'heads.ball_goal.x.weight' -> 'head of task ball_goal'; 'backbone.layer1...' -> 'backbone'."""
+    parts = name.split(".")
+    return f"head of task {parts[1]}" if parts[0] == "heads" else parts[0]
+
+
 class Trainer:
+    """One rank of a (possibly distributed) run; rank 0 alone writes the run folder.
+
+    train.batch_size is the global batch: each of `world_size` processes takes
+    batch_size / world_size samples per step from its shard of the epoch's order, so a
+    config trains the same on any number of processes (and a run can resume on another).
+    """
+
     def __init__(self, cfg: Config, out_dir: str | Path, train_sources=None, val_sources=None, log=print, progress: bool = True, rank: int = 0, world_size: int = 1):
         self.cfg, self.log, self.progress = cfg, log, progress
         self.rank, self.world = rank, world_size
         self.out = Path(out_dir)
         t = cfg.train
+        if t.batch_size % world_size:
+            raise TrainingError(f"train.batch_size {t.batch_size} is the global batch and must be divisible by the {world_size} processes")
+        self.local_batch = t.batch_size // world_size
         if t.threads:
             torch.set_num_threads(t.threads)
         seed_everything(t.seed, t.deterministic)
         self.device = torch.device(t.device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise TrainingError(f"train.device {t.device}: no CUDA GPU is visible to torch (use --device cpu)")
         self.tasks = build_tasks(cfg)
         self.model = build_model(cfg, self.tasks, log=log if rank == 0 else (lambda *_: None)).to(self.device)
         if t.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
+        self.param_dtype = next(self.model.parameters()).dtype
         self.net = self.model
         if world_size > 1:
+            from unified_net.distributed import sync_batchnorm
+
             if t.sync_bn:
-                self.model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
+                self.model = sync_batchnorm(self.model, self.device)
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         hw = (cfg.model.input.height, cfg.model.input.width)
         train_sources = train_sources if train_sources is not None else load_sources(cfg.data.train, "train", log)
@@ -125,108 +156,169 @@ class Trainer:
         weights = [s.weight for s in cfg.data.train] if len(cfg.data.train) == len(train_sources) else [1.0] * len(train_sources)
         self.sampler = make_sampler(self.train_set.samples.sizes, weights, t.seed, rank, world_size)
         self.val_set = TaskDataset(SourceList(self.val_sources), self.tasks, hw, None, t.seed) if self.val_sources else None
+        if self.val_set is not None and len(self.val_set) < world_size:
+            raise TrainingError(f"{len(self.val_set)} validation samples cannot be shared by {world_size} processes")
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
-        self.steps_per_epoch = max(1, len(self.sampler) // t.batch_size)
+        self.steps_per_epoch = max(1, len(self.sampler) // self.local_batch)
         self.total_steps = t.max_steps or t.epochs * self.steps_per_epoch
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda s: lr_factor(cfg, s, self.total_steps))
         self.epoch, self.step, self.best = 0, 0, None
+        self.consumed = 0  # indices of this rank's shard of the current epoch already trained on
         self.history: list[dict] = []
 
-    # -- checkpoints -------------------------------------------------------------------------
-    def state(self, position: int) -> dict:
+    # -- run folder and checkpoints ----------------------------------------------------------
+    def prepare_out(self) -> None:
+        """Rank 0: create the run folder, drop temporaries of a write that was killed, write the
+        resolved config; a folder that cannot be written is a TrainingError naming it."""
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            for stale in self.out.glob(".*.tmp"):  # atomic_write's temporaries: a write that was killed
+                stale.unlink()
+                self.log(f"removed {stale.name}, left by an interrupted write")
+            atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(self.cfg).encode()))
+        except OSError as err:
+            raise TrainingError(f"cannot write to the run folder {self.out}: {err.strerror or err}") from None
+
+    def state(self) -> dict:
         return {
             "optimizer": self.optimizer.state_dict(),
             "scheduler": self.scheduler.state_dict(),
             "epoch": self.epoch,
             "step": self.step,
-            "position": position,  # samples of this epoch already consumed (mid-epoch resume)
+            "position": self.consumed * self.world,  # samples of this epoch's global order consumed
+            "sampler": self.sampler.state_dict(consumed=self.consumed),
+            "world_size": self.world,
             "best": self.best,
             "rng": rng_state(),
         }
 
-    def save(self, name: str, position: int) -> Path:
+    def save(self, name: str) -> Path:
         path = self.out / f"{name}.pt"
         if self.rank == 0:
             try:
-                save_checkpoint(path, self.model, self.cfg, **self.state(position))
+                save_checkpoint(path, self.model, self.cfg, **self.state())
             except OSError as err:
-                raise TrainingError(f"cannot write checkpoint {path}: {err}; the previous checkpoint is untouched") from None
+                raise TrainingError(f"cannot write checkpoint {path} at step {self.step}: {err.strerror or err}; the previous {path.name} is untouched") from None
         return path
 
-    def resume(self, path: str | Path) -> int:
+    def resume(self, path: str | Path) -> None:
+        path = Path(path)
         ckpt = read_checkpoint(path)
+        missing = [k for k in ("optimizer", "scheduler", "epoch", "step", "position", "sampler", "rng") if k not in ckpt]
+        if missing:
+            raise CheckpointError(f"{path}: holds no training state to resume (missing {', '.join(missing)})")
         try:
             self.model.load_state_dict(ckpt["model"])
         except RuntimeError as err:
             raise CheckpointError(f"{path}: checkpoint from another architecture: {str(err)[:300]}") from None
-        if "optimizer" not in ckpt:
-            raise CheckpointError(f"{path}: holds weights only, no training state to resume")
-        self.optimizer.load_state_dict(ckpt["optimizer"])
+        try:
+            self.optimizer.load_state_dict(ckpt["optimizer"])
+            # Same global order, other shard width when the number of processes changed.
+            self.sampler.load_state_dict({**ckpt["sampler"], "world_size": self.world, "position": ckpt["position"] // self.world})
+        except ValueError as err:
+            raise CheckpointError(f"{path}: does not fit this config: {err}") from None
         self.scheduler.load_state_dict(ckpt["scheduler"])
         self.epoch, self.step, self.best = ckpt["epoch"], ckpt["step"], ckpt["best"]
         set_rng_state(ckpt["rng"])
+        if self.rank == 0:
+            self.trim_metrics()
         self.log(f"resumed from {path}: epoch {self.epoch}, step {self.step}, sample {ckpt['position']} of the epoch")
-        return int(ckpt["position"])
+
+    def trim_metrics(self) -> None:
+        """Drop metrics rows written after the resumed checkpoint (and a line cut off by a kill),
+        so metrics.jsonl reads as one uninterrupted run."""
+        path = self.out / "metrics.jsonl"
+        if not path.is_file():
+            return
+        kept = []
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if row.get("step", 0) <= self.step:
+                kept.append(line + "\n")
+        atomic_write(path, lambda f: f.write("".join(kept).encode()))
 
     # -- loop --------------------------------------------------------------------------------
-    def batches(self, start: int):
-        """Batches of the current epoch from sample position `start` on."""
+    def batches(self):
+        """Loader over the rest of this rank's shard of the current epoch (from self.consumed),
+        and the shard position at which the epoch counts as done (the last partial batch is dropped)."""
         self.sampler.set_epoch(self.epoch)
         self.train_set.set_epoch(self.epoch)
-        order = list(iter(self.sampler))[start:]
-        bs = self.cfg.train.batch_size
+        self.consumed = self.sampler.position
+        order = list(iter(self.sampler))
+        bs = self.local_batch
         chunks = [order[i : i + bs] for i in range(0, len(order), bs)]
-        chunks = [c for c in chunks if len(c) == bs] or chunks[:1]
+        if self.consumed == 0:
+            chunks = [c for c in chunks if len(c) == bs] or chunks[:1]  # fewer samples than a batch: one short batch
+        else:
+            chunks = [c for c in chunks if len(c) == bs]
         loader = torch.utils.data.DataLoader(
-            self.train_set, batch_sampler=chunks, collate_fn=collate, num_workers=self.cfg.train.num_workers, persistent_workers=False
+            self.train_set,
+            batch_sampler=chunks,
+            collate_fn=collate,
+            num_workers=self.cfg.train.num_workers,
+            pin_memory=self.device.type == "cuda",
         )
-        return loader, len(chunks)
+        return loader, len(chunks), self.consumed + sum(len(c) for c in chunks)
 
     def to_device(self, images, targets):
-        images = images.to(self.device, non_blocking=True)
+        # Images follow the model's dtype (float64 models, built under torch.set_default_dtype, check numerics).
+        images = images.to(self.device, self.param_dtype, non_blocking=True)
         if self.cfg.train.channels_last:
             images = images.contiguous(memory_format=torch.channels_last)
         targets = {n: {k: v.to(self.device, non_blocking=True) for k, v in t.items()} for n, t in targets.items()}
         return images, targets
 
     def train_step(self, images, targets) -> dict[str, float] | None:
+        """One optimiser step on this rank's part of the global batch -> logged values (averaged
+        over ranks), or None when the batch was skipped (non-finite, nan_policy=skip)."""
+        from unified_net.distributed import all_reduce_sum
+
         t = self.cfg.train
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=t.bf16):
             outputs = self.net(images)
-        outputs = {k: v.float() for k, v in outputs.items()}
+        outputs = {k: v.float() if v.dtype == torch.bfloat16 else v for k, v in outputs.items()}
         total, logged, per_task = compute_losses(outputs, targets, self.tasks)
-        bad = [n for n, v in per_task.items() if not torch.isfinite(v)]
-        if bad:
+        # Every rank must take the same decision, or the others would wait in backward's all-reduce.
+        finite = all_reduce_sum(torch.tensor([float(torch.isfinite(v)) for v in per_task.values()])) == self.world
+        if not finite.all():
+            bad = [n for n, ok in zip(per_task, finite) if not ok]
             return self.non_finite(f"loss of task {', '.join(bad)}")
         self.optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        grads = [p.grad for p in self.model.parameters() if p.grad is not None]
+        total.backward()  # DDP averages the gradients over ranks here
         norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), t.grad_clip or float("inf"))
         if not torch.isfinite(norm):
-            return self.non_finite("gradients (" + ", ".join(sorted(self.tasks)) + ")")
-        del grads
+            groups = sorted({parameter_group(n) for n, p in self.model.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()})
+            return self.non_finite(f"gradients in {', '.join(groups)} (the loss was finite)")
         self.optimizer.step()
         self.scheduler.step()
         self.step += 1
+        keys = sorted(logged)
+        averaged = all_reduce_sum(torch.tensor([logged[k] for k in keys], dtype=torch.float64)) / self.world
+        logged = {k: float(v) for k, v in zip(keys, averaged)}
         logged["lr"] = self.optimizer.param_groups[0]["lr"]
         return logged
 
     def non_finite(self, what: str) -> None:
         msg = f"non-finite {what} at step {self.step} (epoch {self.epoch})"
         if self.cfg.train.nan_policy == "skip":
-            self.log(f"warning: {msg}; batch skipped")
+            self.log(f"warning: {msg}; batch skipped (train.nan_policy=skip)")
             self.optimizer.zero_grad(set_to_none=True)
             return None
-        raise TrainingError(f"{msg}; stopped. The last good checkpoint is {self.out / 'last.pt'}")
+        raise TrainingError(f"{msg}; stopped (train.nan_policy=stop). The last good checkpoint is {self.out / 'last.pt'}")
 
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
-        if self.val_set is None:
-            return {}
+        """Validation losses over the whole val set, each rank taking every world-th sample."""
+        from unified_net.distributed import all_reduce_sum
+
         self.model.eval()
         sums: dict[str, float] = {}
         n = 0
-        loader = torch.utils.data.DataLoader(self.val_set, batch_size=self.cfg.train.batch_size, collate_fn=collate, num_workers=self.cfg.train.num_workers)
+        part = torch.utils.data.Subset(self.val_set, range(self.rank, len(self.val_set), self.world))
+        loader = torch.utils.data.DataLoader(part, batch_size=self.local_batch, collate_fn=collate, num_workers=self.cfg.train.num_workers)
         for images, targets in loader:
             images, targets = self.to_device(images, targets)
             _, logged, _ = compute_losses(self.model(images), targets, self.tasks)
@@ -234,7 +326,9 @@ class Trainer:
                 sums[k] = sums.get(k, 0.0) + v * len(images)
             n += len(images)
         self.model.train()
-        return {f"val.{k}": v / max(1, n) for k, v in sums.items()}
+        keys = sorted(sums)
+        totals = all_reduce_sum(torch.tensor([sums[k] for k in keys] + [n], dtype=torch.float64))
+        return {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
 
     def is_better(self, metrics: dict[str, float]) -> bool:
         name = self.cfg.train.best_metric
@@ -256,42 +350,42 @@ class Trainer:
     def run(self, resume: str | Path | None = None) -> dict:
         t = self.cfg.train
         if self.rank == 0:
-            self.out.mkdir(parents=True, exist_ok=True)
-            atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(self.cfg).encode()))
-        position = self.resume(resume) if resume else 0
-        if self.world > 1:
-            self.log(f"distributed: {self.world} processes, effective batch size {t.batch_size * self.world}")
+            self.prepare_out()
+        if resume:
+            self.resume(resume)
+        backend = f", {torch.distributed.get_backend()}" if self.world > 1 else ""
+        self.log(f"{self.world} process(es){backend} on {t.device}: effective batch size {t.batch_size} ({self.local_batch} per process), {self.steps_per_epoch} steps per epoch")
         self.model.train()
         started = time.time()
         while self.epoch < t.epochs and self.step < self.total_steps:
-            loader, n = self.batches(position)
+            loader, n, epoch_end = self.batches()
             bar = tqdm(loader, total=n, desc=f"epoch {self.epoch + 1}/{t.epochs}", disable=not self.progress or self.rank != 0, dynamic_ncols=True)
             for images, targets in bar:
                 logged = self.train_step(*self.to_device(images, targets))
-                position += len(images) * self.world
+                self.consumed += len(images)
                 if logged is None:
                     continue
                 bar.set_postfix({k: f"{v:.4g}" for k, v in logged.items() if "." not in k and k != "lr"})
                 self.write_metrics({"epoch": self.epoch, "step": self.step, **logged})
                 if t.checkpoint_every_steps and self.step % t.checkpoint_every_steps == 0:
-                    self.save("last", position)
+                    self.save("last")
                 if self.step >= self.total_steps:
                     break
-            epoch_done = position >= len(self.sampler) * self.world or self.step < self.total_steps
-            if epoch_done:
+            if self.consumed >= epoch_end:
                 self.epoch += 1
-                position = 0
+                self.consumed = 0
+                self.sampler.set_epoch(self.epoch)
             if self.val_set is not None and (self.epoch % t.val_every == 0 or self.step >= self.total_steps):
                 metrics = self.validate()
                 self.write_metrics({"epoch": self.epoch, "step": self.step, **metrics})
                 self.log("validation: " + ", ".join(f"{k}={v:.4g}" for k, v in metrics.items() if k.count(".") == 1))
                 if self.is_better(metrics):
-                    self.save("best", position)
+                    self.save("best")
             elif self.val_set is None and self.best is None:
                 self.best = float("nan")
-            self.save("last", position)
+            self.save("last")
             if self.val_set is None:
-                self.save("best", position)  # without validation the latest weights are the best we know
+                self.save("best")  # without validation the latest weights are the best we know
         return {"epochs": self.epoch, "steps": self.step, "seconds": time.time() - started, "out": str(self.out), "best": self.best}
 
 
