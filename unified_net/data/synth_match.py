@@ -166,12 +166,12 @@ class MatchSimulation:
         b.yaw += max(-1.2 * dt, min(1.2 * dt, turn))
         step = p.speed * dt * (0.4 if abs(turn) > 0.8 else 1.0)
         nx, ny = b.x + math.cos(b.yaw) * step, b.y + math.sin(b.yaw) * step
-        # Keep apart from the other robots and the observer.
-        for other in [q.body for q in self.players if q is not p]:
-            gap = math.hypot(nx - other.x, ny - other.y)
+        # Keep apart from the other robots and from the observer (whose head is the camera).
+        for ox, oy in [(q.body.x, q.body.y) for q in self.players if q is not p] + [tuple(self.observer)]:
+            gap = math.hypot(nx - ox, ny - oy)
             if gap < 0.45 * self.scale:
-                nx += (nx - other.x) / max(gap, 1e-6) * 0.02
-                ny += (ny - other.y) / max(gap, 1e-6) * 0.02
+                nx += (nx - ox) / max(gap, 1e-6) * 0.02
+                ny += (ny - oy) / max(gap, 1e-6) * 0.02
         b.x, b.y = float(np.clip(nx, -self.limit[0], self.limit[0])), float(np.clip(ny, -self.limit[1], self.limit[1]))
         p.phase += 2 * math.pi * 1.8 * dt
         b.pose, b.pose_name = walking_pose(p.base, p.phase, 0.35), "walking"
