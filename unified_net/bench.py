@@ -74,24 +74,14 @@ def count_gmacs(model, hw: tuple[int, int]) -> float:
     return counter.get_total_flops() / 2e9
 
 
-def median_ms(fn, x: np.ndarray, runs: int, warmup: int) -> float:
-    for _ in range(warmup):
-        fn(x)
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn(x)
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
-
-
 def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: int, gmacs: float, ms: float) -> Row:
     return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
 
 
-def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path) -> float | None:
-    """Milliseconds per frame of the whole log pipeline (decode + network + parse + rerun
-    logging) over `log`, through infer.run_pipeline; None when there are no frames."""
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path) -> tuple[float | None, str]:
+    """Wall milliseconds per frame of the whole log pipeline (decode + network + parse + rerun
+    logging, overlapped in threads) over `log` through infer.run_pipeline, and the per-stage
+    means as text; None when no frame went through."""
     from unified_net.image_sources import ImageSource
     from unified_net.infer import run_pipeline
     from unified_net.onnx_runner import OnnxRunner
@@ -102,7 +92,8 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
     runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
     with RerunLogger(workdir / "bench.rrd", source.topics) as rrd:
         summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
-    return summary.wall_s * 1e3 / summary.processed if summary.processed else None
+    stages = ", ".join(f"{k} {summary.mean_ms(k):.1f}" for k in summary.stage_ms)
+    return (summary.wall_s * 1e3 / summary.processed if summary.processed else None), stages
 
 
 def _random_frames(hw: tuple[int, int], n: int = 8):
@@ -119,39 +110,80 @@ def _random_frames(hw: tuple[int, int], n: int = 8):
     return frames
 
 
-def bench_model(name: str, model, cfg, sizes, threads, runs: int, warmup: int, workdir: Path, published: bool, int8: bool, log: Path | None, calib: str | None, say=print) -> list[Row]:
-    """All rows of one model: torch, ONNX FP32, [INT8], [pipeline] per size and thread count."""
+def interleaved_medians(fns: dict[str, object], x: np.ndarray, runs: int, warmup: int) -> dict[str, float]:
+    """Median ms per callable, timed round-robin (one call of each per round) so that load
+    from other processes on a shared machine hits every variant alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn(x)
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(runs):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn(x)
+            times[k].append((time.perf_counter() - t0) * 1e3)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+@dataclass
+class Prepared:
+    """One model ready to time: its weights, config, exported graphs and counts."""
+
+    name: str
+    model: object
+    cfg: object
+    params: int
+    fp32: Path
+    int8: Path | None
+    baseline: bool
+
+
+def prepare_model(name: str, model, cfg, hw: tuple[int, int], workdir: Path, published: bool, int8: bool, calib: str | None, say=print) -> Prepared:
+    """Export the FP32 graph (CPU-friendly, or as published for the baseline) and the INT8 one."""
     from unified_net.export import export_onnx
     from unified_net.model import count_parameters
-    from unified_net.onnx_runner import OnnxRunner
-    from unified_net.runners import TorchRunner
 
     model = model.eval()
-    params = count_parameters(model)
-    first_hw = (sizes[0][1], sizes[0][0])
-    fp32 = export_onnx(model, cfg, workdir / f"{name}.onnx", first_hw, fast=not published, log=say)
-    say(f"{name}: exported {'published' if published else 'CPU-friendly'} graph")
+    fp32 = export_onnx(model, cfg, workdir / f"{name}.onnx", hw, fast=not published, log=say)
     int8_path = None
     if int8:
         from unified_net.quantize import calibration_frames, quantize_int8
 
-        frames = calibration_frames(calib, first_hw, 16) if calib else _random_frames(first_hw)
+        frames = calibration_frames(calib, hw, 16) if calib else _random_frames(hw)
         int8_path = quantize_int8(fp32, workdir / f"{name}.int8.onnx", frames, log=say)
+    say(f"{name}: exported the {'published' if published else 'CPU-friendly'} graph" + (" and INT8" if int8_path else ""))
+    return Prepared(name, model, cfg, count_parameters(model), fp32, int8_path, published)
+
+
+def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int, workdir: Path, log: Path | None, say=print) -> list[Row]:
+    """Rows for every model, size and thread count: torch, ONNX FP32, [INT8] timed
+    interleaved, then the log pipeline (not for the baseline) when a log is given."""
+    from unified_net.onnx_runner import OnnxRunner
+    from unified_net.runners import TorchRunner
+
     rows = []
     for size in sizes:
         hw = (size[1], size[0])
-        gmacs = count_gmacs(model, hw)
+        gmacs = {m.name: count_gmacs(m.model, hw) for m in models}
         x = np.random.default_rng(0).standard_normal((1, 3, *hw)).astype(np.float32)
         for t in threads:
-            rows.append(_row(name, size, "torch", t, params, gmacs, median_ms(TorchRunner(model, threads=t), x, runs, warmup)))
-            rows.append(_row(name, size, "onnx", t, params, gmacs, median_ms(OnnxRunner(fp32, threads=t), x, runs, warmup)))
-            if int8_path is not None:
-                rows.append(_row(name, size, "onnx-int8", t, params, gmacs, median_ms(OnnxRunner(int8_path, threads=t), x, runs, warmup)))
-            if log is not None:
-                ms = pipeline_ms(fp32, cfg, log, size, t, workdir)
-                if ms is not None:
-                    rows.append(_row(name, size, "pipeline", t, params, gmacs, ms))
-            say("  " + ", ".join(f"{r.backend} {r.latency_ms:.1f} ms" for r in rows if r.input == f"{size[0]}x{size[1]}" and r.threads == t))
+            fns = {}
+            for m in models:
+                fns[(m.name, "torch")] = TorchRunner(m.model, threads=t)
+                fns[(m.name, "onnx")] = OnnxRunner(m.fp32, threads=t)
+                if m.int8 is not None:
+                    fns[(m.name, "onnx-int8")] = OnnxRunner(m.int8, threads=t)
+            ms = interleaved_medians(fns, x, runs, warmup)
+            for m in models:
+                for backend in ("torch", "onnx", "onnx-int8"):
+                    if (m.name, backend) in ms:
+                        rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
+                if log is not None and not m.baseline:
+                    per_frame, stages = pipeline_ms(m.fp32, m.cfg, log, size, t, workdir)
+                    if per_frame is not None:
+                        rows.append(_row(m.name, size, "pipeline", t, m.params, gmacs[m.name], per_frame))
+                        say(f"{m.name} pipeline {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame; mean ms per stage: {stages}")
+            say(f"measured {size[0]}x{size[1]}, {t} threads")
     return rows
 
 
@@ -251,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
     baseline = Path(args.baseline).stem
     models = [Path(c).stem for c in args.config if Path(c).stem != baseline]
     torch_threads = torch.get_num_threads()
-    rows: list[Row] = []
+    prepared: list[Prepared] = []
     backbones: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="unified-net-bench-") as tmp:
         specs = [(args.baseline, None, True)] + [(c, args.checkpoint, False) for c in args.config if Path(c).stem != baseline]
@@ -259,10 +291,9 @@ def run(args: argparse.Namespace) -> int:
             model, cfg = _load(config, checkpoint)
             name = Path(config).stem
             backbones[name] = cfg.model.backbone
-            rows += bench_model(
-                name, model, cfg, sizes, threads, args.runs, args.warmup, Path(tmp), published=is_baseline,
-                int8=not is_baseline and not args.no_int8, log=None if is_baseline else log, calib=args.calib,
-            )
+            first_hw = (sizes[0][1], sizes[0][0])
+            prepared.append(prepare_model(name, model, cfg, first_hw, Path(tmp), published=is_baseline, int8=not is_baseline and not args.no_int8, calib=args.calib))
+        rows = bench_models(prepared, sizes, threads, args.runs, args.warmup, Path(tmp), log)
     torch.set_num_threads(torch_threads)
     print()
     print(markdown_table(rows, baseline, backbones))
