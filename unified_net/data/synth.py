@@ -895,8 +895,37 @@ def _project_solids(solids: list[Solid], cam: Camera, world: World):
     return uv, z, pts, facing, colours, pts[faces]
 
 
+def _region(points_uv: np.ndarray, pad: float, w: int, h: int) -> tuple[int, int, int, int] | None:
+    """Pixel window (x0, y0, x1, y1) around the finite points, padded, clipped to the image."""
+    p = points_uv[np.isfinite(points_uv).all(axis=1)]
+    if not len(p):
+        return None
+    x0, y0 = np.floor(p.min(axis=0) - pad).astype(int)
+    x1, y1 = np.ceil(p.max(axis=0) + pad).astype(int)
+    x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+    return (x0, y0, x1, y1) if x0 < x1 and y0 < y1 else None
+
+
+def _visible_box(idbuf: np.ndarray, lo: int, hi: int, region: tuple[int, int, int, int]) -> list[float] | None:
+    """xyxy box of the id-buffer pixels with ids in [lo, hi] inside region (None when fewer
+    than MIN_VISIBLE_PIXELS); the box spans whole pixels, so x1 = last column + 1."""
+    x0, y0, x1, y1 = region
+    sub = idbuf[y0:y1, x0:x1]
+    hit = (sub >= lo) & (sub <= hi)
+    if hit.sum() < MIN_VISIBLE_PIXELS:
+        return None
+    cols, rows = np.nonzero(hit.any(axis=0))[0], np.nonzero(hit.any(axis=1))[0]
+    return [float(x0 + cols[0]), float(y0 + rows[0]), float(x0 + cols[-1] + 1), float(y0 + rows[-1] + 1)]
+
+
+MAX_ROBOTS = 10  # robot parts use ids 10..129 of the uint8 id buffer
+
+
 def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
-    """Draw one frame and derive its labels (see the module docstring for the rules)."""
+    """Draw one frame and derive its labels (see the module docstring for the rules); rng
+    only draws the sensor noise."""
+    if len(frame.robots) > MAX_ROBOTS:
+        raise SynthError(f"at most {MAX_ROBOTS} robots per frame, got {len(frame.robots)}")
     world, cam = frame.world, frame.camera
     h, w = cam.height, cam.width
     image, seg = _ground_and_walls(world, cam)
@@ -969,29 +998,15 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
     # Lines hidden by a standing object become field; people and clutter stand off the carpet.
     seg[(idbuf > 0) & (seg == 2)] = 1
     boxes, classes = [], []
-    def visible_box(lo: int, hi: int, region: tuple[int, int, int, int]) -> list[float] | None:
-        x0, y0, x1, y1 = region
-        sub = idbuf[y0:y1, x0:x1]
-        hit = (sub >= lo) & (sub <= hi)
-        if hit.sum() < MIN_VISIBLE_PIXELS:
-            return None
-        cols, rows = np.nonzero(hit.any(axis=0))[0], np.nonzero(hit.any(axis=1))[0]
-        return [float(x0 + cols[0]), float(y0 + rows[0]), float(x0 + cols[-1] + 1), float(y0 + rows[-1] + 1)]
 
-    def region_of(points_uv: np.ndarray, pad: float) -> tuple[int, int, int, int] | None:
-        p = points_uv[np.isfinite(points_uv).all(axis=1)]
-        if not len(p):
-            return None
-        x0, y0 = np.floor(p.min(axis=0) - pad).astype(int)
-        x1, y1 = np.ceil(p.max(axis=0) + pad).astype(int)
-        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
-        return (x0, y0, x1, y1) if x0 < x1 and y0 < y1 else None
+    def visible_box(lo: int, hi: int, points_uv: np.ndarray, pad: float) -> list[float] | None:
+        region = _region(points_uv, pad, w, h)
+        return None if region is None else _visible_box(idbuf, lo, hi, region)
 
     if frame.ball is not None:
         r = world.spec.ball_diameter / 2
         buv, _ = cam.project(frame.ball.position[None] + r * np.concatenate([np.eye(3), -np.eye(3)]) * 1.5)
-        reg = region_of(buv, 3)
-        box = visible_box(2, 2, reg) if reg else None
+        box = visible_box(2, 2, buv, 3)
         if box:
             boxes.append(box)
             classes.append("ball")
@@ -999,18 +1014,15 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         v0, v1 = spans[id(post)]
         if z[v0:v1].min() <= NEAR:
             continue
-        reg = region_of(uv[v0:v1], 2)
-        box = visible_box(post.pid, post.pid, reg) if reg else None
+        box = visible_box(post.pid, post.pid, uv[v0:v1], 2)
         if box:
             boxes.append(box)
             classes.append("goalpost")
     keypoints, robot_index = [], []
     for i, (group, (_, _, _, kp_world)) in enumerate(zip(robot_solids, robot_geo)):
         first, last = spans[id(group[0])], spans[id(group[-1])]
-        span_uv = uv[first[0]:last[1]]
-        reg = region_of(span_uv, 2)
         lo, hi = 10 + 12 * i, 10 + 12 * i + 11
-        box = visible_box(lo, hi, reg) if reg else None
+        box = visible_box(lo, hi, uv[first[0]:last[1]], 2)
         if not box:
             continue
         boxes.append(box)
