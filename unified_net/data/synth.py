@@ -10,10 +10,10 @@ World frame: metres, origin at the centre mark, x along the field towards a goal
 left, z up. Pixels follow the project convention: pixel (i, j) covers [i, i+1) x [j, j+1),
 so its centre is (i + 0.5, j + 0.5).
 
-How an image is made: the ground and the hall walls are ray-cast per pixel (numpy): every
-pixel's ray hits the floor or a wall; floor hits look up a top-down field texture (stripes,
-grass noise, anti-aliased lines, carpet extent) with cv2.remap, which also gives the exact
-field and line masks. Robots, people, clutter and goals are convex solids (boxes and
+How an image is made: the ground and the hall walls are ray-cast with numpy (rays on a
+half-resolution grid, floor coordinates interpolated to every pixel): each ray hits the floor
+or a wall; floor hits look up a top-down field texture (stripes, grass noise, anti-aliased
+lines, carpet extent) with cv2.remap, which also gives the field and line masks. Robots, people, clutter and goals are convex solids (boxes and
 octagonal prisms) projected with the camera model and filled with OpenCV in painter's
 order (far objects first, then far parts first); the ball is shaded per pixel with its
 patch pattern. An id buffer drawn with the same polygons gives the visible boxes and the
@@ -725,6 +725,9 @@ class Frame:
 
 @dataclass
 class Rendered:
+    """A drawn frame: image (H, W, 3) uint8 BGR, seg (H, W) uint8, boxes (N, 4) xyxy with
+    their classes, keypoints (R, 6, 3) of the robots that got a box, in box order."""
+
     image: np.ndarray
     seg: np.ndarray
     boxes: np.ndarray
