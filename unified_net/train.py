@@ -288,10 +288,13 @@ class Trainer:
             return self.non_finite(f"loss of task {', '.join(bad)}")
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()  # DDP averages the gradients over ranks here
-        norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), t.grad_clip or float("inf"))
+        grads = {n: p.grad for n, p in self.model.named_parameters() if p.grad is not None}
+        norm = torch.nn.utils.get_total_norm(grads.values())  # the same on every rank: DDP averaged them
         if not torch.isfinite(norm):
-            groups = sorted({parameter_group(n) for n, p in self.model.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()})
+            groups = sorted({parameter_group(n) for n, g in grads.items() if not torch.isfinite(g).all()})
             return self.non_finite(f"gradients in {', '.join(groups)} (the loss was finite)")
+        if t.grad_clip:
+            torch.nn.utils.clip_grads_with_norm_(self.model.parameters(), t.grad_clip, norm)
         self.optimizer.step()
         self.scheduler.step()
         self.step += 1
@@ -359,6 +362,7 @@ class Trainer:
         started = time.time()
         while self.epoch < t.epochs and self.step < self.total_steps:
             loader, n, epoch_end = self.batches()
+            steps_before = self.step
             bar = tqdm(loader, total=n, desc=f"epoch {self.epoch + 1}/{t.epochs}", disable=not self.progress or self.rank != 0, dynamic_ncols=True)
             for images, targets in bar:
                 logged = self.train_step(*self.to_device(images, targets))
@@ -371,6 +375,8 @@ class Trainer:
                     self.save("last")
                 if self.step >= self.total_steps:
                     break
+            if n and self.step == steps_before:
+                raise TrainingError(f"every batch of epoch {self.epoch} was non-finite and skipped; stopped. The last good checkpoint is {self.out / 'last.pt'}")
             if self.consumed >= epoch_end:
                 self.epoch += 1
                 self.consumed = 0
