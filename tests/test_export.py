@@ -111,8 +111,7 @@ def test_cpu_friendly_matches_model(overrides):
     assert max(errors.values()) < 1e-5
     names = [type(m).__name__ for m in fast.modules()]
     assert "ConvTranspose2d" not in names
-    backbone_bns = [m for m in fast.backbone.modules() if isinstance(m, nn.BatchNorm2d)]
-    assert not backbone_bns
+    assert "BatchNorm2d" not in names  # folded, or a depthwise conv where it cannot be
     if cfg.tasks["robot_pose"]["multi_scale"]:
         assert fast.heads["robot_pose"].s2_step.in_channels % 16 == 0
 

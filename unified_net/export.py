@@ -7,8 +7,9 @@ per network map, named as the model's dict keys ("robot_pose.s4", ...), plus met
 runner needs no other file.
 
 `cpu_friendly(model)` returns an equivalent module that runs faster on CPUs: BatchNorm
-folded into the convs next to it, the stride-1 transposed convs as plain convs, and the
-pose feedback concat padded to a multiple of 16 channels.
+folded into the convs next to it (a BN before a ReLU whose input also feeds other heads
+becomes a 1x1 depthwise conv), the stride-1 transposed convs as plain convs, and the pose
+feedback concat padded to a multiple of 16 channels.
 """
 
 from __future__ import annotations
@@ -63,6 +64,27 @@ def bn_affine(bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
     """Eval-mode BatchNorm as y = scale * x + shift, per channel."""
     scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
     return scale, bn.bias - bn.running_mean * scale
+
+
+def bn_as_depthwise(bn: nn.BatchNorm2d) -> nn.Conv2d:
+    """A BN that cannot be folded (it sits before a ReLU and its input feeds other heads) as a
+    1x1 depthwise conv: the same affine, but ONNX Runtime keeps it in the blocked FP32 layout
+    and quantizes it to INT8 with its neighbours instead of leaving a float island there."""
+    scale, shift = bn_affine(bn)
+    conv = nn.Conv2d(bn.num_features, bn.num_features, 1, groups=bn.num_features, bias=True)
+    with torch.no_grad():
+        conv.weight.copy_(scale.view(-1, 1, 1, 1))
+        conv.bias.copy_(shift)
+    return conv
+
+
+def depthwise_head_bns(head: nn.Module) -> nn.Module:
+    """Every BN -> ReLU -> conv block (heads.common.output_conv) of a head with its BN as a
+    depthwise conv, in place."""
+    for block in head.modules():
+        if isinstance(block, nn.Sequential) and len(block) == 3 and isinstance(block[0], nn.BatchNorm2d) and isinstance(block[1], nn.ReLU):
+            block[0] = bn_as_depthwise(block[0])
+    return head
 
 
 def scale_output(conv: nn.Conv2d, scale: torch.Tensor, shift: torch.Tensor) -> nn.Conv2d:
@@ -143,33 +165,46 @@ def padded_input(conv: nn.Conv2d, channels: int) -> nn.Conv2d:
     return out
 
 
+def padded_output(conv: nn.Conv2d, channels: int) -> nn.Conv2d:
+    """The same conv with zero-weight, zero-bias output channels appended up to `channels`."""
+    out = nn.Conv2d(conv.in_channels, channels, conv.kernel_size, conv.stride, conv.padding, bias=True)
+    with torch.no_grad():
+        out.weight.zero_()
+        out.bias.zero_()
+        out.weight[: conv.out_channels] = conv.weight
+        if conv.bias is not None:
+            out.bias[: conv.out_channels] = conv.bias
+    return out
+
+
 class CpuPoseHead(nn.Module):
-    """PoseHead with the fed-back concat padded to a multiple of 16 channels (zero channels,
-    zero weights), a plain conv for the stride-1 step and the s2 head's BN folded into the
-    two convs feeding it. Outputs: the same s4 (and s2) maps."""
+    """PoseHead with the fed-back concat padded to a multiple of 16 channels: the s4 conv
+    computes zero extra channels (zero weights) that the concat takes along and the s4
+    output drops; the stride-1 step as a plain conv; the s2 head's BN folded into the two
+    convs feeding it; BNs before ReLUs as depthwise convs. Outputs: the same s4 (and s2)."""
 
     def __init__(self, head: PoseHead):
         super().__init__()
-        self.s4 = copy.deepcopy(head.s4)
         self.multi_scale = head.multi_scale
-        if head.multi_scale:
-            bn, conv_t = head.s2_step[0], head.s2_step[-1]
-            total = -(-bn.num_features // CHANNEL_MULTIPLE) * CHANNEL_MULTIPLE
-            self.feedback_pad = total - bn.num_features
-            self.s2_bn = padded_bn(bn, total)
-            step = padded_input(convt_as_conv(conv_t), total)
-            s2_bn, s2_conv = head.s2[0], head.s2[-1]
-            self.s2_step, self.lat_stem = fold_into_pair(s2_bn, step, head.lat_stem)
-            self.s2_conv = copy.deepcopy(s2_conv)
+        bn4, _, conv4 = head.s4
+        self.c4 = conv4.out_channels
+        if not head.multi_scale:
+            self.s4 = depthwise_head_bns(copy.deepcopy(head.s4))
+            return
+        bn, conv_t = head.s2_step[0], head.s2_step[-1]
+        total = -(-bn.num_features // CHANNEL_MULTIPLE) * CHANNEL_MULTIPLE
+        self.s4 = nn.Sequential(bn_as_depthwise(bn4), nn.ReLU(inplace=True), padded_output(conv4, self.c4 + total - bn.num_features))
+        self.s2_bn = bn_as_depthwise(padded_bn(bn, total))
+        step = padded_input(convt_as_conv(conv_t), total)
+        self.s2_step, self.lat_stem = fold_into_pair(head.s2[0], step, head.lat_stem)
+        self.s2_conv = copy.deepcopy(head.s2[-1])
 
     def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         o4 = self.s4(f4)
-        out = {"s4": o4}
-        if self.multi_scale:
-            fed_back = torch.cat([f4, F.pad(o4, (0, 0, 0, 0, 0, self.feedback_pad))], 1)
-            x = up2(self.s2_step(F.relu(self.s2_bn(fed_back))))
-            out["s2"] = self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1)))
-        return out
+        if not self.multi_scale:
+            return {"s4": o4}
+        x = up2(self.s2_step(F.relu(self.s2_bn(torch.cat([f4, o4], 1)))))
+        return {"s4": o4[:, : self.c4], "s2": self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1)))}
 
 
 def cpu_friendly(model: UnifiedNet) -> UnifiedNet:
@@ -180,8 +215,7 @@ def cpu_friendly(model: UnifiedNet) -> UnifiedNet:
         fast.backbone = fold_backbone(model.backbone)
         fast.decoder = CpuDecoder(model.decoder)
         for name, head in model.heads.items():
-            if isinstance(head, PoseHead):
-                fast.heads[name] = CpuPoseHead(head)
+            fast.heads[name] = CpuPoseHead(head) if isinstance(head, PoseHead) else depthwise_head_bns(copy.deepcopy(head))
     return fast.eval()
 
 
