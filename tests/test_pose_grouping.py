@@ -64,8 +64,8 @@ def test_sub_threshold_peaks_never_become_candidates_at_the_origin():
     outputs["robot_pose.s4"][0, 5] *= 0.05  # head channel at s4
     outputs["robot_pose.s2"][0, 0] *= 0.05
     opts = GroupingOptions()
-    keypoints, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts)
-    candidates = keypoint_candidates(keypoints, opts)
+    keypoints, stride, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts)
+    candidates = keypoint_candidates(keypoints, stride, opts)
     assert len(candidates[0]) == 0
     assert all(np.all(c[:, 2] > opts.peak_threshold) for c in candidates)
     (found,) = decode(outputs)
@@ -107,22 +107,22 @@ def test_assembly_merges_two_robots_that_share_no_keypoint_type():
 
 def test_long_limb_penalty_and_the_80_percent_rule():
     opts = GroupingOptions()
-    limb = np.zeros((1, 128, 400), np.float32)
+    limb = np.zeros((1, 32, 100), np.float32)  # stride 4: a 128 x 400 input
     src = np.array([[100.0, 64.0, 1.0]], np.float32)
     dst = np.array([[200.0, 64.0, 1.0]], np.float32)
-    limb[0, 60:68, 100:201] = 1.0
+    limb[0, 15:17, 24:51] = 1.0  # the cells whose bilinear surface covers y = 64, x = 100..200
     (c,) = score_limb(limb, src, dst, opts)
     assert c.conn == pytest.approx(1.0 + (0.5 * 128 / 100 - 1))  # penalty for d > H / 2
     assert c.match == pytest.approx(0.5 * c.conn + 0.5)
-    limb[0, :, 175:] = 0.0  # only 15 of 20 samples (75 %) on the limb
+    limb[0, :, 44:] = 0.0  # only 15 of 20 samples (75 %) on the limb
     assert score_limb(limb, src, dst, opts) == []
-    limb[0, 60:68, 175:191] = 1.0  # 17 of 20 (85 %)
+    limb[0, 15:17, 44:48] = 1.0  # 18 of 20 (90 %)
     assert len(score_limb(limb, src, dst, opts)) == 1
 
 
 def test_paf_scores_the_direction():
     opts = GroupingOptions(limb_encoding="paf")
-    paf = np.zeros((2, 64, 64), np.float32)
+    paf = np.zeros((2, 16, 16), np.float32)  # stride 4: a 64 x 64 input
     paf[0] = 1.0  # field points to +x
     a = np.array([[10.0, 30.0, 1.0]], np.float32)
     b = np.array([[30.0, 30.0, 1.0]], np.float32)

@@ -18,7 +18,7 @@ import numpy as np
 
 from heads.blob import SIZE_SCALE, box_from_anchor
 from unified_net.pose_grouping import GroupingOptions, group_robots
-from unified_net.postprocess import cell_to_input, field_boundary, finite_or, find_peaks, sample_maps
+from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks, sample_maps
 from unified_net.preprocess import Letterbox
 from unified_net.results import Detection, Frame, RobotPose
 from unified_net.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
@@ -197,4 +197,4 @@ class FrameParser:
         then argmax; non-finite logits count as 0 (ties go to the first class, background)."""
         cols, rows = _original_pixel_grid(lb)
         up = sample_maps(finite_or(logits, 0.0), STRIDE, cols, rows)
-        return self.seg_lut[up.argmax(axis=0)]
+        return self.seg_lut[argmax_channels(up)]

@@ -6,11 +6,15 @@ or L = 10 PAF channels, x then y per limb of vocab.SKELETON).
 Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pixels, score 0 =
 missing; robot score), best first. The parser maps them to original-image pixels.
 
-Steps: both keypoint maps (and the limb maps) are resized bilinearly to the input size and
-the keypoint maps averaged; 3x3 NMS, threshold, top-k candidates per keypoint type; every
+Steps: the keypoint maps are fused on the stride-2 grid (the s4 map resized bilinearly onto it
+and averaged with s2); 3x3 NMS, threshold, top-k candidates per keypoint type with sub-cell
+refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
 of the field with the unit vector src -> dst, OpenPose style) with the long-limb penalty and
-the 80 % rule; greedy one-to-one matching per limb; assembly over the trunk-rooted star.
+the 80 % rule, sampling the stride-4 limb maps bilinearly at input coordinates; greedy
+one-to-one matching per limb; assembly over the trunk-rooted star. The paper resizes every
+map to the input size first; sampling the same bilinear surfaces where they are needed gives
+the same values at a small fraction of the cost (the parser's CPU budget is a few ms).
 
 Deliberate differences from the reference code (both are bugs there):
 - sub-threshold peaks are dropped, never kept as candidates at (0, 0);
@@ -26,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from unified_net.postprocess import finite_or, find_peaks, resize_maps
+from unified_net.postprocess import cell_to_input, finite_or, find_peaks, input_to_cell, resize_maps
 from unified_net.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
@@ -77,48 +81,57 @@ class Connection:
     match: float  # 0.5 conn + 0.25 peak(src) + 0.25 peak(dst): the greedy order
 
 
-def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> tuple[np.ndarray, np.ndarray]:
-    """Raw maps of one image -> (keypoints (6, H, W), limbs (L, H, W)) at input resolution."""
+def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> tuple[np.ndarray, int, np.ndarray]:
+    """Raw maps of one image -> (keypoints (6, h', w') fused on the finest grid, its stride,
+    limbs (L, h, w) at stride 4 as they are)."""
     expected = opts.limb_channels + NUM_KEYPOINTS + 1
     if s4.ndim != 3 or s4.shape[0] != expected:
         raise ValueError(f"robot_pose.s4 must have shape ({expected}, h, w) for limb_encoding {opts.limb_encoding!r}, got {s4.shape}")
-    input_hw = (s4.shape[1] * 4, s4.shape[2] * 4)
     s4 = finite_or(s4, 0.0)
-    limbs = resize_maps(s4[: opts.limb_channels], 4, input_hw)
-    keypoints = resize_maps(s4[opts.limb_channels : opts.limb_channels + NUM_KEYPOINTS], 4, input_hw)
-    if s2 is not None:
-        if s2.ndim != 3 or s2.shape[0] != NUM_KEYPOINTS + 1 or (s2.shape[1] * 2, s2.shape[2] * 2) != input_hw:
-            raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {input_hw[0] // 2}, {input_hw[1] // 2}), got {s2.shape}")
-        keypoints = 0.5 * (keypoints + resize_maps(finite_or(s2[:NUM_KEYPOINTS], 0.0), 2, input_hw))
-    return keypoints, limbs
+    limbs = s4[: opts.limb_channels]
+    keypoints = s4[opts.limb_channels : opts.limb_channels + NUM_KEYPOINTS]
+    if s2 is None:
+        return keypoints, 4, limbs
+    grid_hw = (s4.shape[1] * 2, s4.shape[2] * 2)
+    if s2.ndim != 3 or s2.shape[0] != NUM_KEYPOINTS + 1 or tuple(s2.shape[1:]) != grid_hw:
+        raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {grid_hw[0]}, {grid_hw[1]}), got {s2.shape}")
+    # resize_maps samples at the centres of a stride-1 grid; the stride-2 grid is that grid of
+    # the s4 maps seen at half their stride.
+    fused = 0.5 * (resize_maps(keypoints, 2, grid_hw) + finite_or(s2[:NUM_KEYPOINTS], 0.0))
+    return fused, 2, limbs
 
 
-def keypoint_candidates(keypoints: np.ndarray, opts: GroupingOptions) -> list[np.ndarray]:
-    """(6, H, W) fused maps -> per keypoint type an (n, 3) array x, y (input coordinates),
-    peak value (n <= top_k)."""
+def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingOptions) -> list[np.ndarray]:
+    """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
+    (input coordinates), peak value (n <= top_k)."""
     out = []
     for k in keypoints:
         peaks = find_peaks(k, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel)
-        peaks[:, :2] += 0.5  # pixel index -> continuous coordinate of its centre
+        peaks[:, :2] = cell_to_input(peaks[:, :2], stride)
         out.append(peaks)
     return out
 
 
-def _sample(maps: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """(C, H, W) per-pixel maps at continuous points (the pixel containing each, clipped)
-    -> (C, *xs.shape)."""
+def _sample(maps: np.ndarray, xs: np.ndarray, ys: np.ndarray, stride: int = 4) -> np.ndarray:
+    """(C, h, w) maps of `stride`, sampled bilinearly at continuous input points (border
+    replicated) -> (C, *xs.shape)."""
     h, w = maps.shape[1:]
-    xi = np.clip(np.floor(xs).astype(np.int64), 0, w - 1)
-    yi = np.clip(np.floor(ys).astype(np.int64), 0, h - 1)
-    return maps[:, yi, xi]
+    u = np.clip(input_to_cell(xs, stride), 0, w - 1)
+    v = np.clip(input_to_cell(ys, stride), 0, h - 1)
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
+    fu, fv = u - u0, v - v0
+    top = maps[:, v0, u0] * (1 - fu) + maps[:, v0, u1] * fu
+    bottom = maps[:, v1, u0] * (1 - fu) + maps[:, v1, u1] * fu
+    return top * (1 - fv) + bottom * fv
 
 
 def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingOptions) -> list[Connection]:
     """Line-integral scores of all (src, dst) candidate pairs of one limb, greedily matched
-    one-to-one by match score. limb: (1, H, W) heatmap or (2, H, W) PAF (x, y)."""
+    one-to-one by match score. limb: (1, h, w) heatmap or (2, h, w) PAF (x, y) at stride 4."""
     if len(src) == 0 or len(dst) == 0:
         return []
-    img_h = limb.shape[1]
+    img_h = limb.shape[1] * 4  # the input height, for the long-limb penalty
     a = src[:, None, :2]  # (na, 1, 2)
     b = dst[None, :, :2]  # (1, nb, 2)
     vec = b - a
@@ -215,8 +228,8 @@ def assemble(
 
 def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> list[GroupedRobot]:
     """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
-    keypoint_maps, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
-    candidates = keypoint_candidates(keypoint_maps, opts)
+    keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
+    candidates = keypoint_candidates(keypoint_maps, stride, opts)
     per_limb = 2 if opts.limb_encoding == "paf" else 1
     connections = [
         score_limb(limb_maps[l * per_limb : (l + 1) * per_limb], candidates[s], candidates[d], opts)

@@ -45,9 +45,24 @@ def sample_maps(maps: np.ndarray, stride: float, xs: np.ndarray, ys: np.ndarray)
     map_x = np.ascontiguousarray(np.broadcast_to(input_to_cell(xs, stride)[None, :], shape), dtype=np.float32)
     map_y = np.ascontiguousarray(np.broadcast_to(input_to_cell(ys, stride)[:, None], shape), dtype=np.float32)
     out = np.empty((maps.shape[0],) + shape, dtype=np.float32)
-    for c in range(maps.shape[0]):
-        out[c] = cv2.remap(maps[c], map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    # cv2.remap takes up to 4 interleaved channels per call: one pass per 4 maps.
+    for c in range(0, maps.shape[0], 4):
+        group = np.ascontiguousarray(maps[c : c + 4].transpose(1, 2, 0))
+        warped = cv2.remap(group, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out[c : c + 4] = warped.reshape(shape + (-1,)).transpose(2, 0, 1)
     return out
+
+
+def argmax_channels(maps: np.ndarray) -> np.ndarray:
+    """(C, H, W) -> (H, W) uint8 index of the largest channel, ties to the lowest index
+    (a plane-by-plane compare: several times faster than np.argmax over axis 0)."""
+    best = maps[0].copy()
+    labels = np.zeros(best.shape, dtype=np.uint8)
+    for c in range(1, maps.shape[0]):
+        better = maps[c] > best
+        labels[better] = c
+        np.maximum(best, maps[c], out=best)
+    return labels
 
 
 def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.ndarray:
