@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import time
 
 import pytest
 import torch
@@ -38,12 +39,27 @@ TREE = {
     # Flips and photometric jitter (seeded per item, so identical on any rank); no geometric
     # moves that could push a ball out of the canvas and unbalance the per-rank weight sums.
     "data": {"augment": {"enabled": True, "scale": [1.0, 1.0], "rotation": 0.0, "translation": 0.0}},
-    "train": {"batch_size": 4, "lr": 1e-3, "epochs": 5, "max_steps": STEPS, "threads": 1, "seed": 7, "deterministic": True, "sync_bn": True},
+    "train": {"batch_size": 4, "lr": 1e-3, "epochs": 5, "max_steps": STEPS, "threads": 1, "seed": 7, "deterministic": True, "sync_bn": True, "nan_policy": "skip"},
 }
 
 
 def sources():
     return [make_toy_samples(6, seed=1), make_toy_samples(4, seed=2)]  # two mixed sources
+
+
+def poison_second_batch() -> None:
+    """From now on in this process, the 2nd training batch gets an infinite field_lines loss
+    (in the 2-process run only on rank 1: every rank must still skip that global batch)."""
+    from tasks.field_lines import FieldLinesTask
+
+    real_loss, calls = FieldLinesTask.loss, []
+
+    def loss(self, outputs, targets):
+        calls.append(1)
+        terms = real_loss(self, outputs, targets)
+        return {k: v * float("inf") for k, v in terms.items()} if len(calls) == 2 else terms
+
+    FieldLinesTask.loss = loss
 
 
 def free_port() -> int:
@@ -59,10 +75,23 @@ def rank_main(rank: int, world: int, port: int, out: str) -> None:
     os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
     lines = []
     torch.set_default_dtype(torch.float64)
+    if rank == 1:
+        poison_second_batch()
     train_maybe_distributed(validate_tree(TREE), out, train_sources=sources(), progress=False, log=lines.append)
     if rank == 0:
         with open(os.path.join(out, "rank0.log"), "w") as f:
             f.write("\n".join(lines))
+
+
+def run_ranks(world: int, out, timeout_s: float = 120) -> None:
+    """Start `world` rank processes; a hang (ranks disagreeing on a collective) fails the test."""
+    ranks = mp.start_processes(rank_main, args=(world, free_port(), str(out)), nprocs=world, join=False, start_method="spawn")
+    deadline = time.time() + timeout_s
+    while not ranks.join(timeout=1):  # raises when a rank failed
+        if time.time() > deadline:
+            for p in ranks.processes:
+                p.kill()
+            pytest.fail(f"the {world} ranks did not finish within {timeout_s} s (a collective that not every rank reached?)")
 
 
 @pytest.fixture
@@ -72,14 +101,18 @@ def float64():
     torch.set_default_dtype(torch.float32)
 
 
-def test_two_gloo_processes_match_one_process_with_the_same_global_batch(tmp_path, float64):
+def test_two_gloo_processes_match_one_process_with_the_same_global_batch(tmp_path, float64, monkeypatch):
+    from tasks.field_lines import FieldLinesTask
+
+    monkeypatch.setattr(FieldLinesTask, "loss", FieldLinesTask.loss)  # restored after the test
+    poison_second_batch()
     single = Trainer(validate_tree(TREE), tmp_path / "one", train_sources=sources(), progress=False, log=lambda *a: None)
     assert single.param_dtype == torch.float64
     initial = {k: v.clone() for k, v in single.model.state_dict().items()}
     single.run()
     expected = single.model.state_dict()
 
-    mp.spawn(rank_main, args=(2, free_port(), str(tmp_path / "two")), nprocs=2, join=True)
+    run_ranks(2, tmp_path / "two")
     got = read_checkpoint(tmp_path / "two" / "last.pt")["model"]
     moved = max((expected[k] - initial[k]).abs().max().item() for k in expected if expected[k].is_floating_point())
     assert moved > 1e-3  # training changed the weights far beyond the tolerance
@@ -89,6 +122,7 @@ def test_two_gloo_processes_match_one_process_with_the_same_global_batch(tmp_pat
     assert [r["step"] for r in rows] == list(range(1, STEPS + 1))  # rank 1 wrote nothing
     log = (tmp_path / "two" / "rank0.log").read_text()
     assert "2 process(es), gloo" in log and "effective batch size 4 (2 per process)" in log
+    assert "non-finite loss of task field_lines at step 1" in log  # found on rank 1, reported by rank 0
 
 
 def test_global_batch_must_split_evenly_over_processes(tmp_path):

@@ -58,6 +58,8 @@ class GlobalBatchNorm2d(nn.BatchNorm2d):
         if not (self.training and active()):
             return super().forward(x)
         c = x.shape[1]
+        dtype = x.dtype
+        x = x.to(torch.promote_types(dtype, torch.float32))  # statistics of bf16 activations in float32
         count = torch.tensor([x.numel() / c], dtype=x.dtype, device=x.device)
         sums = _AllReduceSum.apply(torch.cat([x.sum((0, 2, 3)), count]))
         n = sums[c]
@@ -71,7 +73,9 @@ class GlobalBatchNorm2d(nn.BatchNorm2d):
                 self.running_mean.mul_(1 - m).add_(m * mean)
                 self.running_var.mul_(1 - m).add_(m * var * (n / (n - 1).clamp(min=1)))
         y = centred * torch.rsqrt(var + self.eps).view(1, c, 1, 1)
-        return y * self.weight.view(1, c, 1, 1) + self.bias.view(1, c, 1, 1) if self.affine else y
+        if self.affine:
+            y = y * self.weight.view(1, c, 1, 1) + self.bias.view(1, c, 1, 1)
+        return y.to(dtype)
 
 
 def sync_batchnorm(model: nn.Module, device: torch.device) -> nn.Module:

@@ -1,4 +1,8 @@
-"""`unified-net train`: config file + overrides -> a run folder with checkpoints and metrics."""
+"""`unified-net train`: config file + overrides -> a run folder with checkpoints and metrics.
+
+One process by default; under torchrun (`torchrun --nproc_per_node N -m unified_net train ...`)
+each process is one DistributedDataParallel rank and train.batch_size stays the global batch.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +14,9 @@ from pathlib import Path
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="YAML config (see configs/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a config key, e.g. --set train.lr=3e-4 (repeatable)")
-    p.add_argument("--out", default=None, help="run folder (default: runs/<config stem>-<time>)")
+    p.add_argument("--out", default=None, help="run folder (default: the folder of --resume PATH, else runs/<config stem>-<time>)")
     p.add_argument("--resume", nargs="?", const="auto", default=None, metavar="PATH", help="resume from PATH, or from <out>/last.pt when no path is given")
-    p.add_argument("--device", default=None, help="cpu (default) or cuda[:N]; overrides train.device")
+    p.add_argument("--device", default=None, help="cpu (default) or cuda[:N]; overrides train.device (under torchrun each rank takes cuda:LOCAL_RANK)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -23,14 +27,17 @@ def run(args: argparse.Namespace) -> int:
     if args.device:
         overrides.append(f"train.device={args.device}")
     cfg = load_config(args.config, overrides)
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
     resume = None
     if args.resume == "auto":
+        if not args.out:
+            raise FileNotFoundError("--resume without a path needs --out: the run folder whose last.pt to resume")
+        out = Path(args.out)
         resume = out / "last.pt"
         if not resume.is_file():
-            raise FileNotFoundError(f"--resume: no {resume} to resume from (pass --out of the run to resume)")
-    elif args.resume:
-        resume = Path(args.resume)
+            raise FileNotFoundError(f"--resume: no {resume} to resume from")
+    else:
+        resume = Path(args.resume) if args.resume else None
+        out = Path(args.out) if args.out else resume.parent if resume else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
     from unified_net.distributed import train_maybe_distributed
 
     summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress)
