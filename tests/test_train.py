@@ -122,3 +122,19 @@ def test_nan_loss_stops_naming_step_and_keeps_last_good_checkpoint(tmp_path):
     good = read_checkpoint(tmp_path / "last.pt")
     assert good["step"] == 3
     assert all(torch.isfinite(v).all() for v in good["model"].values() if v.is_floating_point())
+
+
+def test_validation_reports_task_metrics_and_keeps_the_best_by_ap(tmp_path):
+    cfg = tiny_cfg(max_steps=2, best_metric="robot_pose.AP")
+    trainer = Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None)
+    trainer.run()
+    import json
+
+    rows = [json.loads(l) for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
+    val = [r for r in rows if "val.loss" in r]
+    assert val, "no validation row"
+    for key in ("val.robot_pose.AP", "val.ball_goal.F1", "val.field_lines.IoU.lines", "val.robot_pose.limbs"):
+        assert any(k.startswith(key) for k in val[-1]), (key, sorted(val[-1]))
+    assert 0.0 <= val[-1]["val.robot_pose.AP"] <= 1.0
+    assert (tmp_path / "best.pt").is_file()
+    assert read_checkpoint(tmp_path / "best.pt")["best"] == pytest.approx(val[-1]["val.robot_pose.AP"])

@@ -328,10 +328,34 @@ class Trainer:
             for k, v in logged.items():
                 sums[k] = sums.get(k, 0.0) + v * len(images)
             n += len(images)
-        self.model.train()
         keys = sorted(sums)
         totals = all_reduce_sum(torch.tensor([sums[k] for k in keys] + [n], dtype=torch.float64))
-        return {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
+        metrics = {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
+        if self.rank == 0:
+            metrics.update(self.task_metrics())
+        self.model.train()
+        return metrics
+
+    def task_metrics(self) -> dict[str, float]:
+        """The evaluation metrics (pose AP, detection F1, segmentation IoU) on the validation
+        samples at the test size, through the same parser as inference: "val.<task>.<metric>"."""
+        from unified_net.evaluation.run import evaluate_samples
+        from unified_net.runners import TorchRunner
+
+        samples = [s for source in self.val_sources for s in source]
+        runner = TorchRunner(self.model, channels_last=self.cfg.train.channels_last, device=self.device)
+        result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation")
+        flat: dict[str, float] = {}
+
+        def walk(prefix: str, node) -> None:
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    walk(f"{prefix}.{k}", v)
+            elif isinstance(node, (int, float)) and not isinstance(node, bool):
+                flat[prefix] = float(node)
+
+        walk("val", {k: v for k, v in result.items() if k != "num_images"})
+        return flat
 
     def is_better(self, metrics: dict[str, float]) -> bool:
         name = self.cfg.train.best_metric
