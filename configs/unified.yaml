@@ -39,7 +39,7 @@ data:
     rotation: 20
     translation: 0.2
 train:
-  epochs: 10
+  epochs: 8
   batch_size: 16
   lr: 1.0e-3
   weight_decay: 1.0e-4
