@@ -266,3 +266,21 @@ def test_eval_cli_bad_input_gives_one_clear_line(tiny_checkpoint, shared_data, t
         assert main(["eval", *args, "--no-progress"]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
+
+
+def test_eval_cli_picks_named_validation_sources_of_the_checkpoint(shared_data, tmp_path, repo_root, capsys):
+    cfg = load_config(repo_root / "configs" / "tiny.yaml")
+    cfg.data.val = [
+        SourceConfig(kind="voc", path=str(shared_data / "bonn_ball" / "train"), name="bonn_ball", split="val", options={"missing_xml": "negative_ball", "labelled_classes": ["ball"]}),
+        SourceConfig(kind="coco_keypoints", path=str(shared_data / "hrp" / "robot_keypoints_train.json"), name="hrp", split="val"),
+    ]
+    path = tmp_path / "named.pt"
+    torch.manual_seed(0)
+    save_checkpoint(path, build_model(cfg), cfg)
+    out = tmp_path / "m.json"
+    assert main(["eval", "--checkpoint", str(path), "--source", "bonn_ball", "--limit", "3", "--json", str(out), "--no-progress"]) == 0
+    result = json.loads(out.read_text())
+    assert "ball_goal" in result and "robot_pose" not in result  # only the named source, which labels balls
+    assert set(result["ball_goal"]["per_class"]) >= {"ball"}
+    assert main(["eval", "--checkpoint", str(path), "--source", "nope", "--no-progress"]) == 2
+    assert "bonn_ball, hrp" in capsys.readouterr().err

@@ -19,6 +19,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="dataset to evaluate on, as in a config: coco_keypoints:ANN.json, yolo:LIST.txt, voc:DIR, seg_masks:DIR, "
         "synthetic:DIR (repeatable; default: the checkpoint config's data.val sources)",
     )
+    p.add_argument(
+        "--source",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="evaluate only the checkpoint config's data.val source(s) of this name, with their options and split (repeatable)",
+    )
     p.add_argument("--images", default=None, metavar="DIR", help="image folder for sources that cannot infer it (coco_keypoints default: images/ beside the JSON)")
     p.add_argument("--limit", type=int, default=None, help="evaluate at most this many images")
     p.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the metrics as JSON to OUT")
@@ -32,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.evaluation.run import evaluate, format_report
 
     sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
+    if args.source:
+        sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
     try:
         result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads)
     except EvaluationError as err:
@@ -44,3 +53,15 @@ def run(args: argparse.Namespace) -> int:
         out.write_text(json.dumps(result, indent=2) + "\n")
         print(f"metrics written to {out}")
     return 0
+
+
+def named_val_sources(checkpoint: str, names: list[str]):
+    """The data.val entries of a checkpoint's config whose name (or path stem) is in `names`."""
+    from unified_net.checkpoint import config_of, read_checkpoint
+
+    cfg = config_of(read_checkpoint(checkpoint), checkpoint)
+    by_name = {(s.name or Path(s.path).stem): s for s in cfg.data.val}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"{checkpoint}: no validation source named {', '.join(unknown)}; its config has: {', '.join(by_name) or 'none'}")
+    return [by_name[n] for n in names]
