@@ -86,17 +86,21 @@ def set_rng_state(state: dict) -> None:
         torch.cuda.set_rng_state(state["cuda"])
 
 
-def load_sources(specs, split_default: str, log) -> list[Sequence[Sample]]:
+def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
+    """Config sources -> their samples; reports skipped (unreadable) files per source, and the
+    loader stops when more than max_bad_fraction of a source is bad."""
     from unified_net.data.sources import load_source
 
     sources = []
     for spec in specs:
         if not Path(spec.path).exists() and spec.kind != "synthetic":
             raise TrainingError(f"data source {spec.kind}:{spec.path}: path not found")
-        samples = load_source(spec)
+        samples = load_source(spec, max_bad_fraction=max_bad_fraction)
         if len(samples) == 0:
             raise TrainingError(f"data source {spec.kind}:{spec.path} (split {spec.split}) has no usable samples")
-        log(f"source {spec.name or Path(spec.path).stem} ({spec.kind}, split {spec.split}): {len(samples)} samples")
+        skipped = getattr(samples, "skipped", None) or []
+        note = f", {len(skipped)} skipped (first: {skipped[0]})" if skipped else ""
+        log(f"source {spec.name or Path(spec.path).stem} ({spec.kind}, split {spec.split}): {len(samples)} samples{note}")
         sources.append(samples)
     return sources
 
@@ -148,10 +152,10 @@ class Trainer:
                 self.model = sync_batchnorm(self.model, self.device)
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         hw = (cfg.model.input.height, cfg.model.input.width)
-        train_sources = train_sources if train_sources is not None else load_sources(cfg.data.train, "train", log)
+        train_sources = train_sources if train_sources is not None else load_sources(cfg.data.train, cfg.data.max_bad_fraction, log)
         if not train_sources:
             raise TrainingError("no training data: list sources under data.train in the config")
-        self.val_sources = val_sources if val_sources is not None else (load_sources(cfg.data.val, "val", log) if cfg.data.val else [])
+        self.val_sources = val_sources if val_sources is not None else (load_sources(cfg.data.val, cfg.data.max_bad_fraction, log) if cfg.data.val else [])
         self.train_set = TaskDataset(SourceList(train_sources), self.tasks, hw, cfg.data.augment, t.seed)
         weights = [s.weight for s in cfg.data.train] if len(cfg.data.train) == len(train_sources) else [1.0] * len(train_sources)
         self.sampler = make_sampler(self.train_set.samples.sizes, weights, t.seed, rank, world_size)
