@@ -9,8 +9,8 @@ model:
   planes: 128
   input: {height: 192, width: 256, test_short_side: 192}   # 640x480 -> 256x192
 tasks:
-  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64}
-  ball_goal: {weight: 10.0, classes: [ball, goalpost, robot], box_size: true}
+  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, peak_threshold: 0.03}  # thresholds chosen on the validation split
+  ball_goal: {weight: 10.0, classes: [ball, goalpost, robot], box_size: true, threshold: 0.2}
   field_lines: {}
 data:
   train:

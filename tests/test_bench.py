@@ -36,7 +36,7 @@ def toy_log(tmp_path):
 
 def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     out = tmp_path / "bench.json"
-    args = _args("--config", "configs/tiny.yaml", "--sizes", "160x128", "--threads", "1", "--runs", "2", "--warmup", "1", "--log", str(toy_log), "--json", str(out))
+    args = _args("--config", "configs/tiny.yaml", "--sizes", "160x128", "--threads", "1", "--runs", "2", "--warmup", "1", "--log", str(toy_log), "--json", str(out), "--synth", "2")
     assert bench.run(args) == 0
     text = capsys.readouterr().out
     header = next(line for line in text.splitlines() if line.startswith("| Method"))
@@ -54,6 +54,7 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     assert paper[0]["gmacs"] > tiny[0]["gmacs"] > 0 and abs(paper[0]["params"] - 12.78e6) < 0.01e6
     targets = [line for line in text.splitlines() if line.startswith("- tiny")]
     assert len(targets) == 4 and all(line.endswith(("PASS", "MISS")) for line in targets)
+    assert any(line.startswith("synthetic renderer: ") and "images/s" in line for line in text.splitlines())
 
 
 def test_gmacs_of_the_paper_posenet_match_the_paper():

@@ -161,12 +161,12 @@ def test_cli_reports_real_rosbag_without_images(shared_data, tiny_ckpt, capsys):
     assert "no image topic" in err and "/rosout (rcl_interfaces/msg/Log)" in err and "Traceback" not in err
 
 
-def test_cli_without_default_model_says_what_to_do(log_mcap, capsys):
-    try:
+def test_cli_without_default_model_says_what_to_do(log_mcap, capsys, tmp_path, monkeypatch):
+    import unified_net.checkpoint as checkpoint
+
+    monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tmp_path / "not_shipped.safetensors")  # a checkout without weights
+    with pytest.raises(ValueError):
         default_model_path()
-        pytest.skip("a default model is shipped")
-    except ValueError:
-        pass
     assert cli.main(["infer", str(log_mcap)]) == 2
     assert "--model" in capsys.readouterr().err
 

@@ -251,6 +251,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
     parser.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
     parser.add_argument("--json", help="write the rows as a JSON list to this file")
+    parser.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
 
 
 def _load(config: str, checkpoint: str | None, seed: int = 0):
@@ -300,6 +301,12 @@ def run(args: argparse.Namespace) -> int:
     print()
     print("\n".join(targets(rows, baseline, models)))
     print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
+    if args.synth > 0:
+        from unified_net.data.synth import bench_synth
+
+        rate = bench_synth(args.synth)
+        verdict = "PASS" if rate >= 50 else "MISS"
+        print(f"synthetic renderer: {rate:.1f} images/s at 640x480 on one core (target >= 50) {verdict}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=1))

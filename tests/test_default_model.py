@@ -1,0 +1,32 @@
+"""The shipped default model: it loads from the package, knows its names, and sees things in
+the committed sample log (through the same command users run)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from unified_net.checkpoint import DEFAULT_MODEL, load_model
+from unified_net.cli import main
+
+pytestmark = pytest.mark.skipif(not DEFAULT_MODEL.is_file(), reason=f"no default model shipped at {DEFAULT_MODEL}")
+
+
+def test_default_model_is_small_fp16_and_complete():
+    assert DEFAULT_MODEL.stat().st_size <= 30 * 2**20
+    model, cfg = load_model()
+    assert set(cfg.tasks) == {"robot_pose", "ball_goal", "field_lines"}
+    assert cfg.model.backbone == "resnet18"
+
+
+def test_default_model_on_the_sample_log(repo_root, tmp_path):
+    jsonl = tmp_path / "out.jsonl"
+    log = repo_root / "logs" / "sample_match.mcap"
+    assert main(["infer", str(log), "--jsonl", str(jsonl), "--every", "10", "--no-progress"]) == 0
+    frames = [json.loads(line) for line in jsonl.read_text().splitlines()]
+    assert len(frames) == 9
+    # A trained model finds the field in a match recording and draws a boundary.
+    assert all(f["segmentation_share"][1] > 0.2 for f in frames)
+    assert sum(len(f.get("field_boundary", [])) > 0 for f in frames) >= 7
+    assert sum(len(f["detections"]) for f in frames) > 0
