@@ -75,13 +75,20 @@ def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, L
     return canvas, Letterbox(h, w, net_h, net_w, float(scale))
 
 
+# Per channel, the normalised value of every uint8 level: one table lookup per pixel replaces
+# the convert / scale / subtract / divide / transpose passes (the hot path of inference).
+_LEVELS = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
+_RGB_LUT = ((_LEVELS[None, :] - MEAN_RGB[:, None]) / STD_RGB[:, None]).astype(np.float32)  # (3, 256)
+
+
 def normalize(images_bgr: np.ndarray) -> np.ndarray:
     """(B, H, W, 3) or (H, W, 3) uint8 BGR -> (B, 3, H, W) float32 normalised RGB."""
     if images_bgr.ndim == 3:
         images_bgr = images_bgr[None]
-    rgb = images_bgr[..., ::-1].astype(np.float32) * (1.0 / 255.0)
-    rgb = (rgb - MEAN_RGB) / STD_RGB
-    return np.ascontiguousarray(rgb.transpose(0, 3, 1, 2))
+    out = np.empty((images_bgr.shape[0], 3) + images_bgr.shape[1:3], dtype=np.float32)
+    for c in range(3):  # RGB channel c is BGR channel 2 - c
+        np.take(_RGB_LUT[c], images_bgr[..., 2 - c], out=out[:, c])
+    return out
 
 
 def prepare(image: np.ndarray, short_side: int = 384, net_hw: tuple[int, int] | None = None) -> tuple[np.ndarray, Letterbox]:
