@@ -197,15 +197,36 @@ class Camera:
         float32 arrays dx, dy, dz."""
         xs = np.arange(self.width) + 0.5 if xs is None else np.asarray(xs, float)
         ys = np.arange(self.height) + 0.5 if ys is None else np.asarray(ys, float)
-        xn = ((xs - self.cx) / self.fx).astype(np.float32)[None, :]
-        yn = ((ys - self.cy) / self.fx).astype(np.float32)[:, None]
-        if self.k1 or self.k2:
-            rd = np.sqrt(xn * xn + yn * yn)
-            factor = (self.undistort_radius(rd) / np.maximum(rd, 1e-12)).astype(np.float32)
-            xn, yn = xn * factor, yn * factor
+        xn, yn = self.undistorted_grid(xs, ys)
         rot = self.rotation.astype(np.float32)
         shape = (len(ys), len(xs))
         return tuple(np.broadcast_to(xn * rot[0, i] + yn * rot[1, i] + rot[2, i], shape) for i in range(3))
+
+    def undistorted_grid(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates xs (W,), ys (H,) -> undistorted normalised camera coordinates
+        (xn, yn) of the grid xs x ys, float32: (1, W) and (H, 1) without distortion, else
+        both (H, W)."""
+        xn = ((np.asarray(xs, float) - self.cx) / self.fx).astype(np.float32)[None, :]
+        yn = ((np.asarray(ys, float) - self.cy) / self.fx).astype(np.float32)[:, None]
+        if self.k1 or self.k2:
+            factor = self._undistort_factor(xn * xn + yn * yn)
+            xn, yn = xn * factor, yn * factor
+        return xn, yn
+
+    def _undistort_factor(self, rd2: np.ndarray) -> np.ndarray:
+        """Squared distorted normalised radii (float32, any shape) -> r / r_d (float32), the
+        factor that undistorts normalised coordinates. A table over r_d (4096 entries,
+        linearly interpolated) instead of a search per pixel, which cost more than the rest
+        of the ray set-up; rays reproject onto their pixels as closely as with a search."""
+        rd = np.sqrt(rd2)
+        top = max(float(rd.max()), 1e-6)
+        nodes = np.linspace(0.0, top, 4096)
+        table = (self.undistort_radius(nodes) / np.maximum(nodes, 1e-12)).astype(np.float32)
+        table[0] = 1.0  # r / r_d -> 1 at the centre, where d r_d / d r = 1
+        pos = rd * np.float32(4095 / top)
+        idx = np.minimum(pos.astype(np.intp), 4094)
+        frac = np.subtract(pos, idx, dtype=np.float32)  # int - float32 would promote to float64
+        return np.take(table, idx) + frac * np.take(np.diff(table), idx)
 
     def to_dict(self) -> dict:
         return {
@@ -240,9 +261,10 @@ def _field_lines(spec: FieldSpec) -> list[tuple[tuple[float, float], tuple[float
 class FieldTexture:
     """Top-down texture of the hall floor around the carpet, uint8 channels: grass shade
     (128 = mean, stripes + noise) times grass coverage / 255, grass coverage, line coverage
-    (255 = full; grass + line <= 255, the rest is hall floor). With the shade premultiplied,
-    every colour is a linear function of the three channels. Texel (row, col) is centred on world
-    (x0 + (col + 0.5) res, y0 + (row + 0.5) res)."""
+    (255 = full; grass + line <= 255, the rest is hall floor), carpet coverage (grass + line,
+    what the field mask thresholds; a fourth channel also makes cv2.remap about twice as fast
+    as three). With the shade premultiplied, every colour is a linear function of the first
+    three channels. Texel (row, col) is centred on world (x0 + (col + 0.5) res, y0 + (row + 0.5) res)."""
 
     texels: np.ndarray
     x0: float
@@ -298,7 +320,7 @@ def field_texture(league: str, variant: int = 0) -> FieldTexture:
     lines[carpet == 0] = 0
     grass = (carpet.astype(np.uint16) * (255 - lines) // 255).astype(np.uint8)
     shaded = (shade.astype(np.uint16) * grass // 255).astype(np.uint8)
-    return FieldTexture(np.ascontiguousarray(np.stack([shaded, grass, lines], axis=2)), x0, y0, res)
+    return FieldTexture(np.ascontiguousarray(np.stack([shaded, grass, lines, grass + lines], axis=2)), x0, y0, res)
 
 
 # ----------------------------------------------------------------------------- solids
@@ -736,18 +758,35 @@ class Rendered:
     robot_index: list[int]  # which Frame.robots each keypoint row belongs to
 
 
+@lru_cache(maxsize=8)
+def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted normalised coordinates (xn, yn), both (gh, gw) float32 and read-only, of
+    the half-resolution ray grid of _ground_and_walls: samples at pixel coordinates -1, 1,
+    3, ... (a 2x bilinear resize puts them exactly on the pixel centres, with one spare
+    sample beyond every border). Cached per intrinsics: a match keeps its lens."""
+    cam = Camera(width, height, hfov, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, k1, k2)
+    gw, gh = -(-width // 2) + 2, -(-height // 2) + 2
+    grid = []
+    for a in cam.undistorted_grid(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1):
+        a = np.ascontiguousarray(np.broadcast_to(a, (gh, gw)))
+        a.flags.writeable = False
+        grid.append(a)
+    return grid[0], grid[1]
+
+
 def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-cast floor and walls: (image (H, W, 3) float32, seg (H, W) uint8).
+    """Ray-cast floor and walls: (image (H, W, 3) float32 BGR, already times the white
+    balance world.gain, seg (H, W) uint8).
 
     The rays are cast on a half-resolution grid and the texture coordinates upsampled
     bilinearly (the pixel -> floor map is smooth; the error is a small fraction of a pixel
     footprint below the horizon). Image and masks come from the same full-resolution
     texture lookup, so they agree exactly with each other."""
     w, h = cam.width, cam.height
-    # Grid samples at pixel coordinates -1, 1, 3, ...: a 2x bilinear resize puts them exactly on
-    # the pixel centres, with one spare sample beyond every border (no edge clamping).
-    gw, gh = -(-w // 2) + 2, -(-h // 2) + 2
-    dx, dy, dz = cam.pixel_rays(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1)
+    xn, yn = _ground_grid(w, h, cam.hfov, cam.k1, cam.k2)
+    gh, gw = xn.shape
+    rot = cam.rotation.astype(np.float32)
+    dx, dy, dz = (xn * rot[0, i] + yn * rot[1, i] + rot[2, i] for i in range(3))
 
     def upsample(grid: np.ndarray) -> np.ndarray:
         return cv2.resize(grid, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2]
@@ -763,19 +802,25 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     margin = np.where(dz < 0, np.minimum(lx - np.abs(hx), ly - np.abs(hy)), -1.0).astype(np.float32)
     map_x = upsample((hx - tex.x0) * inv - 0.5)
     map_y = upsample((hy - tex.y0) * inv - 0.5)
-    looked = cv2.remap(tex.texels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0))
+    looked = cv2.remap(tex.texels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0, 0))
 
     # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
-    # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x3 transform.
+    # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x4 affine
+    # transform that also applies the white balance (it commutes with everything up to the
+    # vignette, so every colour of the frame is drawn already balanced).
     k = world.grass_contrast
     g, ln, fl = world.grass / 255, world.line / 255, world.floor
-    mix = np.stack([g * k, g * (1 - k / 2) - fl / 255, ln - fl / 255, fl], axis=1).astype(np.float32)
-    image = cv2.transform(looked.astype(np.float32), mix)
+    mix = np.stack([g * k, g * (1 - k / 2) - fl / 255, ln - fl / 255, fl], axis=1) * world.gain[:, None]
+    # (OpenCV's 3 -> 3 channel transform is several times faster than its 4 -> 3 one.)
+    image = cv2.transform(cv2.cvtColor(looked, cv2.COLOR_BGRA2BGR).astype(np.float32), mix.astype(np.float32))
 
-    seg = ((looked[..., 1] + looked[..., 2]) > 127).astype(np.uint8) + (looked[..., 2] > 127)
+    # seg: 1 where the carpet covers more than half the pixel, 2 where the lines do.
+    _, carpet = cv2.threshold(cv2.extractChannel(looked, 3), 127, 1, cv2.THRESH_BINARY)
+    _, lines = cv2.threshold(cv2.extractChannel(looked, 2), 127, 1, cv2.THRESH_BINARY)
+    seg = cv2.add(carpet, lines)
     if margin.min() <= 0:
         ground = upsample(margin) > 0
-        seg *= ground
+        np.multiply(seg, ground, out=seg)
         # Walls only on the grid rows that can reach a wall pixel (one spare row each side).
         rows = np.nonzero(margin.min(axis=1) <= 0)[0]
         r0, r1 = max(0, rows[0] - 1), min(gh, rows[-1] + 2)
@@ -791,15 +836,20 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
         wt = world.wall_texture
         wmx = ((along + (lx + ly)) * (wt.shape[1] / (4 * (lx + ly))) - 0.5).astype(np.float32)
         wmy = np.clip((wall_h - wz) * (wt.shape[0] / wall_h) - 0.5, -1, wt.shape[0]).astype(np.float32)
-        walls = np.zeros((gh, gw, 3), np.float32)
-        walls[r0:r1] = cv2.remap(wt, wmx, wmy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        f0, f1 = max(0, 2 * r0 - 2), min(h, 2 * r1 - 2)  # full rows that see only computed samples
-        np.copyto(image[f0:f1], upsample(walls)[f0:f1], where=~ground[f0:f1, :, None])
+        walls = cv2.multiply(cv2.remap(wt, wmx, wmy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), tuple(world.gain.tolist()) + (0.0,))
+        # Upsampling only the band: its row i lands on pixel row 2 r0 - 2 + i, exactly as in
+        # a resize of the whole grid except at the band's first and last rows, which hold
+        # no wall pixel (the spare rows).
+        band = cv2.resize(walls, (2 * gw, 2 * (r1 - r0)), interpolation=cv2.INTER_LINEAR)
+        f0, f1 = max(0, 2 * r0 - 2), min(h, 2 * r1 - 2)
+        off = 2 * r0 - 2
+        cv2.copyTo(band[f0 - off:f1 - off, 2:w + 2], np.logical_not(ground[f0:f1]).view(np.uint8), image[f0:f1])
     return image, seg
 
 
-def _shadows(image: np.ndarray, ground_mask: np.ndarray, cam: Camera, world: World, solids: list[Solid], ball: Ball | None) -> None:
-    """Darken the floor where the light's projection of the solids and the ball lands."""
+def _shadows(image: np.ndarray, seg: np.ndarray, cam: Camera, world: World, solids: list[Solid], ball: Ball | None) -> None:
+    """Darken image (H, W, 3) float32 in place where the light's projection of the solids and
+    the ball lands on the carpet (seg (H, W) > 0)."""
     light = world.light_dir
     polys = [s.verts for s in solids]
     if ball is not None:
@@ -830,9 +880,11 @@ def _shadows(image: np.ndarray, ground_mask: np.ndarray, cam: Camera, world: Wor
         return
     r0, r1 = rows[0], rows[-1] + 1
     k = max(3, int(w / 160) | 1)
-    soft = cv2.blur(mask, (k, k))[r0:r1].astype(np.float32) * (world.shadow / 255.0)
-    soft *= ground_mask[r0:r1]
-    image[r0:r1] *= (1.0 - soft)[..., None]
+    soft = cv2.blur(mask, (k, k))[r0:r1]
+    soft[seg[r0:r1] == 0] = 0  # shadows land on the carpet only
+    keep = 1.0 - soft.astype(np.float32) * (world.shadow / 255.0)
+    band = image[r0:r1]
+    cv2.multiply(band, cv2.cvtColor(keep, cv2.COLOR_GRAY2BGR), dst=band)
 
 
 def _draw_ball(image: np.ndarray, idbuf: np.ndarray, cam: Camera, world: World, ball: Ball, pid: int) -> None:
@@ -859,7 +911,7 @@ def _draw_ball(image: np.ndarray, idbuf: np.ndarray, cam: Camera, world: World, 
     patch = (n_ball @ _ICO.T).max(axis=-1) > 0.93
     lambert = np.maximum(0, -(n_world @ world.light_dir.astype(np.float32)))
     shade = world.ambient + world.diffuse * 1.3 * lambert
-    colour = np.where(patch[..., None], ball.patch.astype(np.float32), ball.base.astype(np.float32)) * shade[..., None]
+    colour = np.where(patch[..., None], (ball.patch * world.gain).astype(np.float32), (ball.base * world.gain).astype(np.float32)) * shade[..., None]
     a = alpha[..., None]
     region = image[y0:y1, x0:x1]
     region += a * (colour - region)
@@ -879,13 +931,13 @@ def _draw_net(image: np.ndarray, cam: Camera, world: World, net: np.ndarray) -> 
     inside = ok & (uv[..., 0].max(axis=1) > 0) & (uv[..., 0].min(axis=1) < w) & (uv[..., 1].max(axis=1) > 0) & (uv[..., 1].min(axis=1) < h)
     if inside.any():
         lines = np.round((uv[inside] - 0.5) * 16).astype(np.int32)
-        cv2.polylines(image, list(lines), False, (world.net_colour * world.ambient * 1.2).tolist(), 1, cv2.LINE_8, 4)
+        cv2.polylines(image, list(lines), False, (world.net_colour * world.gain * world.ambient * 1.2).tolist(), 1, cv2.LINE_8, 4)
 
 
 def _project_solids(solids: list[Solid], cam: Camera, world: World):
     """Project all solids at once: vertex uv (V, 2) and depth (V,), vertex points for
-    OpenCV (int32, 4 fractional bits), per face: facing the camera, shaded BGR colour and
-    its polygon (F, 4, 2)."""
+    OpenCV (int32, 4 fractional bits), per face: facing the camera, shaded and white-balanced
+    BGR colour and its polygon (F, 4, 2)."""
     verts = np.concatenate([s.verts for s in solids])
     uv, z = cam.project(verts)
     pts = np.round(np.nan_to_num(uv - 0.5, nan=-1e5) * 16).clip(-2**28, 2**28).astype(np.int32)
@@ -894,7 +946,7 @@ def _project_solids(solids: list[Solid], cam: Camera, world: World):
     centres = verts[faces].mean(axis=1)
     facing = np.einsum("fi,fi->f", np.asarray(cam.position)[None] - centres, normals) > 0
     light = world.ambient + world.diffuse * np.maximum(0, -(normals @ world.light_dir)) + 0.08 * np.maximum(0, normals[:, 2])
-    colours = np.concatenate([np.repeat(s.colour[None], len(s.faces), 0) for s in solids]) * light[:, None]
+    colours = np.concatenate([np.repeat(s.colour[None], len(s.faces), 0) for s in solids]) * light[:, None] * world.gain
     return uv, z, pts, facing, colours, pts[faces]
 
 
@@ -932,7 +984,6 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
     world, cam = frame.world, frame.camera
     h, w = cam.height, cam.width
     image, seg = _ground_and_walls(world, cam)
-    ground_mask = (seg > 0).astype(np.float32)  # shadows land on the carpet only
 
     # Objects: (depth, kind, payload). Robots get ids 10 + 12 r + part.
     robot_geo = [humanoid_geometry(r) for r in frame.robots]
@@ -942,7 +993,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         c, a, hs, _ = humanoid_geometry(person)
         people_solids.append(box_solids(c, a, hs, person.look.colours, [1] * 12))
     posts, goal_frame, net = world.goals
-    _shadows(image, ground_mask, cam, world, [s for group in robot_solids for s in group] + posts, frame.ball)
+    _shadows(image, seg, cam, world, [s for group in robot_solids for s in group] + posts, frame.ball)
 
     # Draw groups: (solids, ids). Robots, posts, the ball keep their label ids; every other
     # object gets its own id from 130 on, so that occlusion tests can tell objects apart.
@@ -1086,7 +1137,7 @@ def _sensor_noise(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, float] | None, rng: np.random.Generator) -> np.ndarray:
-    """Motion blur, exposure/white balance with vignetting, sensor noise -> uint8 BGR."""
+    """Motion blur, vignetting, sensor noise: (H, W, 3) float32 BGR, white-balanced -> uint8 BGR."""
     if blur is not None and blur[0] >= 1.5:
         length, angle = blur
         k = int(math.ceil(length)) | 1
@@ -1097,9 +1148,8 @@ def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, flo
         kernel /= kernel.sum()
         image = cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REFLECT)
     h, w = image.shape[:2]
-    image = cv2.transform(image, np.diag(world.gain).astype(np.float32))
-    if world.vignette > 0.02:
-        image *= (1.0 - world.vignette * _radial_map(w, h))[..., None]
+    if world.vignette > 0.02:  # (the white balance is already in every drawn colour)
+        image = cv2.multiply(image, cv2.cvtColor(1.0 - world.vignette * _radial_map(w, h), cv2.COLOR_GRAY2BGR))
     image = cv2.scaleAdd(_sensor_noise(image.size, rng).reshape(image.shape), world.noise_std, image)
     return cv2.convertScaleAbs(image)  # noise below 0 folds back to a small positive value
 
