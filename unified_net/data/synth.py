@@ -209,7 +209,11 @@ class Camera:
         xn = ((np.asarray(xs, float) - self.cx) / self.fx).astype(np.float32)[None, :]
         yn = ((np.asarray(ys, float) - self.cy) / self.fx).astype(np.float32)[:, None]
         if self.k1 or self.k2:
-            factor = self._undistort_factor(xn * xn + yn * yn)
+            # The factor depends on the radius only: on a grid symmetric about the principal
+            # point (even image sizes) one quadrant is computed and mirrored.
+            ix, iy = _mirror_index(xn[0]), _mirror_index(yn[:, 0])
+            qx, qy = xn[:, :ix.max() + 1], yn[:iy.max() + 1]
+            factor = self._undistort_factor(qx * qx + qy * qy)[np.ix_(iy, ix)]
             xn, yn = xn * factor, yn * factor
         return xn, yn
 
@@ -236,6 +240,16 @@ class Camera:
             "position": [round(float(v), 4) for v in self.position],
             "yaw": round(self.yaw, 5), "pitch": round(self.pitch, 5), "roll": round(self.roll, 5),
         }
+
+
+def _mirror_index(v: np.ndarray) -> np.ndarray:
+    """For coordinates v (N,): indices into v[:k] with v[idx] == +-v, when v is symmetric
+    about 0 (v[::-1] == -v); otherwise arange(N)."""
+    n = len(v)
+    if not np.array_equal(v[::-1], -v):
+        return np.arange(n)
+    i = np.arange(n)
+    return np.minimum(i, n - 1 - i)
 
 
 # ----------------------------------------------------------------------------- field texture
@@ -449,65 +463,82 @@ _FALL_ROTATIONS = {
 }
 
 
+_DIM = {name: i for i, name in enumerate(_DIM_NAMES)}
+_SIDE_SIGN = np.array([-1.0, 1.0])  # side 0 is the right one, towards the humanoid's -y
+
+
 def humanoid_geometry(h: Humanoid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Forward kinematics: (centres (12, 3), axes (12, 3, 3), halfs (12, 3)) of PARTS in the
     world and the 6 keypoints (6, 3): head centre, trunk centre, hand (end of the lower
     arm), foot centre. The lowest corner touches the ground."""
-    d, p = h.look.d, h.pose
-    sl, cl = math.sin(p.lean), math.cos(p.lean)
-    up, fwd, ey = np.array([sl, 0.0, cl]), np.array([cl, 0.0, -sl]), np.array([0.0, 1.0, 0.0])
+    return tuple(a[0] for a in humanoids_geometry([h]))
+
+
+def humanoids_geometry(hs: Sequence[Humanoid]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """humanoid_geometry of N humanoids at once (numpy over all of them instead of small
+    arrays per limb): centres (N, 12, 3), axes (N, 12, 3, 3), halfs (N, 12, 3), keypoints (N, 6, 3)."""
+    n = len(hs)
+    dims = np.array([h.look.dims for h in hs], float).reshape(n, len(_DIM_NAMES))
+    d = {name: dims[:, i] for name, i in _DIM.items()}  # each (N,)
+    poses = [h.pose for h in hs]
+    hip, knee, shoulder, roll, elbow = np.array([[p.hip, p.knee, p.shoulder, p.shoulder_roll, p.elbow] for p in poses], float).reshape(n, 5, 2).transpose(1, 0, 2)
+    lean = np.array([p.lean for p in poses], float)
+    head_yaw = np.array([p.head_yaw for p in poses], float)
+    sl, cl, zero = np.sin(lean), np.cos(lean), np.zeros(n)
+    up, fwd, ey = np.stack([sl, zero, cl], -1), np.stack([cl, zero, -sl], -1), np.array([0.0, 1.0, 0.0])
     th, tw, at, lt = d["trunk_h"], d["trunk_w"], d["arm_t"], d["leg_t"]
+
+    def col(v: np.ndarray) -> np.ndarray:  # (N,) or (N, 2) -> broadcastable against (..., 3)
+        return v[..., None] if v.ndim == 2 else v[:, None, None]
+
+    # Arms per side (N, 2, 3): pitch is relative to the leaning trunk; roll lifts the arm out
+    # to its own side.
+    shoulder_at = (up * (0.9 * th)[:, None])[:, None, :] + ey * col(_SIDE_SIGN * (tw / 2 + at / 2)[:, None])
+    cr, sr = np.cos(roll), np.sin(roll)
+
+    def arm(pitch: np.ndarray) -> np.ndarray:
+        rel = pitch - lean[:, None]
+        return np.stack([np.sin(rel) * cr, _SIDE_SIGN * sr, -np.cos(rel) * cr], -1)
+
+    upper, lower = arm(shoulder), arm(shoulder + elbow)
+    elbow_at = shoulder_at + upper * col(d["upper_arm"])
+    hands = elbow_at + lower * col(0.85 * d["lower_arm"])
+    # Legs per side (N, 2, 3).
+    hip_at = ey * col(_SIDE_SIGN * d["hip_w"][:, None])
+    zero2 = np.zeros((n, 2))
+    thigh = np.stack([np.sin(hip), zero2, -np.cos(hip)], -1)
+    shank = np.stack([np.sin(hip - knee), zero2, -np.cos(hip - knee)], -1)
+    knee_at = hip_at + thigh * col(d["thigh"])
+    feet = knee_at + shank * col(d["shank"]) + np.stack([0.2 * d["foot_len"], zero, -d["foot_h"] / 2], -1)[:, None, :]
+
     # Segments in PARTS order 2, 3, 4, 5 (arms) and 6, 7, 9, 10 (legs): start, unit direction, length.
-    starts, dirs, lengths, thick = [], [], [], []
-    hands, feet = [], []
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        shoulder = up * (0.9 * th) + np.array([0.0, sign * (tw / 2 + at / 2), 0.0])
-        cr, sr = math.cos(p.shoulder_roll[side]), math.sin(p.shoulder_roll[side])
-        for pitch, length, t in ((p.shoulder[side], d["upper_arm"], at), (p.shoulder[side] + p.elbow[side], d["lower_arm"], 0.9 * at)):
-            # pitch is relative to the leaning trunk; roll lifts the arm out to its own side.
-            dirs.append((math.sin(pitch - p.lean) * cr, sign * sr, -math.cos(pitch - p.lean) * cr))
-            starts.append(shoulder if len(starts) % 2 == 0 else starts[-1] + np.array(dirs[-2]) * lengths[-1])
-            lengths.append(length)
-            thick.append(t)
-        hands.append(starts[-1] + np.array(dirs[-1]) * (0.85 * lengths[-1]))
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        hip = np.array([0.0, sign * d["hip_w"], 0.0])
-        a, k = p.hip[side], p.knee[side]
-        thigh = (math.sin(a), 0.0, -math.cos(a))
-        shank = (math.sin(a - k), 0.0, -math.cos(a - k))
-        knee = hip + np.array(thigh) * d["thigh"]
-        ankle = knee + np.array(shank) * d["shank"]
-        starts += [hip, knee]
-        dirs += [thigh, shank]
-        lengths += [d["thigh"], d["shank"]]
-        thick += [lt, 0.9 * lt]
-        feet.append(ankle + np.array([0.2 * d["foot_len"], 0.0, -d["foot_h"] / 2]))
-    a0, starts, lengths, thick = np.array(dirs), np.array(starts), np.array(lengths), np.array(thick)
-    a1 = ey[None] - a0[:, 1:2] * a0
-    a1 /= np.linalg.norm(a1, axis=1, keepdims=True)
-    a2 = np.stack([a0[:, 1] * a1[:, 2] - a0[:, 2] * a1[:, 1], a0[:, 2] * a1[:, 0] - a0[:, 0] * a1[:, 2], a0[:, 0] * a1[:, 1] - a0[:, 1] * a1[:, 0]], axis=1)
-    seg_axes = np.stack([a0, a1, a2], axis=2)
-    seg_centres = starts + a0 * (lengths / 2)[:, None]
-    seg_halfs = np.stack([lengths / 2, thick / 2, thick / 2], axis=1)
+    a0 = np.stack([upper[:, 0], lower[:, 0], upper[:, 1], lower[:, 1], thigh[:, 0], shank[:, 0], thigh[:, 1], shank[:, 1]], 1)
+    starts = np.stack([shoulder_at[:, 0], elbow_at[:, 0], shoulder_at[:, 1], elbow_at[:, 1], hip_at[:, 0], knee_at[:, 0], hip_at[:, 1], knee_at[:, 1]], 1)
+    lengths = np.stack([d["upper_arm"], d["lower_arm"]] * 2 + [d["thigh"], d["shank"]] * 2, 1)
+    thick = np.stack([at, 0.9 * at] * 2 + [lt, 0.9 * lt] * 2, 1)
+    a1 = ey - a0[..., 1:2] * a0
+    a1 /= np.linalg.norm(a1, axis=-1, keepdims=True)
+    a2 = np.cross(a0, a1)
 
-    chy, shy = math.cos(p.head_yaw), math.sin(p.head_yaw)
-    trunk_c = up * (th / 2)
-    head_c = up * (th + d["neck"] + d["head_h"] / 2)
-    centres = np.empty((12, 3))
-    axes = np.empty((12, 3, 3))
-    halfs = np.empty((12, 3))
-    centres[0], axes[0], halfs[0] = head_c, np.stack([chy * fwd + shy * ey, -shy * fwd + chy * ey, up], axis=1), (d["head_d"] / 2, d["head_w"] / 2, d["head_h"] / 2)
-    centres[1], axes[1], halfs[1] = trunk_c, np.stack([fwd, ey, up], axis=1), (d["trunk_d"] / 2, tw / 2, th / 2)
+    chy, shy = np.cos(head_yaw)[:, None], np.sin(head_yaw)[:, None]
+    trunk_c = up * (th / 2)[:, None]
+    head_c = up * (th + d["neck"] + d["head_h"] / 2)[:, None]
+    centres, axes, halfs = np.empty((n, 12, 3)), np.empty((n, 12, 3, 3)), np.empty((n, 12, 3))
+    centres[:, 0], axes[:, 0], halfs[:, 0] = head_c, np.stack([chy * fwd + shy * ey, -shy * fwd + chy * ey, up], -1), np.stack([d["head_d"] / 2, d["head_w"] / 2, d["head_h"] / 2], -1)
+    centres[:, 1], axes[:, 1], halfs[:, 1] = trunk_c, np.stack([fwd, np.broadcast_to(ey, (n, 3)), up], -1), np.stack([d["trunk_d"] / 2, tw / 2, th / 2], -1)
     seg_parts = [2, 3, 4, 5, 6, 7, 9, 10]
-    centres[seg_parts], axes[seg_parts], halfs[seg_parts] = seg_centres, seg_axes, seg_halfs
-    centres[[8, 11]], axes[[8, 11]], halfs[[8, 11]] = feet, np.eye(3), (d["foot_len"] / 2, d["foot_w"] / 2, d["foot_h"] / 2)
-    keypoints = np.stack([head_c, trunk_c, hands[0], hands[1], feet[0], feet[1]])
+    centres[:, seg_parts] = starts + a0 * (lengths / 2)[..., None]
+    axes[:, seg_parts] = np.stack([a0, a1, a2], -1)
+    halfs[:, seg_parts] = np.stack([lengths / 2, thick / 2, thick / 2], -1)
+    centres[:, [8, 11]], axes[:, [8, 11]] = feet, np.eye(3)
+    halfs[:, [8, 11]] = np.stack([d["foot_len"] / 2, d["foot_w"] / 2, d["foot_h"] / 2], -1)[:, None, :]
+    keypoints = np.stack([head_c, trunk_c, hands[:, 0], hands[:, 1], feet[:, 0], feet[:, 1]], 1)
 
-    rot = _rot_z(h.yaw) @ _FALL_ROTATIONS[p.fall] if p.fall else _rot_z(h.yaw)
-    centres, keypoints = centres @ rot.T, keypoints @ rot.T
-    axes = rot @ axes
-    lowest = np.min(centres[:, 2] - np.abs(axes[:, 2, :] * halfs).sum(axis=1))
-    offset = np.array([h.x, h.y, -lowest])
+    rot = np.array([_rot_z(h.yaw) @ _FALL_ROTATIONS[h.pose.fall] if h.pose.fall else _rot_z(h.yaw) for h in hs], float).reshape(n, 3, 3)
+    centres, keypoints = np.einsum("nij,npj->npi", rot, centres), np.einsum("nij,npj->npi", rot, keypoints)
+    axes = np.einsum("nij,npjk->npik", rot, axes)
+    lowest = (centres[..., 2] - np.abs(axes[:, :, 2, :] * halfs).sum(-1)).min(-1, initial=np.inf)
+    offset = np.stack([[h.x for h in hs], [h.y for h in hs], -lowest], -1).reshape(n, 1, 3)
     return centres + offset, axes, halfs, keypoints + offset
 
 
@@ -624,11 +655,18 @@ _ICO = _unit(np.array([[0, 1, p] for p in (-1.618, 1.618)] + [[0, -1, p] for p i
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
-    q *= np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] *= -1
-    return q
+    """A uniformly random (3, 3) rotation: the Q of a Gaussian matrix's QR decomposition with
+    a positive diagonal of R, i.e. Gram-Schmidt on its columns (cheaper than LAPACK for a
+    3 x 3), first column flipped when needed to make det = +1."""
+    a = rng.standard_normal((3, 3))
+    q0 = a[:, 0] / np.linalg.norm(a[:, 0])
+    q1 = a[:, 1] - (q0 @ a[:, 1]) * q0
+    q1 /= np.linalg.norm(q1)
+    q2 = a[:, 2] - (q0 @ a[:, 2]) * q0 - (q1 @ a[:, 2]) * q1
+    q2 /= np.linalg.norm(q2)
+    if np.dot(np.cross(q0, q1), q2) < 0:
+        q0 = -q0
+    return np.stack([q0, q1, q2], axis=1)
 
 
 def _wall_texture(rng: np.random.Generator, perimeter: float, wall_h: float) -> np.ndarray:
@@ -637,7 +675,8 @@ def _wall_texture(rng: np.random.Generator, perimeter: float, wall_h: float) -> 
     cols, rows = max(64, int(perimeter / 0.05)), max(16, int(wall_h / 0.05))
     base = rng.uniform(70, 210) * rng.uniform(0.8, 1.2, 3)
     tex = np.empty((rows, cols, 3), np.float32)
-    tex[:] = base
+    tex[0] = base
+    tex[1:] = tex[0]  # whole rows at a time: numpy broadcasts a 3-vector over 10^5 pixels slowly
     band = int(rows * rng.uniform(0.1, 0.35))
     blocks = cv2.resize(rng.uniform(20, 200, (2, max(2, cols // 8), 3)).astype(np.float32), (cols, band), interpolation=cv2.INTER_NEAREST)
     tex[rows - band:] = blocks
@@ -759,19 +798,17 @@ class Rendered:
 
 
 @lru_cache(maxsize=8)
-def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> tuple[np.ndarray, np.ndarray]:
-    """Undistorted normalised coordinates (xn, yn), both (gh, gw) float32 and read-only, of
-    the half-resolution ray grid of _ground_and_walls: samples at pixel coordinates -1, 1,
-    3, ... (a 2x bilinear resize puts them exactly on the pixel centres, with one spare
-    sample beyond every border). Cached per intrinsics: a match keeps its lens."""
+def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> np.ndarray:
+    """Undistorted normalised coordinates (gh, gw, 2) float32 (xn, yn; read-only) of the
+    half-resolution ray grid of _ground_and_walls: samples at pixel coordinates -1, 1, 3, ...
+    (a 2x bilinear resize puts them exactly on the pixel centres, with one spare sample
+    beyond every border). Cached per intrinsics: a match keeps its lens."""
     cam = Camera(width, height, hfov, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, k1, k2)
     gw, gh = -(-width // 2) + 2, -(-height // 2) + 2
-    grid = []
-    for a in cam.undistorted_grid(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1):
-        a = np.ascontiguousarray(np.broadcast_to(a, (gh, gw)))
-        a.flags.writeable = False
-        grid.append(a)
-    return grid[0], grid[1]
+    xn, yn = cam.undistorted_grid(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1)
+    grid = np.stack(np.broadcast_arrays(xn, yn), axis=-1)
+    grid.flags.writeable = False
+    return grid
 
 
 def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -783,26 +820,30 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     footprint below the horizon). Image and masks come from the same full-resolution
     texture lookup, so they agree exactly with each other."""
     w, h = cam.width, cam.height
-    xn, yn = _ground_grid(w, h, cam.hfov, cam.k1, cam.k2)
-    gh, gw = xn.shape
-    rot = cam.rotation.astype(np.float32)
-    dx, dy, dz = (xn * rot[0, i] + yn * rot[1, i] + rot[2, i] for i in range(3))
+    grid = _ground_grid(w, h, cam.hfov, cam.k1, cam.k2)
+    gh, gw = grid.shape[:2]
 
-    def upsample(grid: np.ndarray) -> np.ndarray:
-        return cv2.resize(grid, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2]
+    def upsample(a: np.ndarray) -> np.ndarray:
+        return cv2.resize(a, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2]
 
     px, py, pz = cam.position
     lx, ly, wall_h = world.room
     tex = field_texture(world.spec.name, world.texture_variant)
     inv = 1.0 / tex.res
-    # Floor hit distance, capped beyond the room (remap works in fixed point).
-    t = np.minimum(pz / np.maximum(-dz, 1e-6), 2 * (lx + ly))
-    hx, hy = px + t * dx, py + t * dy
-    # > 0 exactly where the ray meets the floor inside the room, i.e. before any wall.
-    margin = np.where(dz < 0, np.minimum(lx - np.abs(hx), ly - np.abs(hy)), -1.0).astype(np.float32)
-    map_x = upsample((hx - tex.x0) * inv - 0.5)
-    map_y = upsample((hy - tex.y0) * inv - 0.5)
-    looked = cv2.remap(tex.texels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0, 0))
+    # The ray through (xn, yn) is m (xn, yn, 1) in the world; it meets the floor at
+    # (px, py) + pz (dx, dy) / (-dz), so the texture coordinates of the hit are a homography
+    # of (xn, yn) with denominator -dz (one OpenCV call for the whole grid).
+    m = cam.rotation.T
+    down = -m[2]
+    hom = np.stack([((px - tex.x0) * inv - 0.5) * down + pz * inv * m[0], ((py - tex.y0) * inv - 0.5) * down + pz * inv * m[1], down])
+    map_x, map_y = cv2.split(cv2.perspectiveTransform(grid, hom))
+    # > 0 exactly where the ray meets the floor inside the room, i.e. before any wall; in
+    # texels (the world origin sits at texel -x0 / res - 0.5). Rays at or above the horizon
+    # (-dz <= 1e-6) see a wall or the ceiling.
+    rise = grid[..., 0] * down[0] + grid[..., 1] * down[1] + (down[2] - 1e-6)
+    margin = np.minimum(lx * inv - np.abs(map_x + (0.5 + tex.x0 * inv)), ly * inv - np.abs(map_y + (0.5 + tex.y0 * inv)))
+    margin[rise <= 0] = -1.0
+    looked = cv2.remap(tex.texels, upsample(map_x), upsample(map_y), cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0, 0))
 
     # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
     # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x4 affine
@@ -824,7 +865,7 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
         # Walls only on the grid rows that can reach a wall pixel (one spare row each side).
         rows = np.nonzero(margin.min(axis=1) <= 0)[0]
         r0, r1 = max(0, rows[0] - 1), min(gh, rows[-1] + 2)
-        sx, sy, sz = dx[r0:r1], dy[r0:r1], dz[r0:r1]
+        sx, sy, sz = cv2.split(cv2.transform(grid[r0:r1], m.astype(np.float32)))  # ray directions
         with np.errstate(divide="ignore", invalid="ignore"):
             tx = (np.copysign(lx, sx) - px) / sx
             ty = (np.copysign(ly, sy) - py) / sy
@@ -858,23 +899,16 @@ def _shadows(image: np.ndarray, seg: np.ndarray, cam: Camera, world: World, soli
         polys.append(ball.position + r * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1))
     if not polys:
         return
-    counts = [len(p) for p in polys]
     verts = np.concatenate(polys)
     ground = verts - (verts[:, 2:3] / light[2]) * light[None, :]
     ground[:, 2] = 0.0
     uv, z = cam.project(ground)
-    mask = np.zeros(image.shape[:2], np.uint8)
-    start = 0
-    h, w = mask.shape
-    for n in counts:
-        pts, depth = uv[start:start + n], z[start:start + n]
-        start += n
-        if depth.min() <= NEAR:
-            continue
-        if pts[:, 0].max() < 0 or pts[:, 1].max() < 0 or pts[:, 0].min() > w or pts[:, 1].min() > h:
-            continue
-        hull = cv2.convexHull(np.round((pts - 0.5) * 16).astype(np.int32))
-        cv2.fillConvexPoly(mask, hull, 255, cv2.LINE_8, 4)
+    h, w = image.shape[:2]
+    starts = np.cumsum([0] + [len(p) for p in polys])
+    pts = np.round(np.nan_to_num(uv - 0.5, nan=0.0) * 16).clip(-2**28, 2**28).astype(np.int32)
+    mask = np.zeros((h, w), np.uint8)
+    for k in np.nonzero(_drawable(uv, z, starts[:-1], w, h))[0].tolist():
+        cv2.fillConvexPoly(mask, cv2.convexHull(pts[starts[k]:starts[k + 1]]), 255, cv2.LINE_8, 4)
     rows = np.nonzero(mask.any(axis=1))[0]
     if not len(rows):
         return
@@ -934,20 +968,58 @@ def _draw_net(image: np.ndarray, cam: Camera, world: World, net: np.ndarray) -> 
         cv2.polylines(image, list(lines), False, (world.net_colour * world.gain * world.ambient * 1.2).tolist(), 1, cv2.LINE_8, 4)
 
 
-def _project_solids(solids: list[Solid], cam: Camera, world: World):
-    """Project all solids at once: vertex uv (V, 2) and depth (V,), vertex points for
-    OpenCV (int32, 4 fractional bits), per face: facing the camera, shaded and white-balanced
-    BGR colour and its polygon (F, 4, 2)."""
+def _drawable(uv: np.ndarray, z: np.ndarray, starts: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Per polygon (vertices uv (V, 2) pixels and depths z (V,), polygon k starting at vertex
+    starts[k]): (K,) bool, all vertices beyond the near plane and the bounding box touching
+    the w x h image."""
+    lo, hi = np.minimum.reduceat(uv, starts, axis=0), np.maximum.reduceat(uv, starts, axis=0)
+    with np.errstate(invalid="ignore"):  # uv is nan behind the camera; those fail the depth test
+        touches = (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] <= w) & (lo[:, 1] <= h)
+    return (np.minimum.reduceat(z, starts) > NEAR) & touches
+
+
+@dataclass
+class _Projected:
+    """All solids of a frame projected at once. Vertex arrays: verts (V, 3) world, uv (V, 2)
+    pixels (nan behind the camera), z (V,) depth, pts (V, 2) int32 OpenCV points (4 fractional
+    bits); solid k owns vertices vstart[k]:vstart[k + 1] and faces fstart[k]:fstart[k + 1].
+    Per solid (lists, for the Python drawing loop): depth_mean, depth_min, drawable. Per face:
+    facing the camera (list), shaded and white-balanced BGR colour (F, 3), polygon (F, 4, 2)
+    int32."""
+
+    verts: np.ndarray
+    uv: np.ndarray
+    z: np.ndarray
+    pts: np.ndarray
+    vstart: list[int]
+    fstart: list[int]
+    depth_mean: list[float]
+    depth_min: list[float]
+    drawable: list[bool]
+    facing: list[bool]
+    colours: np.ndarray  # (F, 3) float64
+    polys: np.ndarray
+
+
+def _project_solids(solids: list[Solid], cam: Camera, world: World) -> _Projected:
+    """Project and shade all solids at once (see _Projected)."""
+    nv, nf = [len(s.verts) for s in solids], [len(s.faces) for s in solids]
+    vstart, fstart = np.cumsum([0] + nv), np.cumsum([0] + nf)
     verts = np.concatenate([s.verts for s in solids])
     uv, z = cam.project(verts)
     pts = np.round(np.nan_to_num(uv - 0.5, nan=-1e5) * 16).clip(-2**28, 2**28).astype(np.int32)
-    faces = np.concatenate([s.faces + off for s, off in zip(solids, np.cumsum([0] + [len(s.verts) for s in solids[:-1]]))])
+    faces = np.concatenate([s.faces for s in solids]) + np.repeat(vstart[:-1], nf)[:, None]
     normals = np.concatenate([s.normals for s in solids])
     centres = verts[faces].mean(axis=1)
     facing = np.einsum("fi,fi->f", np.asarray(cam.position)[None] - centres, normals) > 0
     light = world.ambient + world.diffuse * np.maximum(0, -(normals @ world.light_dir)) + 0.08 * np.maximum(0, normals[:, 2])
-    colours = np.concatenate([np.repeat(s.colour[None], len(s.faces), 0) for s in solids]) * light[:, None] * world.gain
-    return uv, z, pts, facing, colours, pts[faces]
+    colours = np.repeat(np.array([s.colour for s in solids], float) * world.gain, nf, axis=0) * light[:, None]
+    starts = vstart[:-1]
+    depth_mean = (np.add.reduceat(z, starts) / np.diff(vstart)).tolist()
+    depth_min = np.minimum.reduceat(z, starts).tolist()
+    drawable = _drawable(uv, z, starts, cam.width, cam.height).tolist()
+    return _Projected(verts=verts, uv=uv, z=z, pts=pts, vstart=vstart.tolist(), fstart=fstart.tolist(), depth_mean=depth_mean,
+                      depth_min=depth_min, drawable=drawable, facing=facing.tolist(), colours=colours, polys=pts[faces])
 
 
 def _region(points_uv: np.ndarray, pad: float, w: int, h: int) -> tuple[int, int, int, int] | None:
@@ -985,15 +1057,18 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
     h, w = cam.height, cam.width
     image, seg = _ground_and_walls(world, cam)
 
-    # Objects: (depth, kind, payload). Robots get ids 10 + 12 r + part.
-    robot_geo = [humanoid_geometry(r) for r in frame.robots]
-    robot_solids = [box_solids(c, a, hs, r.look.colours, [10 + 12 * i + p for p in range(12)]) for i, (r, (c, a, hs, _)) in enumerate(zip(frame.robots, robot_geo))]
-    people_solids = []
-    for person in world.people:
-        c, a, hs, _ = humanoid_geometry(person)
-        people_solids.append(box_solids(c, a, hs, person.look.colours, [1] * 12))
+    # Humanoids as 12 boxes each: robots get ids 10 + 12 r + part.
+    bodies = list(frame.robots) + list(world.people)
+    body_solids: list[Solid] = []
+    if bodies:
+        centres, axes, halfs, keypoints_world = humanoids_geometry(bodies)
+        pids = [10 + 12 * i + p for i in range(len(frame.robots)) for p in range(12)] + [1] * (12 * len(world.people))
+        colours = np.concatenate([b.look.colours for b in bodies])
+        body_solids = box_solids(centres.reshape(-1, 3), axes.reshape(-1, 3, 3), halfs.reshape(-1, 3), colours, pids)
+    robot_solids = [body_solids[12 * i:12 * i + 12] for i in range(len(frame.robots))]
+    people_solids = [body_solids[12 * i:12 * i + 12] for i in range(len(frame.robots), len(bodies))]
     posts, goal_frame, net = world.goals
-    _shadows(image, seg, cam, world, [s for group in robot_solids for s in group] + posts, frame.ball)
+    _shadows(image, seg, cam, world, body_solids[:12 * len(frame.robots)] + posts, frame.ball)
 
     # Draw groups: (solids, ids). Robots, posts, the ball keep their label ids; every other
     # object gets its own id from 130 on, so that occlusion tests can tell objects apart.
@@ -1002,34 +1077,27 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
     others = people_solids + [[c] for c in world.clutter] + [goal_frame]
     groups += [(g, [min(255, 130 + k)] * len(g)) for k, g in enumerate(others)]
     all_solids = [s for g, _ in groups for s in g]
-    uv, z, pts, facing, colours, polys = _project_solids(all_solids, cam, world)
+    ids = [pid for _, g_ids in groups for pid in g_ids]
+    proj = _project_solids(all_solids, cam, world)
+    uv, z, vstart = proj.uv, proj.z, proj.vstart
     origin = np.asarray(cam.position)
 
     objects = []  # (distance, kind, payload), drawn far to near
-    spans = {}
-    vstart, fstart = 0, 0
-    for g, ids in groups:
-        entries = []
-        for s, pid in zip(g, ids):
-            entries.append((vstart, vstart + len(s.verts), fstart, fstart + len(s.faces), pid))
-            spans[id(s)] = (vstart, vstart + len(s.verts))
-            vstart += len(s.verts)
-            fstart += len(s.faces)
-        centre = np.concatenate([s.verts for s in g]).mean(axis=0)
-        objects.append((float(np.linalg.norm(centre - origin)), "solids", entries))
+    first = np.cumsum([0] + [len(g) for g, _ in groups])  # solid indices of each group
+    gv = [vstart[k] for k in first]
+    centres = np.add.reduceat(proj.verts, gv[:-1], axis=0) / np.diff(gv)[:, None]
+    for i, dist in enumerate(np.linalg.norm(centres - origin, axis=1).tolist()):
+        objects.append((dist, "solids", range(first[i], first[i + 1])))
     if frame.ball is not None:
         objects.append((float(np.linalg.norm(frame.ball.position - origin)), "ball", None))
     for sign in (1.0, -1.0):
         back = np.array([sign * (world.spec.length / 2 + world.spec.goal_depth), 0.0, world.spec.goal_height / 2])
         objects.append((float(np.linalg.norm(back - origin)), "net", net[net[:, 0, 0] * sign > 0]))
     objects.sort(key=lambda o: -o[0])
-    starts = np.cumsum([0] + [len(s.verts) for s in all_solids[:-1]])
-    depth_mean, depth_min = np.zeros(len(z)), np.zeros(len(z))  # indexed by a solid's first vertex
-    depth_mean[starts] = np.add.reduceat(z, starts) / np.diff(np.append(starts, len(z)))
-    depth_min[starts] = np.minimum.reduceat(z, starts)
 
     idbuf = np.zeros((h, w), np.uint8)
-    rank = np.zeros(256, np.int32)  # drawing order per id, to tell nearer occluders
+    rank = [0] * 256  # drawing order per id, to tell nearer occluders
+    depth_mean, drawable, facing, colours, polys, pts, fstart = proj.depth_mean, proj.drawable, proj.facing, proj.colours, proj.polys, proj.pts, proj.fstart
     for order_i, (_, kind, payload) in enumerate(objects):
         if kind == "ball":
             rank[2] = order_i
@@ -1037,15 +1105,12 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         elif kind == "net":
             _draw_net(image, cam, world, payload)
         else:
-            for v0, v1, f0, f1, pid in sorted(payload, key=lambda e: -depth_mean[e[0]]):
-                rank[pid] = order_i
-                if depth_min[v0] <= NEAR:
+            for k in sorted(payload, key=lambda k: -depth_mean[k]):  # far parts first
+                rank[ids[k]] = order_i
+                if not drawable[k]:
                     continue
-                p = uv[v0:v1]
-                if p[:, 0].max() < 0 or p[:, 1].max() < 0 or p[:, 0].min() > w or p[:, 1].min() > h:
-                    continue
-                cv2.fillConvexPoly(idbuf, cv2.convexHull(pts[v0:v1]), pid, cv2.LINE_8, 4)
-                for f in range(f0, f1):
+                cv2.fillConvexPoly(idbuf, cv2.convexHull(pts[vstart[k]:vstart[k + 1]]), ids[k], cv2.LINE_8, 4)
+                for f in range(fstart[k], fstart[k + 1]):
                     if facing[f]:
                         cv2.fillConvexPoly(image, polys[f], colours[f].tolist(), cv2.LINE_8, 4)
 
@@ -1064,25 +1129,24 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         if box:
             boxes.append(box)
             classes.append("ball")
-    for post in posts:
-        v0, v1 = spans[id(post)]
-        if z[v0:v1].min() <= NEAR:
+    for j, post in enumerate(posts):
+        k = first[len(robot_solids) + j]
+        if proj.depth_min[k] <= NEAR:
             continue
-        box = visible_box(post.pid, post.pid, uv[v0:v1], 2)
+        box = visible_box(post.pid, post.pid, uv[vstart[k]:vstart[k + 1]], 2)
         if box:
             boxes.append(box)
             classes.append("goalpost")
     keypoints, robot_index = [], []
-    for i, (group, (_, _, _, kp_world)) in enumerate(zip(robot_solids, robot_geo)):
-        first, last = spans[id(group[0])], spans[id(group[-1])]
+    for i in range(len(robot_solids)):
         lo, hi = 10 + 12 * i, 10 + 12 * i + 11
-        box = visible_box(lo, hi, uv[first[0]:last[1]], 2)
+        box = visible_box(lo, hi, uv[vstart[first[i]]:vstart[first[i + 1]]], 2)
         if not box:
             continue
         boxes.append(box)
         classes.append("robot")
         robot_index.append(i)
-        kuv, kz = cam.project(kp_world)
+        kuv, kz = cam.project(keypoints_world[i])
         kps = np.zeros((6, 3), np.float32)
         own_rank = rank[lo]
         for k in range(6):
