@@ -798,17 +798,35 @@ class Rendered:
 
 
 @lru_cache(maxsize=8)
-def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> np.ndarray:
-    """Undistorted normalised coordinates (gh, gw, 2) float32 (xn, yn; read-only) of the
-    half-resolution ray grid of _ground_and_walls: samples at pixel coordinates -1, 1, 3, ...
-    (a 2x bilinear resize puts them exactly on the pixel centres, with one spare sample
-    beyond every border). Cached per intrinsics: a match keeps its lens."""
+def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undistorted normalised coordinates of the half-resolution ray grid of _ground_and_walls,
+    read-only float32: (gh, gw, 2) interleaved and xn, yn (gh, gw) apart. Samples sit at pixel
+    coordinates -1, 1, 3, ... (a 2x bilinear resize puts them exactly on the pixel centres,
+    with one spare sample beyond every border). Cached per intrinsics: a match keeps its lens."""
     cam = Camera(width, height, hfov, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, k1, k2)
     gw, gh = -(-width // 2) + 2, -(-height // 2) + 2
     xn, yn = cam.undistorted_grid(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1)
-    grid = np.stack(np.broadcast_arrays(xn, yn), axis=-1)
-    grid.flags.writeable = False
-    return grid
+    xn, yn = (np.ascontiguousarray(np.broadcast_to(a, (gh, gw))) for a in (xn, yn))
+    grid = np.stack([xn, yn], axis=-1)
+    for a in (grid, xn, yn):
+        a.flags.writeable = False
+    return grid, xn, yn
+
+
+def _grid_band(rows: np.ndarray, gh: int, h: int) -> tuple[int, int, int, int]:
+    """Ascending indices of the ray-grid rows (of gh) that matter -> (r0, r1, y0, y1): the grid
+    band r0:r1 with one spare row each side, and the pixel rows y0:y1 (of h) it covers. A 2x
+    resize of the band alone puts its row i on pixel row 2 r0 - 2 + i, exactly as a resize of
+    the whole grid would, except on the band's first and last rows: those are spare-row
+    pixels, which interpolate only between rows that do not matter."""
+    r0, r1 = max(0, int(rows[0]) - 1), min(gh, int(rows[-1]) + 2)
+    return r0, r1, max(0, 2 * r0 - 2), min(h, 2 * r1 - 2)
+
+
+def _upsample_band(band: np.ndarray, r0: int, y0: int, y1: int, w: int) -> np.ndarray:
+    """Grid band (rows r0.., gw, C) -> its bilinear 2x upsampling on pixel rows y0:y1, (y1 - y0, w, C)."""
+    up = cv2.resize(band, (2 * band.shape[1], 2 * band.shape[0]), interpolation=cv2.INTER_LINEAR)
+    return up[y0 - (2 * r0 - 2):y1 - (2 * r0 - 2), 2:w + 2]
 
 
 def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -818,14 +836,11 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     The rays are cast on a half-resolution grid and the texture coordinates upsampled
     bilinearly (the pixel -> floor map is smooth; the error is a small fraction of a pixel
     footprint below the horizon). Image and masks come from the same full-resolution
-    texture lookup, so they agree exactly with each other."""
+    texture lookup, so they agree exactly with each other. The floor is looked up only on
+    the pixel rows that can show floor, the walls only on those that can show a wall."""
     w, h = cam.width, cam.height
-    grid = _ground_grid(w, h, cam.hfov, cam.k1, cam.k2)
+    grid, xn, yn = _ground_grid(w, h, cam.hfov, cam.k1, cam.k2)
     gh, gw = grid.shape[:2]
-
-    def upsample(a: np.ndarray) -> np.ndarray:
-        return cv2.resize(a, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2]
-
     px, py, pz = cam.position
     lx, ly, wall_h = world.room
     tex = field_texture(world.spec.name, world.texture_variant)
@@ -836,35 +851,41 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     m = cam.rotation.T
     down = -m[2]
     hom = np.stack([((px - tex.x0) * inv - 0.5) * down + pz * inv * m[0], ((py - tex.y0) * inv - 0.5) * down + pz * inv * m[1], down])
-    map_x, map_y = cv2.split(cv2.perspectiveTransform(grid, hom))
+    maps = cv2.perspectiveTransform(grid, hom)  # (gh, gw, 2) texel x, y
     # > 0 exactly where the ray meets the floor inside the room, i.e. before any wall; in
     # texels (the world origin sits at texel -x0 / res - 0.5). Rays at or above the horizon
     # (-dz <= 1e-6) see a wall or the ceiling.
-    rise = grid[..., 0] * down[0] + grid[..., 1] * down[1] + (down[2] - 1e-6)
-    margin = np.minimum(lx * inv - np.abs(map_x + (0.5 + tex.x0 * inv)), ly * inv - np.abs(map_y + (0.5 + tex.y0 * inv)))
-    margin[rise <= 0] = -1.0
-    looked = cv2.remap(tex.texels, upsample(map_x), upsample(map_y), cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0, 0))
+    margin = np.minimum(lx * inv - np.abs(maps[..., 0] + (0.5 + tex.x0 * inv)), ly * inv - np.abs(maps[..., 1] + (0.5 + tex.y0 * inv)))
+    margin[xn * down[0] + yn * down[1] + (down[2] - 1e-6) <= 0] = -1.0
+    ground = cv2.resize(margin, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2] > 0
 
-    # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
-    # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x4 affine
-    # transform that also applies the white balance (it commutes with everything up to the
-    # vignette, so every colour of the frame is drawn already balanced).
-    k = world.grass_contrast
-    g, ln, fl = world.grass / 255, world.line / 255, world.floor
-    mix = np.stack([g * k, g * (1 - k / 2) - fl / 255, ln - fl / 255, fl], axis=1) * world.gain[:, None]
-    # (OpenCV's 3 -> 3 channel transform is several times faster than its 4 -> 3 one.)
-    image = cv2.transform(cv2.cvtColor(looked, cv2.COLOR_BGRA2BGR).astype(np.float32), mix.astype(np.float32))
-
-    # seg: 1 where the carpet covers more than half the pixel, 2 where the lines do.
-    _, carpet = cv2.threshold(cv2.extractChannel(looked, 3), 127, 1, cv2.THRESH_BINARY)
-    _, lines = cv2.threshold(cv2.extractChannel(looked, 2), 127, 1, cv2.THRESH_BINARY)
-    seg = cv2.add(carpet, lines)
-    if margin.min() <= 0:
-        ground = upsample(margin) > 0
+    # Every pixel outside the floor rows shows a wall (see _grid_band), so the image is
+    # filled there by the walls below.
+    image = np.empty((h, w, 3), np.float32)
+    seg = np.zeros((h, w), np.uint8)
+    floor_rows = np.nonzero(margin.max(axis=1) > 0)[0]
+    if len(floor_rows):
+        r0, r1, y0, y1 = _grid_band(floor_rows, gh, h)
+        looked = cv2.remap(tex.texels, _upsample_band(maps[r0:r1], r0, y0, y1, w), None, cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 0, 0, 0))
+        # colour = grass * shade * g + line * l + floor * (1 - g - l) with the grass shade
+        # 1 + k (raw / 255 - 0.5): linear in the channels (shade premultiplied), one 3x4 affine
+        # transform that also applies the white balance (it commutes with everything up to the
+        # vignette, so every colour of the frame is drawn already balanced).
+        k = world.grass_contrast
+        g, ln, fl = world.grass / 255, world.line / 255, world.floor
+        mix = np.stack([g * k, g * (1 - k / 2) - fl / 255, ln - fl / 255, fl], axis=1) * world.gain[:, None]
+        # (OpenCV's 3 -> 3 channel transform is several times faster than its 4 -> 3 one.)
+        cv2.transform(cv2.cvtColor(looked, cv2.COLOR_BGRA2BGR).astype(np.float32), mix.astype(np.float32), dst=image[y0:y1])
+        # seg: 1 where the carpet covers more than half the pixel, 2 where the lines do.
+        _, carpet = cv2.threshold(cv2.extractChannel(looked, 3), 127, 1, cv2.THRESH_BINARY)
+        _, lines = cv2.threshold(cv2.extractChannel(looked, 2), 127, 1, cv2.THRESH_BINARY)
+        cv2.add(carpet, lines, dst=seg[y0:y1])
         np.multiply(seg, ground, out=seg)
-        # Walls only on the grid rows that can reach a wall pixel (one spare row each side).
-        rows = np.nonzero(margin.min(axis=1) <= 0)[0]
-        r0, r1 = max(0, rows[0] - 1), min(gh, rows[-1] + 2)
+
+    wall_rows = np.nonzero(margin.min(axis=1) <= 0)[0]
+    if len(wall_rows):
+        r0, r1, y0, y1 = _grid_band(wall_rows, gh, h)
         sx, sy, sz = cv2.split(cv2.transform(grid[r0:r1], m.astype(np.float32)))  # ray directions
         with np.errstate(divide="ignore", invalid="ignore"):
             tx = (np.copysign(lx, sx) - px) / sx
@@ -878,14 +899,11 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
         wmx = ((along + (lx + ly)) * (wt.shape[1] / (4 * (lx + ly))) - 0.5).astype(np.float32)
         wmy = np.clip((wall_h - wz) * (wt.shape[0] / wall_h) - 0.5, -1, wt.shape[0]).astype(np.float32)
         walls = cv2.multiply(cv2.remap(wt, wmx, wmy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), tuple(world.gain.tolist()) + (0.0,))
-        # Upsampling only the band: its row i lands on pixel row 2 r0 - 2 + i, exactly as in
-        # a resize of the whole grid except at the band's first and last rows, which hold
-        # no wall pixel (the spare rows).
-        band = cv2.resize(walls, (2 * gw, 2 * (r1 - r0)), interpolation=cv2.INTER_LINEAR)
-        f0, f1 = max(0, 2 * r0 - 2), min(h, 2 * r1 - 2)
-        off = 2 * r0 - 2
-        cv2.copyTo(band[f0 - off:f1 - off, 2:w + 2], np.logical_not(ground[f0:f1]).view(np.uint8), image[f0:f1])
+        cv2.copyTo(_upsample_band(walls, r0, y0, y1, w), np.logical_not(ground[y0:y1]).view(np.uint8), image[y0:y1])
     return image, seg
+
+
+_CIRCLE12 = np.stack([np.cos(np.arange(12) * math.pi / 6), np.sin(np.arange(12) * math.pi / 6), np.zeros(12)], axis=1)  # unit circle in z = 0
 
 
 def _shadows(image: np.ndarray, seg: np.ndarray, cam: Camera, world: World, solids: list[Solid], ball: Ball | None) -> None:
@@ -894,9 +912,7 @@ def _shadows(image: np.ndarray, seg: np.ndarray, cam: Camera, world: World, soli
     light = world.light_dir
     polys = [s.verts for s in solids]
     if ball is not None:
-        ang = np.linspace(0, 2 * math.pi, 12, endpoint=False)
-        r = world.spec.ball_diameter / 2
-        polys.append(ball.position + r * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1))
+        polys.append(ball.position + (world.spec.ball_diameter / 2) * _CIRCLE12)
     if not polys:
         return
     verts = np.concatenate(polys)
@@ -952,19 +968,26 @@ def _draw_ball(image: np.ndarray, idbuf: np.ndarray, cam: Camera, world: World, 
     idbuf[y0:y1, x0:x1][d2 < 1] = pid
 
 
-def _draw_net(image: np.ndarray, cam: Camera, world: World, net: np.ndarray) -> None:
-    # Split strands into ~0.3 m pieces so that lens distortion bends them.
-    pieces = 4
-    t = np.linspace(0, 1, pieces + 1)
+@lru_cache(maxsize=8)
+def _net_pieces(league: str, sign: float) -> np.ndarray:
+    """The net strands of the goal at x * sign > 0, split into ~0.3 m pieces so that lens
+    distortion bends them: (2 P, 3) world points, piece p from row 2 p to row 2 p + 1."""
+    net = _goal_geometry(league)[2]
+    net = net[net[:, 0, 0] * sign > 0]
+    t = np.linspace(0, 1, 5)
     pts = net[:, :1] + (net[:, 1:] - net[:, :1]) * t[None, :, None]
-    seg = np.stack([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 3)
-    uv, z = cam.project(seg)
-    uv = uv.reshape(-1, 2, 2)
-    ok = np.isfinite(uv).all(axis=(1, 2))
+    return np.stack([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 3)
+
+
+def _draw_net(image: np.ndarray, cam: Camera, world: World, pieces: np.ndarray) -> None:
+    """Draw net pieces (2 P, 3) (see _net_pieces) as 1-pixel lines in the net colour."""
+    uv, _ = cam.project(pieces)
+    a, b = uv[0::2], uv[1::2]
     h, w = image.shape[:2]
-    inside = ok & (uv[..., 0].max(axis=1) > 0) & (uv[..., 0].min(axis=1) < w) & (uv[..., 1].max(axis=1) > 0) & (uv[..., 1].min(axis=1) < h)
+    # (nan, behind the camera, fails every comparison)
+    inside = (np.maximum(a[:, 0], b[:, 0]) > 0) & (np.minimum(a[:, 0], b[:, 0]) < w) & (np.maximum(a[:, 1], b[:, 1]) > 0) & (np.minimum(a[:, 1], b[:, 1]) < h)
     if inside.any():
-        lines = np.round((uv[inside] - 0.5) * 16).astype(np.int32)
+        lines = np.round((uv.reshape(-1, 2, 2)[inside] - 0.5) * 16).astype(np.int32)
         cv2.polylines(image, list(lines), False, (world.net_colour * world.gain * world.ambient * 1.2).tolist(), 1, cv2.LINE_8, 4)
 
 
@@ -1010,8 +1033,8 @@ def _project_solids(solids: list[Solid], cam: Camera, world: World) -> _Projecte
     pts = np.round(np.nan_to_num(uv - 0.5, nan=-1e5) * 16).clip(-2**28, 2**28).astype(np.int32)
     faces = np.concatenate([s.faces for s in solids]) + np.repeat(vstart[:-1], nf)[:, None]
     normals = np.concatenate([s.normals for s in solids])
-    centres = verts[faces].mean(axis=1)
-    facing = np.einsum("fi,fi->f", np.asarray(cam.position)[None] - centres, normals) > 0
+    # Faces are planar: any of their vertices tells on which side of the face the camera is.
+    facing = np.einsum("fi,fi->f", np.asarray(cam.position)[None] - verts[faces[:, 0]], normals) > 0
     light = world.ambient + world.diffuse * np.maximum(0, -(normals @ world.light_dir)) + 0.08 * np.maximum(0, normals[:, 2])
     colours = np.repeat(np.array([s.colour for s in solids], float) * world.gain, nf, axis=0) * light[:, None]
     starts = vstart[:-1]
@@ -1046,6 +1069,7 @@ def _visible_box(idbuf: np.ndarray, lo: int, hi: int, region: tuple[int, int, in
 
 
 MAX_ROBOTS = 10  # robot parts use ids 10..129 of the uint8 id buffer
+_LINE_CAP = np.array([2] + [1] * 255, np.uint8)  # per id: the highest seg class left where it is drawn
 
 
 def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
@@ -1067,7 +1091,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         body_solids = box_solids(centres.reshape(-1, 3), axes.reshape(-1, 3, 3), halfs.reshape(-1, 3), colours, pids)
     robot_solids = [body_solids[12 * i:12 * i + 12] for i in range(len(frame.robots))]
     people_solids = [body_solids[12 * i:12 * i + 12] for i in range(len(frame.robots), len(bodies))]
-    posts, goal_frame, net = world.goals
+    posts, goal_frame, _ = world.goals
     _shadows(image, seg, cam, world, body_solids[:12 * len(frame.robots)] + posts, frame.ball)
 
     # Draw groups: (solids, ids). Robots, posts, the ball keep their label ids; every other
@@ -1092,7 +1116,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         objects.append((float(np.linalg.norm(frame.ball.position - origin)), "ball", None))
     for sign in (1.0, -1.0):
         back = np.array([sign * (world.spec.length / 2 + world.spec.goal_depth), 0.0, world.spec.goal_height / 2])
-        objects.append((float(np.linalg.norm(back - origin)), "net", net[net[:, 0, 0] * sign > 0]))
+        objects.append((float(np.linalg.norm(back - origin)), "net", _net_pieces(world.spec.name, sign)))
     objects.sort(key=lambda o: -o[0])
 
     idbuf = np.zeros((h, w), np.uint8)
@@ -1115,7 +1139,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
                         cv2.fillConvexPoly(image, polys[f], colours[f].tolist(), cv2.LINE_8, 4)
 
     # Lines hidden by a standing object become field; people and clutter stand off the carpet.
-    seg[(idbuf > 0) & (seg == 2)] = 1
+    cv2.min(seg, cv2.LUT(idbuf, _LINE_CAP), dst=seg)
     boxes, classes = [], []
 
     def visible_box(lo: int, hi: int, points_uv: np.ndarray, pad: float) -> list[float] | None:
@@ -1213,8 +1237,8 @@ def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, flo
         image = cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REFLECT)
     h, w = image.shape[:2]
     if world.vignette > 0.02:  # (the white balance is already in every drawn colour)
-        image = cv2.multiply(image, cv2.cvtColor(1.0 - world.vignette * _radial_map(w, h), cv2.COLOR_GRAY2BGR))
-    image = cv2.scaleAdd(_sensor_noise(image.size, rng).reshape(image.shape), world.noise_std, image)
+        cv2.multiply(image, cv2.cvtColor(1.0 - world.vignette * _radial_map(w, h), cv2.COLOR_GRAY2BGR), dst=image)
+    cv2.scaleAdd(_sensor_noise(image.size, rng).reshape(image.shape), world.noise_std, image, dst=image)
     return cv2.convertScaleAbs(image)  # noise below 0 folds back to a small positive value
 
 
