@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, input_to_cell, resize_maps
+from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):
@@ -52,6 +52,49 @@ def test_plateau_gives_one_peak():
     heat = np.zeros((10, 10), dtype=np.float32)
     heat[4:6, 4:7] = 0.7
     assert len(find_peaks(heat, 0.1)) == 1
+
+
+def reference_peaks(values, threshold, kernel):
+    """The NMS rule written pixel by pixel: above threshold, higher than every earlier (raster
+    order) neighbour in the window, not lower than any later one, and some neighbour lower."""
+    r, (h, w) = kernel // 2, values.shape
+    values = np.where(np.isfinite(values), values, -np.inf)
+    found = set()
+    for y in range(h):
+        for x in range(w):
+            v = values[y, x]
+            if not v > threshold:
+                continue
+            window = [(y + dy, x + dx, dy < 0 or (dy == 0 and dx < 0)) for dy in range(-r, r + 1) for dx in range(-r, r + 1) if (dy or dx) and 0 <= y + dy < h and 0 <= x + dx < w]
+            if all(v > values[ny, nx] if earlier else v >= values[ny, nx] for ny, nx, earlier in window) and any(v > values[ny, nx] for ny, nx, _ in window):
+                found.add((x, y))
+    return found
+
+
+@pytest.mark.parametrize("kernel", [3, 5])
+def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(kernel):
+    rng = np.random.default_rng(kernel)
+    for _ in range(40):
+        h, w = rng.integers(1, 14, 2)
+        values = (rng.integers(0, 4, (h, w)) / 3).astype(np.float32)  # many ties and plateaus
+        values[rng.random((h, w)) < 0.1] = np.nan
+        values[rng.random((h, w)) < 0.05] = np.inf
+        peaks = find_peaks(values, 0.2, kernel=kernel, refine=False)
+        assert {(int(x), int(y)) for x, y, _ in peaks} == reference_peaks(values, 0.2, kernel)
+
+
+def test_grid_sampling_is_bilinear_at_the_given_input_points():
+    maps = np.random.default_rng(1).random((2, 6, 8)).astype(np.float32)
+    origin, step = (1.3, 2.1), (0.8, 1.7)  # input pixels; stride 4
+    out = sample_grid(maps, 4, origin, step, (5, 7))
+    for i, j in [(0, 0), (2, 3), (4, 6)]:
+        u, v = (origin[0] + step[0] * j) / 4 - 0.5, (origin[1] + step[1] * i) / 4 - 0.5
+        u, v = np.clip(u, 0, 7), np.clip(v, 0, 5)  # border replicated
+        u0, v0 = int(u), int(v)
+        u1, v1 = min(u0 + 1, 7), min(v0 + 1, 5)
+        fu, fv = u - u0, v - v0
+        want = (maps[:, v0, u0] * (1 - fu) + maps[:, v0, u1] * fu) * (1 - fv) + (maps[:, v1, u0] * (1 - fu) + maps[:, v1, u1] * fu) * fv
+        np.testing.assert_allclose(out[:, i, j], want, atol=2e-2)  # OpenCV interpolates in 1/32 cell steps
 
 
 def test_cell_input_round_trip_and_resize_alignment():

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
+import cv2
 from tqdm import tqdm
 
 from unified_net.image_sources import ImageSource, SourceFrame
@@ -70,6 +71,18 @@ class Summary:
 
 
 _DONE = object()
+SIDE_THREAD_NICENESS = 10  # added to the decode and write threads' nice value
+
+
+def _yield_to_network() -> None:
+    """Lower the calling thread's scheduling priority (Linux sets nice per thread), so that on
+    a small CPU the network's threads get the cores first and decoding, parsing and logging
+    fill the gaps between its operators instead of stalling them; elsewhere a no-op."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + SIDE_THREAD_NICENESS))
+    except (AttributeError, OSError):  # no setpriority (Windows) or not allowed: run as is
+        pass
 
 
 class _Failed:
@@ -103,7 +116,8 @@ def run_pipeline(
     runner: (1, 3, H, W) float32 -> dict of maps; parser: FrameParser; writers: objects
     with log(source, frame, timings_ms). on_frame(n) runs after the n-th network call.
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
-    be written, and returns with `interrupted` set; the caller closes the writers."""
+    be written, and returns with `interrupted` set; the caller closes the writers. The decode
+    and write threads run at a lower priority than the network (see _yield_to_network)."""
     summary = Summary()
     stop = threading.Event()
     inputs: queue.Queue = queue.Queue(maxsize=queue_size)
@@ -111,6 +125,7 @@ def run_pipeline(
     failure: list[BaseException] = []
 
     def produce() -> None:
+        _yield_to_network()
         try:
             for sf in source_iter:
                 summary.read += 1
@@ -129,6 +144,7 @@ def run_pipeline(
             _put(inputs, _Failed(e), stop)
 
     def consume() -> None:
+        _yield_to_network()
         try:
             while True:
                 item = outputs.get()
@@ -150,6 +166,10 @@ def run_pipeline(
             failure.append(e)
             stop.set()
 
+    # OpenCV's own worker pool would compete with the network's threads for the same cores;
+    # decoding, resizing and parsing one frame at a time gain nothing from it.
+    cv2_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
     producer = threading.Thread(target=produce, name="decode", daemon=True)
     consumer = threading.Thread(target=consume, name="write", daemon=True)
     start = time.perf_counter()
@@ -187,6 +207,7 @@ def run_pipeline(
         consumer.join()
         stop.set()
         producer.join(timeout=10)
+        cv2.setNumThreads(cv2_threads)
         summary.wall_s = time.perf_counter() - start
     if failure:
         raise failure[0]

@@ -18,7 +18,7 @@ import numpy as np
 
 from heads.blob import SIZE_SCALE, box_from_anchor
 from unified_net.pose_grouping import GroupingOptions, group_robots
-from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks, sample_maps
+from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks, sample_grid
 from unified_net.preprocess import Letterbox
 from unified_net.results import Detection, Frame, RobotPose
 from unified_net.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
@@ -51,11 +51,11 @@ def _to_original(lb: Letterbox, xy: np.ndarray) -> np.ndarray:
     return lb.to_original(xy)
 
 
-def _original_pixel_grid(lb: Letterbox) -> tuple[np.ndarray, np.ndarray]:
-    """Network-input coordinates of the centres of the original image's pixel columns and rows."""
-    cols = lb.to_network(np.arange(lb.orig_w, dtype=np.float32) + 0.5)
-    rows = lb.to_network(np.arange(lb.orig_h, dtype=np.float32) + 0.5)
-    return cols, rows
+def _original_pixel_grid(lb: Letterbox) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The network-input coordinates of the original image's pixel centres as a regular grid:
+    (origin (x, y) of pixel (0, 0), step (x, y) per pixel)."""
+    (x0, y0), (x1, y1) = lb.to_network(np.array([[0.5, 0.5], [1.5, 1.5]]))
+    return (float(x0), float(y0)), (float(x1 - x0), float(y1 - y0))
 
 
 def _inside_content(lb: Letterbox, xy: np.ndarray) -> np.ndarray:
@@ -80,6 +80,7 @@ class FrameParser:
                 raise ParseError(f"field_lines classes {unknown} are not in {list(SEGMENTATION_CLASSES)}")
             # Task class index -> vocab id, so Frame.segmentation always uses vocab ids.
             self.seg_lut = np.array([SEGMENTATION_CLASSES.index(c) for c in self.seg_classes], dtype=np.uint8)
+            self.seg_identity = bool(np.array_equal(self.seg_lut, np.arange(len(self.seg_lut))))  # skip a full-image lookup
             self.field_ids = tuple(SEGMENTATION_CLASSES.index(c) for c in ("field", "lines"))
         self.field_boundary_step = field_boundary_step
 
@@ -195,6 +196,7 @@ class FrameParser:
         """(C, h, w) class logits -> (orig_h, orig_w) uint8 vocab class ids. Logits are
         interpolated bilinearly at every original pixel (so the padded canvas is never read),
         then argmax; non-finite logits count as 0 (ties go to the first class, background)."""
-        cols, rows = _original_pixel_grid(lb)
-        up = sample_maps(finite_or(logits, 0.0), STRIDE, cols, rows)
-        return self.seg_lut[argmax_channels(up)]
+        origin, step = _original_pixel_grid(lb)
+        up = sample_grid(finite_or(logits, 0.0), STRIDE, origin, step, (lb.orig_h, lb.orig_w))
+        labels = argmax_channels(up)
+        return labels if self.seg_identity else self.seg_lut[labels]

@@ -8,8 +8,8 @@
   coordinates, the same as heads.common: coordinates are continuous, pixel j covers [j, j + 1),
   and cell u of a stride-s map covers [u s, (u + 1) s), centred on (u + 0.5) s (what bilinear
   resizing with align_corners=False assumes).
-- `sample_maps` / `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps sampled
-  bilinearly at given input coordinates / at the centre of every input pixel.
+- `sample_grid` / `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps sampled
+  bilinearly on a regular grid of input coordinates / at the centre of every input pixel.
 - `field_boundary`: (H, W) label map -> (N, 2) float32 polyline (x, y) of the topmost field
   pixel per sampled column.
 """
@@ -31,25 +31,26 @@ def input_to_cell(xy: np.ndarray, stride: float) -> np.ndarray:
 
 
 def finite_or(maps: np.ndarray, fill: float) -> np.ndarray:
-    """float32 copy with NaN/inf replaced by `fill` (regressed maps can blow up; the
-    decoders must survive that, not propagate it)."""
+    """float32 maps with NaN/inf replaced by `fill` (regressed maps can blow up; the
+    decoders must survive that, not propagate it). Maps that are all finite come back as
+    they are, not copied: callers only read them."""
     maps = np.asarray(maps, dtype=np.float32)
+    if np.isfinite(maps.sum(dtype=np.float64)):  # one fast pass; any NaN/inf makes the sum non-finite
+        return maps
     return np.where(np.isfinite(maps), maps, np.float32(fill))
 
 
-def sample_maps(maps: np.ndarray, stride: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """(C, h, w) maps of the given stride, sampled bilinearly at the network-input
-    x coordinates xs (W,) and y coordinates ys (H,) -> (C, H, W) float32 (border replicated)."""
-    maps = np.asarray(maps, dtype=np.float32)
-    shape = (len(ys), len(xs))
-    map_x = np.ascontiguousarray(np.broadcast_to(input_to_cell(xs, stride)[None, :], shape), dtype=np.float32)
-    map_y = np.ascontiguousarray(np.broadcast_to(input_to_cell(ys, stride)[:, None], shape), dtype=np.float32)
-    out = np.empty((maps.shape[0],) + shape, dtype=np.float32)
-    # cv2.remap takes up to 4 interleaved channels per call: one pass per 4 maps.
-    for c in range(0, maps.shape[0], 4):
-        group = np.ascontiguousarray(maps[c : c + 4].transpose(1, 2, 0))
-        warped = cv2.remap(group, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        out[c : c + 4] = warped.reshape(shape + (-1,)).transpose(2, 0, 1)
+def sample_grid(maps: np.ndarray, stride: float, origin: tuple[float, float], step: tuple[float, float], out_hw: tuple[int, int]) -> np.ndarray:
+    """(C, h, w) maps of the given stride, sampled bilinearly on the regular grid of
+    network-input points x_j = origin[0] + step[0] j, y_i = origin[1] + step[1] i ->
+    (C, H, W) float32 (border replicated)."""
+    maps = np.ascontiguousarray(maps, dtype=np.float32)
+    # The cell coordinate x / stride - 0.5 is affine in j too, so one warpAffine per map does
+    # the sampling: no coordinate maps to build, no channel interleaving.
+    cells = np.array([[step[0] / stride, 0.0, origin[0] / stride - 0.5], [0.0, step[1] / stride, origin[1] / stride - 0.5]])
+    out = np.empty((maps.shape[0],) + tuple(out_hw), dtype=np.float32)
+    for c in range(maps.shape[0]):
+        cv2.warpAffine(maps[c], cells, (out_hw[1], out_hw[0]), dst=out[c], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
     return out
 
 
@@ -68,27 +69,30 @@ def argmax_channels(maps: np.ndarray) -> np.ndarray:
 def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.ndarray:
     """(C, h, w) float maps of the given stride -> (C, H, W) float32 sampled at the centre of
     every input pixel: index j of the result stands for coordinate j + 0.5."""
-    return sample_maps(maps, stride, np.arange(out_hw[1], dtype=np.float32) + 0.5, np.arange(out_hw[0], dtype=np.float32) + 0.5)
+    return sample_grid(maps, stride, (0.5, 0.5), (1.0, 1.0), out_hw)
 
 
-def _local_maxima(values: np.ndarray, kernel: int) -> np.ndarray:
-    """Bool mask of pixels that are the maximum of their k x k window. On a plateau only the
-    first pixel in raster order survives (ties with earlier neighbours lose), and a pixel
-    whose window is completely flat is no peak at all (constant maps give nothing)."""
+def _local_maxima_at(values: np.ndarray, ys: np.ndarray, xs: np.ndarray, kernel: int) -> np.ndarray:
+    """(N,) bool: is pixel (ys, xs) of `values` the maximum of its k x k window? On a plateau
+    only the first pixel in raster order survives (ties with earlier neighbours lose), and a
+    pixel whose window is completely flat is no peak at all (constant maps give nothing).
+    Only the given pixels are tested (the ones above threshold: a few hundred of a map)."""
     r = kernel // 2
     h, w = values.shape
-    low = np.pad(values, r, constant_values=-np.inf)
-    nan = np.pad(values, r, constant_values=np.nan)  # padding must not count as "lower"
-    is_max = np.ones((h, w), dtype=bool)
-    any_lower = np.zeros((h, w), dtype=bool)
+    low = np.full((h + 2 * r, w + 2 * r), -np.inf, dtype=np.float32)  # candidates are finite: never below
+    low[r : r + h, r : r + w] = values
+    centre = values[ys, xs]
+    is_max = np.ones(len(ys), dtype=bool)
+    any_lower = np.zeros(len(ys), dtype=bool)
     for dy in range(-r, r + 1):
         for dx in range(-r, r + 1):
             if dy == 0 and dx == 0:
                 continue
-            neighbour = low[r + dy : r + dy + h, r + dx : r + dx + w]
+            neighbour = low[ys + r + dy, xs + r + dx]
             earlier = dy < 0 or (dy == 0 and dx < 0)
-            is_max &= (values > neighbour) if earlier else (values >= neighbour)
-            any_lower |= values > nan[r + dy : r + dy + h, r + dx : r + dx + w]
+            is_max &= (centre > neighbour) if earlier else (centre >= neighbour)
+            inside = (ys + dy >= 0) & (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
+            any_lower |= inside & (centre > neighbour)  # the padding must not count as "lower"
     return is_max & any_lower
 
 
@@ -135,8 +139,12 @@ def find_peaks(
     if heatmap.ndim != 2:
         raise ValueError(f"find_peaks expects an (H, W) map, got shape {heatmap.shape}")
     values = finite_or(heatmap, -np.inf)
-    mask = _local_maxima(values, kernel) & (values > threshold)
-    ys, xs = np.nonzero(mask)
+    # Only pixels that reach the maximum of their window can be peaks: a dilation (cheap in
+    # OpenCV) leaves a handful of them for the exact tie rules.
+    window_max = cv2.dilate(values, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    ys, xs = np.nonzero((values > threshold) & (values >= window_max))
+    keep = _local_maxima_at(values, ys, xs, kernel)
+    ys, xs = ys[keep], xs[keep]
     if len(xs) == 0:
         return np.zeros((0, 3), dtype=np.float32)
     scores = values[ys, xs]
@@ -145,11 +153,14 @@ def find_peaks(
     fx = xs.astype(np.float32)
     fy = ys.astype(np.float32)
     if refine:
-        edge = np.pad(values, 1, mode="edge")
-        edge = np.where(np.isfinite(edge), edge, 0.0)
-        c = edge[ys + 1, xs + 1]
-        fx += _parabola_offset(edge[ys + 1, xs], c, edge[ys + 1, xs + 2])
-        fy += _parabola_offset(edge[ys, xs + 1], c, edge[ys + 2, xs + 1])
+        h, w = values.shape
+
+        def at(y: np.ndarray, x: np.ndarray) -> np.ndarray:  # edge-replicated, non-finite as 0
+            v = values[np.minimum(np.maximum(y, 0), h - 1), np.minimum(np.maximum(x, 0), w - 1)]
+            return np.where(np.isfinite(v), v, 0.0)
+
+        fx += _parabola_offset(at(ys, xs - 1), scores, at(ys, xs + 1))
+        fy += _parabola_offset(at(ys - 1, xs), scores, at(ys + 1, xs))
     peaks = np.stack([fx, fy, scores], axis=1).astype(np.float32)
     peaks = suppress_close(peaks, min_distance)
     if top_k is not None:
