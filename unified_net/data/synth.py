@@ -88,6 +88,20 @@ LEAGUES = {
 }
 
 
+@lru_cache(maxsize=256)
+def _radial_limit(k1: float, k2: float) -> tuple[float, float]:
+    """Camera._radial_limit for distortion k1, k2 (cached: the grid of every frame asks)."""
+    if k1 == 0.0 and k2 == 0.0:
+        return math.inf, math.inf
+    r = np.linspace(0.0, 6.0, 6001)
+    slope = 1 + 3 * k1 * r**2 + 5 * k2 * r**4
+    low = np.nonzero(slope < 0.1)[0]
+    if len(low) == 0:
+        return math.inf, math.inf
+    r_lim = float(r[low[0]])
+    return r_lim, r_lim * (1 + k1 * r_lim**2 + k2 * r_lim**4)
+
+
 def league_spec(league: str) -> FieldSpec:
     if league not in LEAGUES:
         raise SynthError(f"unknown league {league!r}; known leagues: {', '.join(LEAGUES)}")
@@ -144,18 +158,10 @@ class Camera:
         cr, sr = math.cos(self.roll), math.sin(self.roll)
         return np.stack([cr * right + sr * down, -sr * right + cr * down, forward])
 
-    @cached_property
+    @property
     def _radial_limit(self) -> tuple[float, float]:
         """(r_lim, r_d(r_lim)): where d r_d / d r falls to 0.1 (inf when it never does)."""
-        if self.k1 == 0.0 and self.k2 == 0.0:
-            return math.inf, math.inf
-        r = np.linspace(0.0, 6.0, 6001)
-        slope = 1 + 3 * self.k1 * r**2 + 5 * self.k2 * r**4
-        low = np.nonzero(slope < 0.1)[0]
-        if len(low) == 0:
-            return math.inf, math.inf
-        r_lim = float(r[low[0]])
-        return r_lim, r_lim * (1 + self.k1 * r_lim**2 + self.k2 * r_lim**4)
+        return _radial_limit(self.k1, self.k2)
 
     def distort(self, r: np.ndarray) -> np.ndarray:
         """Undistorted normalised radius -> distorted radius (monotonic)."""
@@ -174,14 +180,17 @@ class Camera:
         axis). Points with depth <= NEAR get uv = nan."""
         pc = self.to_camera(points)
         z = pc[:, 2]
-        safe = np.where(z > NEAR, z, 1.0)
-        xn, yn = pc[:, 0] / safe, pc[:, 1] / safe
+        behind = z <= NEAR
+        xy = pc[:, :2] / np.where(behind, 1.0, z)[:, None]  # normalised coordinates
         if self.k1 or self.k2:
-            r = np.hypot(xn, yn)
-            scale = self.distort(r) / np.maximum(r, 1e-12)
-            xn, yn = xn * scale, yn * scale
-        uv = np.stack([self.fx * xn + self.cx, self.fx * yn + self.cy], axis=1)
-        uv[z <= NEAR] = np.nan
+            r2 = np.einsum("ni,ni->n", xy, xy)
+            if r2.max(initial=0.0) <= self._radial_limit[0] ** 2:  # the polynomial part only
+                xy *= (1 + self.k1 * r2 + self.k2 * r2 * r2)[:, None]
+            else:
+                r = np.sqrt(r2)
+                xy *= (self.distort(r) / np.maximum(r, 1e-12))[:, None]
+        uv = xy * self.fx + (self.cx, self.cy)
+        uv[behind] = np.nan
         return uv, z
 
     def undistort_radius(self, rd: np.ndarray) -> np.ndarray:
@@ -211,9 +220,9 @@ class Camera:
         if self.k1 or self.k2:
             # The factor depends on the radius only: on a grid symmetric about the principal
             # point (even image sizes) one quadrant is computed and mirrored.
-            ix, iy = _mirror_index(xn[0]), _mirror_index(yn[:, 0])
-            qx, qy = xn[:, :ix.max() + 1], yn[:iy.max() + 1]
-            factor = self._undistort_factor(qx * qx + qy * qy)[np.ix_(iy, ix)]
+            qw, qh = _mirror_half(xn[0]), _mirror_half(yn[:, 0])
+            qx, qy = xn[:, :qw], yn[:qh]
+            factor = _mirrored(_mirrored(self._undistort_factor(qx * qx + qy * qy), xn.shape[1], 1), yn.shape[0], 0)
             xn, yn = xn * factor, yn * factor
         return xn, yn
 
@@ -242,14 +251,20 @@ class Camera:
         }
 
 
-def _mirror_index(v: np.ndarray) -> np.ndarray:
-    """For coordinates v (N,): indices into v[:k] with v[idx] == +-v, when v is symmetric
-    about 0 (v[::-1] == -v); otherwise arange(N)."""
-    n = len(v)
-    if not np.array_equal(v[::-1], -v):
-        return np.arange(n)
-    i = np.arange(n)
-    return np.minimum(i, n - 1 - i)
+def _mirror_half(v: np.ndarray) -> int:
+    """Coordinates v (N,) -> how many leading ones determine all of them by v[N - 1 - i] = -v[i]:
+    ceil(N / 2) when v is symmetric about 0, else N."""
+    return -(-len(v) // 2) if np.array_equal(v[::-1], -v) else len(v)
+
+
+def _mirrored(half: np.ndarray, n: int, axis: int) -> np.ndarray:
+    """Undo _mirror_half along an axis: the leading part (k along axis) of an array that is
+    symmetric along it -> the whole array (n along axis)."""
+    k = half.shape[axis]
+    if k == n:
+        return half
+    rest = np.flip(np.take(half, np.arange(n - k), axis=axis), axis=axis)
+    return np.concatenate([half, rest], axis=axis)
 
 
 # ----------------------------------------------------------------------------- field texture
@@ -675,8 +690,7 @@ def _wall_texture(rng: np.random.Generator, perimeter: float, wall_h: float) -> 
     cols, rows = max(64, int(perimeter / 0.05)), max(16, int(wall_h / 0.05))
     base = rng.uniform(70, 210) * rng.uniform(0.8, 1.2, 3)
     tex = np.empty((rows, cols, 3), np.float32)
-    tex[0] = base
-    tex[1:] = tex[0]  # whole rows at a time: numpy broadcasts a 3-vector over 10^5 pixels slowly
+    tex.reshape(rows, -1)[:] = np.tile(base.astype(np.float32), cols)  # row-wise: broadcasting a 3-vector is slow
     band = int(rows * rng.uniform(0.1, 0.35))
     blocks = cv2.resize(rng.uniform(20, 200, (2, max(2, cols // 8), 3)).astype(np.float32), (cols, band), interpolation=cv2.INTER_NEAREST)
     tex[rows - band:] = blocks
@@ -711,11 +725,15 @@ def sample_world(rng: np.random.Generator, league: str = "kid") -> World:
         pose = sample_pose(rng, "walking" if rng.random() < 0.4 else "standing")
         pose.shoulder_roll[:] = u(0.02, 0.15, 2)
         world.people.append(Humanoid(sample_person_look(rng), pose, x, y, u(-math.pi, math.pi)))
-    for _ in range(int(rng.integers(2, 10))):
+    centres, axes, halfs, colours = [], [], [], []
+    for _ in range(int(rng.integers(2, 10))):  # boxes: position, size, heading, colour
         x, y = _beyond_carpet(rng, spec, room, 0.5)
         size = np.array([u(0.2, 1.6), u(0.2, 0.8), u(0.1, 1.0)])
-        box = box_solids(np.array([[x, y, size[2] / 2]]), _rot_z(u(0, math.pi))[None], size[None] / 2, u(20, 230, (1, 3)), [1])
-        world.clutter += box
+        centres.append([x, y, size[2] / 2])
+        axes.append(_rot_z(u(0, math.pi)))
+        halfs.append(size / 2)
+        colours.append(u(20, 230, 3))
+    world.clutter = box_solids(np.array(centres), np.array(axes), np.array(halfs), np.array(colours), [1] * len(centres))
     return world
 
 
@@ -807,7 +825,7 @@ def _ground_grid(width: int, height: int, hfov: float, k1: float, k2: float) -> 
     gw, gh = -(-width // 2) + 2, -(-height // 2) + 2
     xn, yn = cam.undistorted_grid(2.0 * np.arange(gw) - 1, 2.0 * np.arange(gh) - 1)
     xn, yn = (np.ascontiguousarray(np.broadcast_to(a, (gh, gw))) for a in (xn, yn))
-    grid = np.stack([xn, yn], axis=-1)
+    grid = cv2.merge([xn, yn])
     for a in (grid, xn, yn):
         a.flags.writeable = False
     return grid, xn, yn
@@ -1266,6 +1284,10 @@ def _in_view_point(rng: np.random.Generator, cam: Camera, near: float, far: floa
     return cam.position[0] + dist * math.cos(bearing), cam.position[1] + dist * math.sin(bearing)
 
 
+_POSE_P = [0.3, 0.35, 0.15, 0.2]  # standing, walking, kicking, fallen
+_POSE_CDF = np.cumsum(_POSE_P) / np.sum(_POSE_P)
+
+
 def sample_frame(rng: np.random.Generator, width: int = 640, height: int = 480, league: str = "kid") -> Frame:
     """A random still: camera, 0-8 robots (most in view) in random poses, a ball (mostly)."""
     spec = league_spec(league)
@@ -1287,7 +1309,8 @@ def sample_frame(rng: np.random.Generator, width: int = 640, height: int = 480, 
         else:
             continue
         taken.append((x, y))
-        name = ("standing", "walking", "kicking", "fallen")[int(rng.choice(4, p=[0.3, 0.35, 0.15, 0.2]))]
+        # = rng.choice(4, p=_POSE_P), draw for draw, without its per-call set-up cost
+        name = ("standing", "walking", "kicking", "fallen")[int(np.searchsorted(_POSE_CDF, rng.random(), side="right"))]
         robots.append(Humanoid(sample_robot_look(rng, spec), sample_pose(rng, name), x, y, rng.uniform(-math.pi, math.pi), pose_name=name))
     ball = None
     if rng.random() < 0.9:
