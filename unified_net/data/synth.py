@@ -874,7 +874,7 @@ def _ground_and_walls(world: World, cam: Camera) -> tuple[np.ndarray, np.ndarray
     # texels (the world origin sits at texel -x0 / res - 0.5). Rays at or above the horizon
     # (-dz <= 1e-6) see a wall or the ceiling.
     margin = np.minimum(lx * inv - np.abs(maps[..., 0] + (0.5 + tex.x0 * inv)), ly * inv - np.abs(maps[..., 1] + (0.5 + tex.y0 * inv)))
-    margin[xn * down[0] + yn * down[1] + (down[2] - 1e-6) <= 0] = -1.0
+    margin = np.where(xn * down[0] + yn * down[1] > 1e-6 - down[2], margin, np.float32(-1.0))
     ground = cv2.resize(margin, (2 * gw, 2 * gh), interpolation=cv2.INTER_LINEAR)[2:h + 2, 2:w + 2] > 0
 
     # Every pixel outside the floor rows shows a wall (see _grid_band), so the image is
@@ -946,13 +946,16 @@ def _shadows(image: np.ndarray, seg: np.ndarray, cam: Camera, world: World, soli
     rows = np.nonzero(mask.any(axis=1))[0]
     if not len(rows):
         return
-    r0, r1 = rows[0], rows[-1] + 1
     k = max(3, int(w / 160) | 1)
-    soft = cv2.blur(mask, (k, k))[r0:r1]
-    soft[seg[r0:r1] == 0] = 0  # shadows land on the carpet only
-    keep = 1.0 - soft.astype(np.float32) * (world.shadow / 255.0)
-    band = image[r0:r1]
-    cv2.multiply(band, cv2.cvtColor(keep, cv2.COLOR_GRAY2BGR), dst=band)
+    # The shadowed box: the mask's rows (the soft edge is not carried beyond them) and its
+    # columns widened by the blur radius.
+    cols = np.nonzero(mask[rows[0]:rows[-1] + 1].any(axis=0))[0]
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, max(0, cols[0] - k // 2), min(w, cols[-1] + 1 + k // 2)
+    soft = cv2.blur(mask, (k, k))[r0:r1, c0:c1]
+    soft[seg[r0:r1, c0:c1] == 0] = 0  # shadows land on the carpet only
+    keep = (1.0 - np.arange(256, dtype=np.float32) * np.float32(world.shadow / 255.0))  # per soft value
+    box = image[r0:r1, c0:c1]
+    cv2.multiply(box, cv2.LUT(cv2.cvtColor(soft, cv2.COLOR_GRAY2BGR), keep), dst=box)
 
 
 def _draw_ball(image: np.ndarray, idbuf: np.ndarray, cam: Camera, world: World, ball: Ball, pid: int) -> None:
@@ -1221,11 +1224,13 @@ def _radial_map(w: int, h: int) -> np.ndarray:
 
 
 _NOISE_CHUNK = 1 << 20
+_NOISE_UNIT = 25  # noise bank values are int8 in units of 1/25 standard deviation (range +-5 sd)
 
 
 @lru_cache(maxsize=64)
 def _noise_chunk(index: int) -> np.ndarray:
-    return np.random.default_rng([1234, index]).standard_normal(_NOISE_CHUNK).astype(np.float32)
+    normal = np.random.default_rng([1234, index]).standard_normal(_NOISE_CHUNK)
+    return np.clip(np.round(normal * _NOISE_UNIT), -127, 127).astype(np.int8)
 
 
 @lru_cache(maxsize=4)
@@ -1234,9 +1239,10 @@ def _noise_bank(chunks: int) -> np.ndarray:
 
 
 def _sensor_noise(n: int, rng: np.random.Generator) -> np.ndarray:
-    """n unit Gaussian values: a random window of a fixed bank (drawing fresh normals for
-    every pixel costs more than the rest of the frame). The bank is made of seeded chunks,
-    so its content never depends on which sizes were asked for before."""
+    """n unit Gaussian values times _NOISE_UNIT, int8: a random window of a fixed bank
+    (drawing fresh normals for every pixel costs more than the rest of the frame; int8 keeps
+    the bank a quarter of the memory traffic of float32, with steps of 1/25 sd). The bank is
+    made of seeded chunks, so its content never depends on which sizes were asked for before."""
     bank = _noise_bank(max(4, -(-n // _NOISE_CHUNK) + 1))
     start = int(rng.integers(0, len(bank) - n))
     return bank[start:start + n]
@@ -1256,7 +1262,8 @@ def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, flo
     h, w = image.shape[:2]
     if world.vignette > 0.02:  # (the white balance is already in every drawn colour)
         cv2.multiply(image, cv2.cvtColor(1.0 - world.vignette * _radial_map(w, h), cv2.COLOR_GRAY2BGR), dst=image)
-    cv2.scaleAdd(_sensor_noise(image.size, rng).reshape(image.shape), world.noise_std, image, dst=image)
+    noise = _sensor_noise(image.size, rng).reshape(image.shape)
+    cv2.addWeighted(image, 1.0, noise, world.noise_std / _NOISE_UNIT, 0.0, dst=image, dtype=cv2.CV_32F)
     return cv2.convertScaleAbs(image)  # noise below 0 folds back to a small positive value
 
 
