@@ -10,14 +10,18 @@ World frame: metres, origin at the centre mark, x along the field towards a goal
 left, z up. Pixels follow the project convention: pixel (i, j) covers [i, i+1) x [j, j+1),
 so its centre is (i + 0.5, j + 0.5).
 
-How an image is made: the ground and the hall walls are ray-cast with numpy (rays on a
-half-resolution grid, floor coordinates interpolated to every pixel): each ray hits the floor
+How an image is made: the ground and the hall walls are ray-cast on a half-resolution grid
+of rays (undistorted once per lens; the floor hit of a ray is a homography of its undistorted
+coordinates) and the texture coordinates interpolated to every pixel: each ray hits the floor
 or a wall; floor hits look up a top-down field texture (stripes, grass noise, anti-aliased
-lines, carpet extent) with cv2.remap, which also gives the field and line masks. Robots, people, clutter and goals are convex solids (boxes and
-octagonal prisms) projected with the camera model and filled with OpenCV in painter's
-order (far objects first, then far parts first); the ball is shaded per pixel with its
-patch pattern. An id buffer drawn with the same polygons gives the visible boxes and the
-keypoint occlusions, so the labels agree with the pixels by construction.
+lines, carpet extent) with cv2.remap, which also gives the field and line masks. Robots,
+people, clutter and goals are convex solids (boxes and octagonal prisms) projected with the
+camera model and filled with OpenCV in painter's order (far objects first, then far parts
+first); the ball is shaded per pixel with its patch pattern. An id buffer drawn with the same
+polygons gives the visible boxes and the keypoint occlusions, so the labels agree with the
+pixels by construction. For speed (bench_synth, one core) the frame stays float32 BGR with
+the white balance already in every colour, the whole-frame steps are single OpenCV calls, and
+everything per object is projected and tested in one numpy pass before the drawing loop.
 
 Label choices:
 - Things standing on the carpet (robots, ball, goals) are *field* in `seg`: the mask is the
@@ -1183,6 +1187,9 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
             boxes.append(box)
             classes.append("goalpost")
     keypoints, robot_index = [], []
+    if robot_solids:  # every robot's keypoints in one projection, as lists for the loop below
+        kuv_all, kz_all = cam.project(keypoints_world[:len(robot_solids)].reshape(-1, 3))
+        kuv_all, kz_all = kuv_all.reshape(-1, 6, 2).tolist(), kz_all.reshape(-1, 6).tolist()
     for i in range(len(robot_solids)):
         lo, hi = 10 + 12 * i, 10 + 12 * i + 11
         box = visible_box(lo, hi, uv[vstart[first[i]]:vstart[first[i + 1]]], 2)
@@ -1191,7 +1198,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
         boxes.append(box)
         classes.append("robot")
         robot_index.append(i)
-        kuv, kz = cam.project(keypoints_world[i])
+        kuv, kz = kuv_all[i], kz_all[i]
         kps = np.zeros((6, 3), np.float32)
         own_rank = rank[lo]
         for k in range(6):
