@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, input_to_cell, resize_maps, sample_grid
+from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):
@@ -81,6 +81,16 @@ def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(
         values[rng.random((h, w)) < 0.05] = np.inf
         peaks = find_peaks(values, 0.2, kernel=kernel, refine=False)
         assert {(int(x), int(y)) for x, y, _ in peaks} == reference_peaks(values, 0.2, kernel)
+
+
+def test_peaks_of_several_maps_at_once_are_each_maps_own():
+    maps = np.stack([blob((30, 40), 5, 6) + blob((30, 40), 9, 6, peak=0.6), np.zeros((30, 40)), blob((30, 40), 39, 29, peak=0.4)]).astype(np.float32)
+    maps[1, 0, 0] = 0.9  # a corner peak next to map 0's edge must not see map 0 (or map 2)
+    together = find_peaks_per_map(maps, 0.1, top_k=1, min_distance=2)
+    assert len(together) == 3
+    for got, single in zip(together, maps):
+        np.testing.assert_array_equal(got, find_peaks(single, 0.1, top_k=1, min_distance=2))
+    assert [len(p) for p in together] == [1, 1, 1] and np.abs(together[1][0, :2]).max() <= 0.5  # the corner, refined
 
 
 def test_grid_sampling_is_bilinear_at_the_given_input_points():

@@ -90,6 +90,7 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
 
     source = ImageSource(log)
     runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
+    runner(np.zeros((1, 3, size[1], size[0]), dtype=np.float32))  # warm-up, as for the network-alone rows
     with RerunLogger(workdir / "bench.rrd", source.topics) as rrd:
         summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
     stages = ", ".join(f"{k} {summary.mean_ms(k):.1f}" for k in summary.stage_ms)
@@ -232,6 +233,8 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
         check(f"{m} INT8 speed-up over ORT FP32", onnx_r.latency_ms / int8_r.latency_ms if onnx_r and int8_r else None, 2.5, True)
         util = 2 * onnx_r.gmacs / onnx_r.latency_ms * 1e3 / FP32_CEILING_GFLOPS * 100 if onnx_r else None
         check(f"{m} ORT FP32 share of {FP32_CEILING_GFLOPS:g} GFLOP/s", util, 60, True, " %")
+        pipe_r = _find(rows, m, "pipeline", size, threads)
+        check(f"{m} log pipeline throughput / ORT FP32 network alone", onnx_r.latency_ms / pipe_r.latency_ms if onnx_r and pipe_r else None, 0.9, True)
     return lines
 
 

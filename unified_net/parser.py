@@ -18,7 +18,7 @@ import numpy as np
 
 from heads.blob import SIZE_SCALE, box_from_anchor
 from unified_net.pose_grouping import GroupingOptions, group_robots
-from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks, sample_grid
+from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks_per_map, sample_grid
 from unified_net.preprocess import Letterbox
 from unified_net.results import Detection, Frame, RobotPose
 from unified_net.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
@@ -158,8 +158,8 @@ class FrameParser:
         """(C, h, w) blob maps [+ (2, h, w) sizes] of one image -> detections, best first."""
         opts = self.det
         out = []
-        for ci, cls in enumerate(opts.classes):
-            peaks = find_peaks(heat[ci], opts.threshold, kernel=opts.nms_kernel, min_distance=opts.nms_distance / STRIDE)
+        per_class = find_peaks_per_map(heat, opts.threshold, kernel=opts.nms_kernel, min_distance=opts.nms_distance / STRIDE)
+        for cls, peaks in zip(opts.classes, per_class):
             if not len(peaks):
                 continue
             anchors = cell_to_input(peaks[:, :2], STRIDE)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from unified_net.postprocess import cell_to_input, finite_or, find_peaks, input_to_cell, resize_maps
+from unified_net.postprocess import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
 from unified_net.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
@@ -104,11 +104,9 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> t
 def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingOptions) -> list[np.ndarray]:
     """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
     (input coordinates), peak value (n <= top_k)."""
-    out = []
-    for k in keypoints:
-        peaks = find_peaks(k, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel)
+    out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel)
+    for peaks in out:
         peaks[:, :2] = cell_to_input(peaks[:, :2], stride)
-        out.append(peaks)
     return out
 
 

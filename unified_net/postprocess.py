@@ -1,8 +1,8 @@
 """Pure-numpy decoding helpers shared by the parser and pose grouping.
 
-- `find_peaks`: one (H, W) float map -> (N, 3) float32 rows (x, y, score) in map pixels,
-  local maxima by k x k max-pool NMS, threshold, sub-pixel refinement, distance
-  suppression and top-k. Non-finite values (NaN, inf) never become peaks; a flat map
+- `find_peaks` / `find_peaks_per_map`: one (H, W) float map / (C, H, W) maps -> (N, 3)
+  float32 rows (x, y, score) in map pixels (per map), local maxima by k x k max-pool NMS,
+  threshold, sub-pixel refinement, distance suppression and top-k. Non-finite values (NaN, inf) never become peaks; a flat map
   has no peaks.
 - `cell_to_input` / `input_to_cell`: the convention tying output-map cells to network-input
   coordinates, the same as heads.common: coordinates are continuous, pixel j covers [j, j + 1),
@@ -72,23 +72,23 @@ def resize_maps(maps: np.ndarray, stride: float, out_hw: tuple[int, int]) -> np.
     return sample_grid(maps, stride, (0.5, 0.5), (1.0, 1.0), out_hw)
 
 
-def _local_maxima_at(values: np.ndarray, ys: np.ndarray, xs: np.ndarray, kernel: int) -> np.ndarray:
-    """(N,) bool: is pixel (ys, xs) of `values` the maximum of its k x k window? On a plateau
-    only the first pixel in raster order survives (ties with earlier neighbours lose), and a
-    pixel whose window is completely flat is no peak at all (constant maps give nothing).
-    Only the given pixels are tested (the ones above threshold: a few hundred of a map)."""
+def _local_maxima_at(values: np.ndarray, cs: np.ndarray, ys: np.ndarray, xs: np.ndarray, kernel: int) -> np.ndarray:
+    """(N,) bool: is pixel (ys, xs) of map cs of `values` (C, H, W) the maximum of its k x k
+    window? On a plateau only the first pixel in raster order survives (ties with earlier
+    neighbours lose), and a pixel whose window is completely flat is no peak at all (constant
+    maps give nothing). Only the given pixels are tested (a handful per map)."""
     r = kernel // 2
-    h, w = values.shape
-    low = np.full((h + 2 * r, w + 2 * r), -np.inf, dtype=np.float32)  # candidates are finite: never below
-    low[r : r + h, r : r + w] = values
-    centre = values[ys, xs]
+    _, h, w = values.shape
+    low = np.full((values.shape[0], h + 2 * r, w + 2 * r), -np.inf, dtype=np.float32)  # candidates are finite: never below
+    low[:, r : r + h, r : r + w] = values
+    centre = values[cs, ys, xs]
     is_max = np.ones(len(ys), dtype=bool)
     any_lower = np.zeros(len(ys), dtype=bool)
     for dy in range(-r, r + 1):
         for dx in range(-r, r + 1):
             if dy == 0 and dx == 0:
                 continue
-            neighbour = low[ys + r + dy, xs + r + dx]
+            neighbour = low[cs, ys + r + dy, xs + r + dx]
             earlier = dy < 0 or (dy == 0 and dx < 0)
             is_max &= (centre > neighbour) if earlier else (centre >= neighbour)
             inside = (ys + dy >= 0) & (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
@@ -133,39 +133,58 @@ def find_peaks(
     """(H, W) map -> (N, 3) float32 (x, y, score), best first; x, y in map pixels (sub-pixel
     when `refine`), score = the map value at the peak pixel. Only peaks with score > threshold;
     peaks closer than `min_distance` map pixels to a better one are dropped; at most top_k."""
-    if kernel < 1 or kernel % 2 == 0:
-        raise ValueError(f"NMS kernel must be a positive odd number, got {kernel}")
     heatmap = np.asarray(heatmap, dtype=np.float32)
     if heatmap.ndim != 2:
         raise ValueError(f"find_peaks expects an (H, W) map, got shape {heatmap.shape}")
-    values = finite_or(heatmap, -np.inf)
+    return find_peaks_per_map(heatmap[None], threshold, top_k, kernel, min_distance, refine)[0]
+
+
+def find_peaks_per_map(
+    maps: np.ndarray,
+    threshold: float,
+    top_k: int | None = None,
+    kernel: int = 3,
+    min_distance: float = 0.0,
+    refine: bool = True,
+) -> list[np.ndarray]:
+    """(C, H, W) maps -> per map the (N, 3) peaks of `find_peaks`, all maps in one vectorised
+    pass (the per-call overhead of numpy, not the arithmetic, dominates on small maps)."""
+    if kernel < 1 or kernel % 2 == 0:
+        raise ValueError(f"NMS kernel must be a positive odd number, got {kernel}")
+    maps = np.asarray(maps, dtype=np.float32)
+    if maps.ndim != 3:
+        raise ValueError(f"find_peaks_per_map expects (C, H, W) maps, got shape {maps.shape}")
+    values = finite_or(maps, -np.inf)
     # Only pixels that reach the maximum of their window can be peaks: a dilation (cheap in
     # OpenCV) leaves a handful of them for the exact tie rules.
-    window_max = cv2.dilate(values, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    ys, xs = np.nonzero((values > threshold) & (values >= window_max))
-    keep = _local_maxima_at(values, ys, xs, kernel)
-    ys, xs = ys[keep], xs[keep]
-    if len(xs) == 0:
-        return np.zeros((0, 3), dtype=np.float32)
-    scores = values[ys, xs]
-    order = np.argsort(-scores, kind="stable")
-    ys, xs, scores = ys[order], xs[order], scores[order]
+    element = np.ones((kernel, kernel), np.uint8)
+    window_max = np.stack([cv2.dilate(v, element, borderType=cv2.BORDER_REPLICATE) for v in values]) if len(values) else values
+    flat = np.flatnonzero((values > threshold) & (values >= window_max))  # faster than a 3-D nonzero
+    cs, rest = np.divmod(flat, values.shape[1] * values.shape[2])
+    ys, xs = np.divmod(rest, values.shape[2])
+    keep = _local_maxima_at(values, cs, ys, xs, kernel)
+    cs, ys, xs = cs[keep], ys[keep], xs[keep]
+    scores = values[cs, ys, xs]
+    order = np.lexsort((-scores, cs))  # by map, then best first (stable for equal scores)
+    cs, ys, xs, scores = cs[order], ys[order], xs[order], scores[order]
     fx = xs.astype(np.float32)
     fy = ys.astype(np.float32)
-    if refine:
-        h, w = values.shape
+    if refine and len(xs):
+        _, h, w = values.shape
 
         def at(y: np.ndarray, x: np.ndarray) -> np.ndarray:  # edge-replicated, non-finite as 0
-            v = values[np.minimum(np.maximum(y, 0), h - 1), np.minimum(np.maximum(x, 0), w - 1)]
+            v = values[cs, np.minimum(np.maximum(y, 0), h - 1), np.minimum(np.maximum(x, 0), w - 1)]
             return np.where(np.isfinite(v), v, 0.0)
 
         fx += _parabola_offset(at(ys, xs - 1), scores, at(ys, xs + 1))
         fy += _parabola_offset(at(ys - 1, xs), scores, at(ys + 1, xs))
     peaks = np.stack([fx, fy, scores], axis=1).astype(np.float32)
-    peaks = suppress_close(peaks, min_distance)
-    if top_k is not None:
-        peaks = peaks[:top_k]
-    return peaks
+    bounds = np.searchsorted(cs, np.arange(len(values) + 1))
+    out = []
+    for c in range(len(values)):
+        found = suppress_close(peaks[bounds[c] : bounds[c + 1]], min_distance)
+        out.append(found[:top_k] if top_k is not None else found)
+    return out
 
 
 def field_boundary(labels: np.ndarray, field_ids: tuple[int, ...] = (1, 2), step: int = 4) -> np.ndarray:
@@ -178,7 +197,10 @@ def field_boundary(labels: np.ndarray, field_ids: tuple[int, ...] = (1, 2), step
     if labels.ndim != 2:
         raise ValueError(f"field_boundary expects an (H, W) label map, got shape {labels.shape}")
     columns = np.arange(0, labels.shape[1], step)
-    is_field = np.isin(labels[:, columns], field_ids)
+    strip = labels[:, columns]
+    is_field = np.zeros(strip.shape, dtype=bool)
+    for i in field_ids:  # one compare per class: several times faster than np.isin
+        is_field |= strip == i
     has_field = is_field.any(axis=0)
     top = is_field.argmax(axis=0)
     return np.stack([columns[has_field], top[has_field]], axis=1).astype(np.float32)
