@@ -1225,6 +1225,8 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
 
 @lru_cache(maxsize=8)
 def _radial_map(w: int, h: int) -> np.ndarray:
+    """(h, w) float32 squared distance of each pixel centre from the image centre, in units of
+    half the image width (the vignetting profile; cached per size)."""
     x = (np.arange(w, dtype=np.float32) + 0.5 - w / 2) / (w / 2)
     y = (np.arange(h, dtype=np.float32) + 0.5 - h / 2) / (w / 2)
     return x[None, :] ** 2 + y[:, None] ** 2
@@ -1236,12 +1238,14 @@ _NOISE_UNIT = 25  # noise bank values are int8 in units of 1/25 standard deviati
 
 @lru_cache(maxsize=64)
 def _noise_chunk(index: int) -> np.ndarray:
+    """Chunk `index` of the noise bank: _NOISE_CHUNK int8 values, seeded Gaussian times _NOISE_UNIT."""
     normal = np.random.default_rng([1234, index]).standard_normal(_NOISE_CHUNK)
     return np.clip(np.round(normal * _NOISE_UNIT), -127, 127).astype(np.int8)
 
 
 @lru_cache(maxsize=4)
 def _noise_bank(chunks: int) -> np.ndarray:
+    """The first `chunks` noise chunks end to end, (chunks * _NOISE_CHUNK,) int8."""
     return np.concatenate([_noise_chunk(i) for i in range(chunks)])
 
 
@@ -1268,7 +1272,8 @@ def _finish(image: np.ndarray, world: World, cam: Camera, blur: tuple[float, flo
         image = cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REFLECT)
     h, w = image.shape[:2]
     if world.vignette > 0.02:  # (the white balance is already in every drawn colour)
-        cv2.multiply(image, cv2.cvtColor(1.0 - world.vignette * _radial_map(w, h), cv2.COLOR_GRAY2BGR), dst=image)
+        radial = _radial_map(w, h)
+        cv2.multiply(image, cv2.cvtColor(cv2.addWeighted(radial, -world.vignette, radial, 0.0, 1.0), cv2.COLOR_GRAY2BGR), dst=image)
     noise = _sensor_noise(image.size, rng).reshape(image.shape)
     cv2.addWeighted(image, 1.0, noise, world.noise_std / _NOISE_UNIT, 0.0, dst=image, dtype=cv2.CV_32F)
     return cv2.convertScaleAbs(image)  # noise below 0 folds back to a small positive value
