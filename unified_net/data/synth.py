@@ -693,11 +693,11 @@ def _wall_texture(rng: np.random.Generator, perimeter: float, wall_h: float) -> 
     audience band at the bottom, banners, doors and windows, ceiling in the top rows."""
     cols, rows = max(64, int(perimeter / 0.05)), max(16, int(wall_h / 0.05))
     base = rng.uniform(70, 210) * rng.uniform(0.8, 1.2, 3)
-    tex = np.empty((rows, cols, 3), np.float32)
-    tex.reshape(rows, -1)[:] = np.tile(base.astype(np.float32), cols)  # row-wise: broadcasting a 3-vector is slow
     band = int(rows * rng.uniform(0.1, 0.35))
-    blocks = cv2.resize(rng.uniform(20, 200, (2, max(2, cols // 8), 3)).astype(np.float32), (cols, band), interpolation=cv2.INTER_NEAREST)
-    tex[rows - band:] = blocks
+    tex = np.empty((rows, cols, 3), np.float32)
+    # Paint row-wise (numpy broadcasts a 3-vector slowly) and only above the band.
+    tex[:rows - band].reshape(rows - band, -1)[:] = np.tile(base.astype(np.float32), cols)
+    cv2.resize(rng.uniform(20, 200, (2, max(2, cols // 8), 3)).astype(np.float32), (cols, band), dst=tex[rows - band:], interpolation=cv2.INTER_NEAREST)
     for _ in range(int(rng.integers(6, 20))):
         w, h = int(rng.integers(10, 120)), int(rng.integers(4, max(5, rows // 2)))
         x, y = int(rng.integers(0, cols)), int(rng.integers(0, max(1, rows - h)))
