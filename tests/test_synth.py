@@ -177,6 +177,25 @@ def test_boxes_lie_in_the_image_for_both_leagues():
         render_scene(np.random.default_rng(0), league="mini")
 
 
+def test_ground_pass_writes_every_pixel(monkeypatch):
+    # The ground pass leaves its image uninitialised (np.empty) and relies on the floor rows
+    # and the wall rows covering every pixel between them; poisoned memory shows any gap.
+    real_empty = np.empty
+
+    def nan_empty(shape, dtype=float, *args, **kwargs):
+        out = real_empty(shape, dtype, *args, **kwargs)
+        if np.dtype(dtype).kind == "f":
+            out.fill(np.nan)
+        return out
+
+    monkeypatch.setattr(np, "empty", nan_empty)
+    for i, (w, h) in enumerate([(64, 48), (161, 121), (33, 17)] * 8):
+        frame = sample_frame(np.random.default_rng([5, i]), w, h, league=("kid", "adult")[i % 2])
+        image, seg = synth._ground_and_walls(frame.world, frame.camera)
+        assert image.shape == (h, w, 3) and np.isfinite(image).all()
+        assert set(np.unique(seg)) <= {0, 1, 2}
+
+
 def test_coco_folder_round_trip(tmp_path):
     from pycocotools.coco import COCO
 
