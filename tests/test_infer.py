@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import time
 
 import cv2
 import numpy as np
@@ -19,6 +20,7 @@ from mcap.reader import make_reader
 from unified_net import cli, infer
 from unified_net.checkpoint import default_model_path, load_model, save_checkpoint
 from unified_net.config import load_config
+from unified_net.image_sources import ImageSource
 from unified_net.mcap_io import NoImageTopicError, Ros2ImageWriter
 from unified_net.mcap_results import annotations_topic
 from unified_net.model import UnifiedNet
@@ -125,6 +127,55 @@ def test_infer_writes_rrd_jsonl_and_mcap(tmp_path, tiny_ckpt, log_mcap, capsys):
         assert all(c.timestamp.seconds * 10**9 + c.timestamp.nanos == d["stamp_ns"] for c in ann.circles)
         assert len(ann.circles) == len(d["detections"])
         assert [(round(c.position.x, 2), round(c.position.y, 2)) for c in ann.circles] == [(det["x"], det["y"]) for det in d["detections"]]
+
+
+class Collect:
+    """A FrameWriter that keeps every frame's results."""
+
+    def __init__(self):
+        self.frames = []
+
+    def log(self, source, frame, timings_ms):
+        self.frames.append(frame.to_dict())
+
+    def close(self):
+        pass
+
+
+def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_alone(tiny_ckpt, log_mcap):
+    model, cfg = load_model(tiny_ckpt)
+    results = {}
+    for overlap in (True, False):
+        spans = {"network": [], "parse": [], "read": []}
+
+        def timed(kind, fn):
+            def wrapped(*args, **kwargs):
+                t0 = time.perf_counter()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    spans[kind].append((t0, time.perf_counter()))
+
+            return wrapped
+
+        def frames():
+            it = iter(ImageSource(log_mcap))
+            while (sf := timed("read", lambda: next(it, None))()) is not None:
+                yield sf
+
+        runner = TorchRunner(model, threads=1)
+        slow_runner = timed("network", lambda x: (time.sleep(0.02), runner(x))[1])  # room for overlaps to show
+        parser = FrameParser(cfg.tasks)
+        parser.parse = timed("parse", parser.parse)
+        writer = Collect()
+        summary = infer.run_pipeline(frames(), slow_runner, parser, [writer], short_side=cfg.model.input.test_short_side, progress=False, overlap=overlap)
+        assert (summary.read, summary.decoded, summary.processed) == (8, 7, 7)
+        results[overlap] = writer.frames
+        if not overlap:
+            assert len(spans["network"]) == 7
+            for a, b in spans["network"]:
+                assert not any(s < b and a < e for s, e in spans["parse"] + spans["read"]), "side work ran during a network call"
+    assert results[True] == results[False]
 
 
 def test_interrupt_keeps_valid_outputs_of_frames_done(tmp_path, tiny_ckpt, log_mcap):

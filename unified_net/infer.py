@@ -3,8 +3,9 @@
 In: an MCAP file, an image folder or a video (see image_sources), a model (checkpoint or
 ONNX file). Out: any of a rerun recording (.rrd), JSON lines and an MCAP with Foxglove
 image annotations, plus a closing summary (frames read / decoded / skipped and why,
-mean milliseconds per stage). The pipeline overlaps decoding (producer thread) and
-parsing + writing (consumer thread) with the network on the calling thread.
+mean milliseconds per stage). Decoding (producer thread) and parsing + writing (consumer
+thread) run beside the network (calling thread): during its calls when there are spare
+cores, else between them (see run_pipeline).
 """
 
 from __future__ import annotations
@@ -71,18 +72,6 @@ class Summary:
 
 
 _DONE = object()
-SIDE_THREAD_NICENESS = 10  # added to the decode and write threads' nice value
-
-
-def _yield_to_network() -> None:
-    """Lower the calling thread's scheduling priority (Linux sets nice per thread), so that on
-    a small CPU the network's threads get the cores first and decoding, parsing and logging
-    fill the gaps between its operators instead of stalling them; elsewhere a no-op."""
-    try:
-        tid = threading.get_native_id()
-        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + SIDE_THREAD_NICENESS))
-    except (AttributeError, OSError):  # no setpriority (Windows) or not allowed: run as is
-        pass
 
 
 class _Failed:
@@ -101,6 +90,31 @@ def _put(q: queue.Queue, item: object, stop: threading.Event) -> bool:
     return False
 
 
+def _acquire(sem: threading.Semaphore, stop: threading.Event) -> bool:
+    """Blocking acquire that gives up once `stop` is set."""
+    while not stop.is_set():
+        if sem.acquire(timeout=0.1):
+            return True
+    return False
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def overlaps_network(runner: Callable) -> bool:
+    """Whether decoding and parsing should run while the network runs: only with at least two
+    cores beyond the network's own threads (a runner without a `threads` count uses them all).
+    Otherwise they would take cores from the network's threads, which then wait for each
+    other at every operator, and the network slows by more than the side work costs."""
+    threads = getattr(runner, "threads", None) or available_cores()
+    return available_cores() - threads >= 2
+
+
 def run_pipeline(
     source_iter: Iterable[SourceFrame],
     runner: Callable,
@@ -110,22 +124,31 @@ def run_pipeline(
     progress: bool = True,
     on_frame: Callable[[int], None] | None = None,
     queue_size: int = 4,
+    overlap: bool | None = None,
 ) -> Summary:
     """Decode + preprocess (thread) -> runner (this thread) -> parse + write (thread).
 
     runner: (1, 3, H, W) float32 -> dict of maps; parser: FrameParser; writers: objects
     with log(source, frame, timings_ms). on_frame(n) runs after the n-th network call.
+    Schedules: with `overlap` the decode and write threads work while the network runs
+    (up to queue_size frames ahead); without it they run between network calls, decoding
+    the next frame beside parsing the last, so the network has every core to itself while
+    it runs. None picks by the spare cores (overlaps_network).
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
-    be written, and returns with `interrupted` set; the caller closes the writers. The decode
-    and write threads run at a lower priority than the network (see _yield_to_network)."""
+    be written, and returns with `interrupted` set; the caller closes the writers."""
+    if overlap is None:
+        overlap = overlaps_network(runner)
     summary = Summary()
     stop = threading.Event()
-    inputs: queue.Queue = queue.Queue(maxsize=queue_size)
+    inputs: queue.Queue = queue.Queue(maxsize=queue_size if overlap else 1)
     outputs: queue.Queue = queue.Queue(maxsize=queue_size)
     failure: list[BaseException] = []
+    # Lock-step: the reader may fetch one frame per token (one token per network call), and
+    # the network waits until the writer has finished the previous frame.
+    may_read = threading.Semaphore(0)
+    written = threading.Semaphore(0)
 
     def produce() -> None:
-        _yield_to_network()
         try:
             for sf in source_iter:
                 summary.read += 1
@@ -139,12 +162,13 @@ def run_pipeline(
                 timings = {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
                 if not _put(inputs, (sf, x, lb, timings), stop):
                     return
+                if not overlap and not _acquire(may_read, stop):
+                    return
             _put(inputs, _DONE, stop)
         except BaseException as e:  # handed to the main thread, which re-raises it
             _put(inputs, _Failed(e), stop)
 
     def consume() -> None:
-        _yield_to_network()
         try:
             while True:
                 item = outputs.get()
@@ -162,12 +186,13 @@ def run_pipeline(
                     if stage != "decode":
                         summary.stage_ms[stage].append(ms)
                 summary.processed += 1
+                written.release()
         except BaseException as e:
             failure.append(e)
             stop.set()
 
-    # OpenCV's own worker pool would compete with the network's threads for the same cores;
-    # decoding, resizing and parsing one frame at a time gain nothing from it.
+    # OpenCV's own worker pool would compete with the network's threads and with the other
+    # side thread for the same cores; one frame at a time gains nothing from it.
     cv2_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     producer = threading.Thread(target=produce, name="decode", daemon=True)
@@ -188,9 +213,12 @@ def run_pipeline(
             if isinstance(item, _Failed):
                 raise item.error
             sf, x, lb, timings = item
+            if not overlap and n > 0 and not _acquire(written, stop):
+                break
             t0 = time.perf_counter()
             maps = runner(x)
             timings["network"] = (time.perf_counter() - t0) * 1e3
+            may_read.release()
             if not _put(outputs, (sf, maps, lb, timings), stop):
                 break
             n += 1

@@ -25,6 +25,7 @@ class OnnxRunner:
         import onnxruntime as ort
 
         self.path = Path(path)
+        self.threads = threads  # None: ONNX Runtime's default (every core)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: ONNX model not found")
         opts = ort.SessionOptions()

@@ -13,6 +13,7 @@ class TorchRunner:
     def __init__(self, model: torch.nn.Module, threads: int | None = None, channels_last: bool = True, device: torch.device | str = "cpu"):
         if threads:
             torch.set_num_threads(threads)
+        self.threads = threads  # None: torch's default (every core)
         self.channels_last = channels_last
         self.device = torch.device(device)
         self.model = model.eval()
