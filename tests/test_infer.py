@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 import time
 
 import cv2
@@ -244,3 +245,11 @@ def test_onnx_backend_gives_the_torch_results(tmp_path, tiny_ckpt, tiny_onnx, lo
         pa = {(d["class"], round(d["x"]), round(d["y"])) for d in a["detections"]}
         pb = {(d["class"], round(d["x"]), round(d["y"])) for d in b["detections"]}
         assert len(pa ^ pb) <= max(1, len(pa) // 10), (pa ^ pb)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the allocator setting is glibc's")
+def test_freed_memory_reuse_is_applied_on_linux():
+    from unified_net.memory import reuse_freed_memory
+
+    assert reuse_freed_memory() is True
+    assert np.ones((1024, 1024), np.float32).sum() == 1024 * 1024  # big blocks still allocate and work

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from unified_net.postprocess import cell_to_input, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
+from unified_net.postprocess import argmax_over_zero, cell_to_input, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):
@@ -91,6 +91,12 @@ def test_peaks_of_several_maps_at_once_are_each_maps_own():
     for got, single in zip(together, maps):
         np.testing.assert_array_equal(got, find_peaks(single, 0.1, top_k=1, min_distance=2))
     assert [len(p) for p in together] == [1, 1, 1] and np.abs(together[1][0, :2]).max() <= 0.5  # the corner, refined
+
+
+@pytest.mark.parametrize("classes", [1, 2, 3, 5])
+def test_argmax_over_margins_is_the_argmax_with_ties_to_the_lowest_class(classes):
+    maps = np.random.default_rng(classes).integers(-2, 3, (classes, 7, 9)).astype(np.float32)  # many ties
+    np.testing.assert_array_equal(argmax_over_zero(maps[1:] - maps[:1]), np.argmax(maps, axis=0))
 
 
 def test_grid_sampling_is_bilinear_at_the_given_input_points():

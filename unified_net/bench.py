@@ -275,6 +275,9 @@ def _load(config: str, checkpoint: str | None, seed: int = 0):
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from unified_net.memory import reuse_freed_memory
+
+    reuse_freed_memory()  # as `infer` runs, for every row alike
     sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)
     if args.runs < 1:
         raise ValueError(f"--runs {args.runs}: must be >= 1")

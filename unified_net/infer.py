@@ -293,6 +293,9 @@ def load_runner(model: Path | None, backend: str | None, threads: int | None):
 def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
     """Run the whole command; outputs are moved into place when the run completes or is
     interrupted, and removed when it fails."""
+    from unified_net.memory import reuse_freed_memory
+
+    reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
     outputs = {k: getattr(args, k) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
     runner, parser, short_side = load_runner(args.model, args.backend, args.threads)

@@ -18,7 +18,7 @@ import numpy as np
 
 from heads.blob import SIZE_SCALE, box_from_anchor
 from unified_net.pose_grouping import GroupingOptions, group_robots
-from unified_net.postprocess import argmax_channels, cell_to_input, field_boundary, finite_or, find_peaks_per_map, sample_grid
+from unified_net.postprocess import argmax_over_zero, cell_to_input, field_boundary, finite_or, find_peaks_per_map, sample_grid
 from unified_net.preprocess import Letterbox
 from unified_net.results import Detection, Frame, RobotPose
 from unified_net.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
@@ -197,6 +197,9 @@ class FrameParser:
         interpolated bilinearly at every original pixel (so the padded canvas is never read),
         then argmax; non-finite logits count as 0 (ties go to the first class, background)."""
         origin, step = _original_pixel_grid(lb)
-        up = sample_grid(finite_or(logits, 0.0), STRIDE, origin, step, (lb.orig_h, lb.orig_w))
-        labels = argmax_channels(up)
+        logits = finite_or(logits, 0.0)
+        # Bilinear sampling is linear: sampling the margins over class 0 gives the same argmax
+        # with one full-size plane less to interpolate and compare.
+        margins = sample_grid(logits[1:] - logits[:1], STRIDE, origin, step, (lb.orig_h, lb.orig_w))
+        labels = argmax_over_zero(margins)
         return labels if self.seg_identity else self.seg_lut[labels]

@@ -97,7 +97,9 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> t
         raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {grid_hw[0]}, {grid_hw[1]}), got {s2.shape}")
     # resize_maps samples at the centres of a stride-1 grid; the stride-2 grid is that grid of
     # the s4 maps seen at half their stride.
-    fused = 0.5 * (resize_maps(keypoints, 2, grid_hw) + finite_or(s2[:NUM_KEYPOINTS], 0.0))
+    fused = resize_maps(keypoints, 2, grid_hw)
+    fused += finite_or(s2[:NUM_KEYPOINTS], 0.0)
+    fused *= 0.5
     return fused, 2, limbs
 
 

@@ -54,15 +54,20 @@ def sample_grid(maps: np.ndarray, stride: float, origin: tuple[float, float], st
     return out
 
 
-def argmax_channels(maps: np.ndarray) -> np.ndarray:
-    """(C, H, W) -> (H, W) uint8 index of the largest channel, ties to the lowest index
-    (a plane-by-plane compare: several times faster than np.argmax over axis 0)."""
-    best = maps[0].copy()
-    labels = np.zeros(best.shape, dtype=np.uint8)
-    for c in range(1, maps.shape[0]):
-        better = maps[c] > best
-        labels[better] = c
-        np.maximum(best, maps[c], out=best)
+def argmax_over_zero(margins: np.ndarray) -> np.ndarray:
+    """(C - 1, H, W) margins of channels 1..C-1 over channel 0 -> (H, W) uint8 index of the
+    largest of (0, margins...), ties to the lowest index: the argmax of maps taken relative to
+    their first channel, plane by plane (several times faster than np.argmax over axis 0)."""
+    if len(margins) == 0:
+        return np.zeros(margins.shape[1:], dtype=np.uint8)
+    labels = (margins[0] > 0).astype(np.uint8)
+    if len(margins) > 1:
+        best = np.maximum(margins[0], 0.0)
+        for c in range(1, len(margins)):
+            better = margins[c] > best
+            labels[better] = c + 1
+            if c + 1 < len(margins):
+                np.maximum(best, margins[c], out=best)
     return labels
 
 
@@ -159,7 +164,8 @@ def find_peaks_per_map(
     # OpenCV) leaves a handful of them for the exact tie rules.
     element = np.ones((kernel, kernel), np.uint8)
     window_max = np.stack([cv2.dilate(v, element, borderType=cv2.BORDER_REPLICATE) for v in values]) if len(values) else values
-    flat = np.flatnonzero((values > threshold) & (values >= window_max))  # faster than a 3-D nonzero
+    flat = np.flatnonzero(values > threshold)  # a few thousand of the pixels; faster than a 3-D nonzero
+    flat = flat[values.ravel()[flat] >= window_max.ravel()[flat]]
     cs, rest = np.divmod(flat, values.shape[1] * values.shape[2])
     ys, xs = np.divmod(rest, values.shape[2])
     keep = _local_maxima_at(values, cs, ys, xs, kernel)
