@@ -47,7 +47,7 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     rows = json.loads(out.read_text())
     assert all(set(r) == JSON_KEYS for r in rows)
     got = {(r["model"], r["backend"]) for r in rows}
-    assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "pipeline")}
+    assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "pipeline"), ("tiny", "network-alone")}
     assert all(r["input"] == "160x128" and r["threads"] == 1 and r["latency_ms"] > 0 and r["fps"] > 0 for r in rows)
     tiny = [r for r in rows if r["model"] == "tiny"]
     paper = [r for r in rows if r["model"] == "paper_pose"]

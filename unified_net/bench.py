@@ -5,7 +5,8 @@ counts, runs. Out: a markdown table like the paper's Tables 1/3 (params, GFLOPs 
 counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency ratio against
 the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
 graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
-pipeline (decode + network + parse + rerun logging on an MCAP log), then the targets with
+pipeline (decode + network + parse + rerun logging on an MCAP log, in rounds between runs of
+the network alone), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
 """
 
@@ -25,7 +26,13 @@ BASELINE_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_po
 DEFAULT_LOG = Path("logs/sample_match.mcap")
 FP32_CEILING_GFLOPS = 370.0  # practical ONNX Runtime FP32 ceiling on the 2-core dev machine
 TARGET_SIZE, TARGET_THREADS = "512x384", 2
-BACKEND_LABELS = {"torch": "torch eager FP32", "onnx": "ORT FP32", "onnx-int8": "ORT INT8", "pipeline": "log pipeline (ORT FP32)"}
+BACKEND_LABELS = {
+    "torch": "torch eager FP32",
+    "onnx": "ORT FP32",
+    "onnx-int8": "ORT INT8",
+    "pipeline": "log pipeline (ORT FP32)",
+    "network-alone": "ORT FP32, between pipeline runs",
+}
 
 
 @dataclass
@@ -78,23 +85,36 @@ def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: 
     return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
 
 
-def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path) -> tuple[float | None, str]:
-    """Wall milliseconds per frame of the whole log pipeline (decode + network + parse + rerun
-    logging, overlapped in threads) over `log` through infer.run_pipeline, and the per-stage
-    means as text; None when no frame went through."""
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 3) -> tuple[float | None, float, str]:
+    """The whole log pipeline (decode + network + parse + rerun logging, scheduled as `infer`
+    does) over `log` through infer.run_pipeline, `rounds` times, each round between runs of
+    the network alone on a (1, 3, H, W) input (ORT FP32, spinning threads: its fastest), so
+    that the load of a shared machine hits both alike. -> (median wall ms per frame of the
+    pipeline, None when no frame went through; median ms of the network alone; per-stage
+    means of the last round as text)."""
     from unified_net.image_sources import ImageSource
     from unified_net.infer import run_pipeline
     from unified_net.onnx_runner import OnnxRunner
     from unified_net.parser import FrameParser
     from unified_net.rerun_log import RerunLogger
 
-    source = ImageSource(log)
+    x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
+    alone = OnnxRunner(onnx_path, threads=threads)
     runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
-    runner(np.zeros((1, 3, size[1], size[0]), dtype=np.float32))  # warm-up, as for the network-alone rows
-    with RerunLogger(workdir / "bench.rrd", source.topics) as rrd:
-        summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
-    stages = ", ".join(f"{k} {summary.mean_ms(k):.1f}" for k in summary.stage_ms)
-    return (summary.wall_s * 1e3 / summary.processed if summary.processed else None), stages
+    for r in (alone, runner):  # warm-up
+        r(x)
+    per_frame, network, stages = [], [], ""
+    for i in range(rounds):
+        network.append(interleaved_medians({"alone": alone}, x, 5, 1)["alone"])
+        source = ImageSource(log)
+        with RerunLogger(workdir / f"bench{i}.rrd", source.topics) as rrd:
+            summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
+        if not summary.processed:
+            return None, statistics.median(network), ""
+        per_frame.append(summary.wall_s * 1e3 / summary.processed)
+        stages = ", ".join(f"{k} {summary.mean_ms(k):.1f}" for k in summary.stage_ms)
+    network.append(interleaved_medians({"alone": alone}, x, 5, 1)["alone"])
+    return statistics.median(per_frame), statistics.median(network), stages
 
 
 def _random_frames(hw: tuple[int, int], n: int = 8):
@@ -180,10 +200,11 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
                     if (m.name, backend) in ms:
                         rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
                 if log is not None and not m.baseline:
-                    per_frame, stages = pipeline_ms(m.fp32, m.cfg, log, size, t, workdir)
+                    per_frame, alone, stages = pipeline_ms(m.fp32, m.cfg, log, size, t, workdir)
                     if per_frame is not None:
                         rows.append(_row(m.name, size, "pipeline", t, m.params, gmacs[m.name], per_frame))
-                        say(f"{m.name} pipeline {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame; mean ms per stage: {stages}")
+                        rows.append(_row(m.name, size, "network-alone", t, m.params, gmacs[m.name], alone))
+                        say(f"{m.name} pipeline {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame (network alone {alone:.1f}); mean ms per stage: {stages}")
             say(f"measured {size[0]}x{size[1]}, {t} threads")
     return rows
 
@@ -233,8 +254,8 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
         check(f"{m} INT8 speed-up over ORT FP32", onnx_r.latency_ms / int8_r.latency_ms if onnx_r and int8_r else None, 2.5, True)
         util = 2 * onnx_r.gmacs / onnx_r.latency_ms * 1e3 / FP32_CEILING_GFLOPS * 100 if onnx_r else None
         check(f"{m} ORT FP32 share of {FP32_CEILING_GFLOPS:g} GFLOP/s", util, 60, True, " %")
-        pipe_r = _find(rows, m, "pipeline", size, threads)
-        check(f"{m} log pipeline throughput / ORT FP32 network alone", onnx_r.latency_ms / pipe_r.latency_ms if onnx_r and pipe_r else None, 0.9, True)
+        pipe_r, alone_r = _find(rows, m, "pipeline", size, threads), _find(rows, m, "network-alone", size, threads)
+        check(f"{m} log pipeline throughput / network alone", alone_r.latency_ms / pipe_r.latency_ms if alone_r and pipe_r else None, 0.9, True)
     return lines
 
 

@@ -11,6 +11,7 @@ cores, else between them (see run_pipeline).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import queue
 import sys
@@ -195,6 +196,11 @@ def run_pipeline(
     # side thread for the same cores; one frame at a time gains nothing from it.
     cv2_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
+    # The libraries' own objects (torch, rerun, onnxruntime: about 200 000) never become
+    # garbage; frozen, the collector stops rescanning them, which otherwise stalls a frame
+    # every few seconds for tens of milliseconds.
+    gc.collect()
+    gc.freeze()
     producer = threading.Thread(target=produce, name="decode", daemon=True)
     consumer = threading.Thread(target=consume, name="write", daemon=True)
     start = time.perf_counter()
@@ -236,6 +242,7 @@ def run_pipeline(
         stop.set()
         producer.join(timeout=10)
         cv2.setNumThreads(cv2_threads)
+        gc.unfreeze()
         summary.wall_s = time.perf_counter() - start
     if failure:
         raise failure[0]
