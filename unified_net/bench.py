@@ -5,8 +5,8 @@ counts, runs. Out: a markdown table like the paper's Tables 1/3 (params, GFLOPs 
 counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency ratio against
 the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
 graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
-pipeline (decode + network + parse + rerun logging on an MCAP log, in rounds between runs of
-the network alone), then the targets with
+pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
+as many calls of the network alone), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
 """
 
@@ -85,13 +85,17 @@ def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: 
     return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
 
 
-def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 3) -> tuple[float | None, float, str]:
-    """The whole log pipeline (decode + network + parse + rerun logging, scheduled as `infer`
-    does) over `log` through infer.run_pipeline, `rounds` times, each round between runs of
-    the network alone on a (1, 3, H, W) input (ORT FP32, spinning threads: its fastest), so
-    that the load of a shared machine hits both alike. -> (median wall ms per frame of the
-    pipeline, None when no frame went through; median ms of the network alone; per-stage
-    means of the last round as text)."""
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 2, segment: int = 15) -> tuple[float | None, float, str]:
+    """Throughput of the whole log pipeline (decode + network + parse + rerun logging,
+    scheduled as `infer` does) over `log` through infer.run_pipeline, beside the network alone
+    on a (1, 3, H, W) input (ORT FP32, spinning threads: its fastest). The log is cut into runs
+    of `segment` frames, each following as many back-to-back network calls, `rounds` passes,
+    so that bursts of load on a shared machine hit both alike; both are measured as total time
+    over frames (throughput, not a median). -> (pipeline ms per frame, None when no frame went
+    through; network-alone ms per call; per-stage means as text)."""
+    import itertools
+    from collections import defaultdict
+
     from unified_net.image_sources import ImageSource
     from unified_net.infer import run_pipeline
     from unified_net.onnx_runner import OnnxRunner
@@ -101,20 +105,31 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
     x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
     alone = OnnxRunner(onnx_path, threads=threads)
     runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
+    parser = FrameParser(cfg.tasks)
     for r in (alone, runner):  # warm-up
         r(x)
-    per_frame, network, stages = [], [], ""
+    alone_s = pipeline_s = 0.0
+    calls = frames = 0
+    stage_ms: dict[str, list[float]] = defaultdict(list)
     for i in range(rounds):
-        network.append(interleaved_medians({"alone": alone}, x, 5, 1)["alone"])
         source = ImageSource(log)
+        frame_iter = iter(source)
         with RerunLogger(workdir / f"bench{i}.rrd", source.topics) as rrd:
-            summary = run_pipeline(source, runner, FrameParser(cfg.tasks), [rrd], short_side=min(size), progress=False)
-        if not summary.processed:
-            return None, statistics.median(network), ""
-        per_frame.append(summary.wall_s * 1e3 / summary.processed)
-        stages = ", ".join(f"{k} {summary.mean_ms(k):.1f}" for k in summary.stage_ms)
-    network.append(interleaved_medians({"alone": alone}, x, 5, 1)["alone"])
-    return statistics.median(per_frame), statistics.median(network), stages
+            while True:
+                t0 = time.perf_counter()
+                for _ in range(segment):
+                    alone(x)
+                alone_s += time.perf_counter() - t0
+                calls += segment
+                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, parser, [rrd], short_side=min(size), progress=False)
+                if not summary.read:
+                    break
+                pipeline_s += summary.wall_s
+                frames += summary.processed
+                for k, v in summary.stage_ms.items():
+                    stage_ms[k] += v
+    stages = ", ".join(f"{k} {sum(v) / len(v):.1f}" for k, v in stage_ms.items() if v)
+    return (pipeline_s * 1e3 / frames if frames else None), alone_s * 1e3 / calls, stages
 
 
 def _random_frames(hw: tuple[int, int], n: int = 8):
