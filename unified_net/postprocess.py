@@ -2,8 +2,8 @@
 
 - `find_peaks` / `find_peaks_per_map`: one (H, W) float map / (C, H, W) maps -> (N, 3)
   float32 rows (x, y, score) in map pixels (per map), local maxima by k x k max-pool NMS,
-  threshold, sub-pixel refinement, distance suppression and top-k. Non-finite values (NaN, inf) never become peaks; a flat map
-  has no peaks.
+  threshold, sub-pixel refinement, distance suppression and top-k. Non-finite values (NaN,
+  inf) never become peaks; a flat map has no peaks.
 - `cell_to_input` / `input_to_cell`: the convention tying output-map cells to network-input
   coordinates, the same as heads.common: coordinates are continuous, pixel j covers [j, j + 1),
   and cell u of a stride-s map covers [u s, (u + 1) s), centred on (u + 0.5) s (what bilinear
@@ -84,8 +84,6 @@ def _local_maxima_at(values: np.ndarray, cs: np.ndarray, ys: np.ndarray, xs: np.
     maps give nothing). Only the given pixels are tested (a handful per map)."""
     r = kernel // 2
     _, h, w = values.shape
-    low = np.full((values.shape[0], h + 2 * r, w + 2 * r), -np.inf, dtype=np.float32)  # candidates are finite: never below
-    low[:, r : r + h, r : r + w] = values
     centre = values[cs, ys, xs]
     is_max = np.ones(len(ys), dtype=bool)
     any_lower = np.zeros(len(ys), dtype=bool)
@@ -93,11 +91,12 @@ def _local_maxima_at(values: np.ndarray, cs: np.ndarray, ys: np.ndarray, xs: np.
         for dx in range(-r, r + 1):
             if dy == 0 and dx == 0:
                 continue
-            neighbour = low[cs, ys + r + dy, xs + r + dx]
+            y, x = ys + dy, xs + dx
+            inside = (y >= 0) & (y < h) & (x >= 0) & (x < w)  # beyond the map: neither higher nor lower
+            neighbour = values[cs, np.minimum(np.maximum(y, 0), h - 1), np.minimum(np.maximum(x, 0), w - 1)]
             earlier = dy < 0 or (dy == 0 and dx < 0)
-            is_max &= (centre > neighbour) if earlier else (centre >= neighbour)
-            inside = (ys + dy >= 0) & (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
-            any_lower |= inside & (centre > neighbour)  # the padding must not count as "lower"
+            is_max &= ~inside | ((centre > neighbour) if earlier else (centre >= neighbour))
+            any_lower |= inside & (centre > neighbour)
     return is_max & any_lower
 
 
