@@ -156,6 +156,16 @@ def test_onnx_takes_other_sizes(tiny, exported):
         OnnxRunner(exported)(np.zeros((1, 3, 100, 128), np.float32))
 
 
+def test_spinning_modes_give_the_same_outputs(exported):
+    x = np.random.default_rng(1).standard_normal((1, 3, *HW)).astype(np.float32)
+    want = OnnxRunner(exported, threads=2, spinning="always")(x)
+    for mode in ("in-run", "never"):
+        got = OnnxRunner(exported, threads=2, spinning=mode)(x)
+        assert max(compare_outputs(got, want).values()) < 1e-5, mode
+    with pytest.raises(ValueError, match="spinning must be one of"):
+        OnnxRunner(exported, spinning="sometimes")
+
+
 def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
     _, cfg = tiny
     meta = read_metadata(exported)

@@ -147,7 +147,7 @@ def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_al
     model, cfg = load_model(tiny_ckpt)
     results = {}
     for overlap in (True, False):
-        spans = {"network": [], "parse": [], "read": []}
+        spans = {"network": [], "parse": [], "read": [], "write": []}
 
         def timed(kind, fn):
             def wrapped(*args, **kwargs):
@@ -169,13 +169,14 @@ def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_al
         parser = FrameParser(cfg.tasks)
         parser.parse = timed("parse", parser.parse)
         writer = Collect()
+        writer.log = timed("write", writer.log)
         summary = infer.run_pipeline(frames(), slow_runner, parser, [writer], short_side=cfg.model.input.test_short_side, progress=False, overlap=overlap)
         assert (summary.read, summary.decoded, summary.processed) == (8, 7, 7)
         results[overlap] = writer.frames
         if not overlap:
             assert len(spans["network"]) == 7
             for a, b in spans["network"]:
-                assert not any(s < b and a < e for s, e in spans["parse"] + spans["read"]), "side work ran during a network call"
+                assert not any(s < b and a < e for s, e in spans["parse"] + spans["read"] + spans["write"]), "side work ran during a network call"
     assert results[True] == results[False]
 
 

@@ -104,7 +104,7 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
 
     x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
     alone = OnnxRunner(onnx_path, threads=threads)
-    runner = OnnxRunner(onnx_path, threads=threads, spinning=False)  # as `infer` runs it
+    runner = OnnxRunner(onnx_path, threads=threads, spinning="in-run")  # as `infer` runs it
     parser = FrameParser(cfg.tasks)
     for r in (alone, runner):  # warm-up
         r(x)

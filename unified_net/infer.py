@@ -286,8 +286,8 @@ def load_runner(model: Path | None, backend: str | None, threads: int | None):
     if backend == "onnx":
         from unified_net.onnx_runner import OnnxRunner
 
-        # No spinning: idle ONNX Runtime workers would take the cores from the decoder thread.
-        runner = OnnxRunner(path, threads=threads, spinning=False)
+        # Spinning after a call would take the cores from the decoding and parsing threads.
+        runner = OnnxRunner(path, threads=threads, spinning="in-run")
         cfg = runner.config
     else:
         from unified_net.runners import TorchRunner

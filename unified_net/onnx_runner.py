@@ -15,13 +15,18 @@ from unified_net.checkpoint import CheckpointError
 from unified_net.config import Config, validate_tree
 
 
+SPINNING = ("always", "in-run", "never")
+
+
 class OnnxRunner:
     """CPU provider, full graph optimisation (enables the AVX-512 blocked conv layout),
-    `threads` intra-op threads (None: ONNX Runtime's default). `spinning=False` stops idle
-    worker threads from busy-waiting: slower by a little, but leaves the cores to JPEG
-    decoding and other processes on a shared CPU."""
+    `threads` intra-op threads (None: ONNX Runtime's default). `spinning` is when idle worker
+    threads busy-wait for work: "always" (ONNX Runtime's default, fastest back to back, but
+    idle workers keep spinning for a while after each call), "in-run" (between the operators
+    of a call, never after it: as fast inside a call, and leaves the cores to decoding and
+    parsing between calls) or "never"."""
 
-    def __init__(self, path: str | Path, threads: int | None = None, spinning: bool = True):
+    def __init__(self, path: str | Path, threads: int | None = None, spinning: str = "always"):
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -33,7 +38,11 @@ class OnnxRunner:
         if threads:
             opts.intra_op_num_threads = int(threads)
             opts.inter_op_num_threads = 1
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+        if spinning not in SPINNING:
+            raise ValueError(f"spinning must be one of {SPINNING}, got {spinning!r}")
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0" if spinning == "never" else "1")
+        if spinning == "in-run":
+            opts.add_session_config_entry("session.force_spinning_stop", "1")
         opts.log_severity_level = 3  # warnings about unused initialisers are noise here
         try:
             self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
@@ -65,7 +74,7 @@ class OnnxRunner:
         return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x})))
 
 
-def load_any(path: str | Path, threads: int | None = None, spinning: bool = True):
+def load_any(path: str | Path, threads: int | None = None, spinning: str = "always"):
     """A model file -> (runner, Config): .onnx via ONNX Runtime, .pt/.safetensors via torch."""
     path = Path(path)
     if path.suffix == ".onnx":

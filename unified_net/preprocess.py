@@ -65,7 +65,9 @@ def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, L
     if (nh, nw) == (h, w):
         resized = image
     else:
-        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        # Bilinear (what training's augmentation warps use) down to half size; below that it
+        # would skip pixels and alias, so area averaging takes over.
+        interp = cv2.INTER_AREA if scale < 0.5 else cv2.INTER_LINEAR
         resized = cv2.resize(image, (nw, nh), interpolation=interp)
     if (nh, nw) == (net_h, net_w):
         canvas = np.ascontiguousarray(resized)
@@ -79,6 +81,7 @@ def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, L
 # the convert / scale / subtract / divide / transpose passes (the hot path of inference).
 _LEVELS = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
 _RGB_LUT = ((_LEVELS[None, :] - MEAN_RGB[:, None]) / STD_RGB[:, None]).astype(np.float32)  # (3, 256)
+_RGB_LUT_CV = [np.ascontiguousarray(_RGB_LUT[c]).reshape(256, 1) for c in range(3)]
 
 
 def normalize(images_bgr: np.ndarray) -> np.ndarray:
@@ -86,8 +89,11 @@ def normalize(images_bgr: np.ndarray) -> np.ndarray:
     if images_bgr.ndim == 3:
         images_bgr = images_bgr[None]
     out = np.empty((images_bgr.shape[0], 3) + images_bgr.shape[1:3], dtype=np.float32)
-    for c in range(3):  # RGB channel c is BGR channel 2 - c
-        np.take(_RGB_LUT[c], images_bgr[..., 2 - c], out=out[:, c])
+    for b, image in enumerate(images_bgr):
+        # OpenCV's split and lookup run without holding the GIL (numpy's take does not), so
+        # the decode thread does not stall the parse thread working beside it.
+        for c, plane in enumerate(cv2.split(np.ascontiguousarray(image))):  # BGR plane c is RGB channel 2 - c
+            cv2.LUT(plane, _RGB_LUT_CV[2 - c], dst=out[b, 2 - c])
     return out
 
 
