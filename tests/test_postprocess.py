@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from unified_net.postprocess import argmax_over_zero, cell_to_input, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
+from unified_net import postprocess
+from unified_net.postprocess import argmax_over_zero, cell_to_input, finite_or, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):
@@ -71,8 +72,10 @@ def reference_peaks(values, threshold, kernel):
     return found
 
 
+@pytest.mark.parametrize("prefilter_above", [0, 10**9])  # with and without the dilation prefilter
 @pytest.mark.parametrize("kernel", [3, 5])
-def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(kernel):
+def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(kernel, prefilter_above, monkeypatch):
+    monkeypatch.setattr(postprocess, "PREFILTER_ABOVE", prefilter_above)
     rng = np.random.default_rng(kernel)
     for _ in range(40):
         h, w = rng.integers(1, 14, 2)
@@ -83,7 +86,9 @@ def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(
         assert {(int(x), int(y)) for x, y, _ in peaks} == reference_peaks(values, 0.2, kernel)
 
 
-def test_peaks_of_several_maps_at_once_are_each_maps_own():
+@pytest.mark.parametrize("prefilter_above", [0, 10**9])
+def test_peaks_of_several_maps_at_once_are_each_maps_own(prefilter_above, monkeypatch):
+    monkeypatch.setattr(postprocess, "PREFILTER_ABOVE", prefilter_above)
     maps = np.stack([blob((30, 40), 5, 6) + blob((30, 40), 9, 6, peak=0.6), np.zeros((30, 40)), blob((30, 40), 39, 29, peak=0.4)]).astype(np.float32)
     maps[1, 0, 0] = 0.9  # a corner peak next to map 0's edge must not see map 0 (or map 2)
     together = find_peaks_per_map(maps, 0.1, top_k=1, min_distance=2)
@@ -143,3 +148,16 @@ def test_bad_arguments_are_rejected_with_a_message():
         find_peaks(np.zeros((5, 5)), 0.1, kernel=4)
     with pytest.raises(ValueError, match="shape"):
         find_peaks(np.zeros((2, 5, 5)), 0.1)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_finite_or_replaces_every_kind_of_non_finite_value_and_keeps_finite_maps_as_they_are(bad):
+    maps = np.random.default_rng(0).standard_normal((3, 8, 9)).astype(np.float32)
+    assert finite_or(maps, 0.0) is maps  # no copy
+    spoiled = maps.copy()
+    spoiled[1, 4, 5] = bad
+    fixed = finite_or(spoiled, -7.0)
+    assert fixed[1, 4, 5] == -7.0 and np.isfinite(fixed).all()
+    fixed[1, 4, 5] = maps[1, 4, 5]
+    np.testing.assert_array_equal(fixed, maps)
+    assert finite_or(np.zeros((0, 4, 4), np.float32), 0.0).shape == (0, 4, 4)

@@ -35,7 +35,9 @@ def finite_or(maps: np.ndarray, fill: float) -> np.ndarray:
     decoders must survive that, not propagate it). Maps that are all finite come back as
     they are, not copied: callers only read them."""
     maps = np.asarray(maps, dtype=np.float32)
-    if np.isfinite(maps.sum(dtype=np.float64)):  # one fast pass; any NaN/inf makes the sum non-finite
+    # NaN propagates through min and max, +-inf shows in one of them: two fast passes (a sum
+    # in float64 would take four times as long).
+    if maps.size == 0 or (np.isfinite(maps.min()) and np.isfinite(maps.max())):
         return maps
     return np.where(np.isfinite(maps), maps, np.float32(fill))
 
@@ -126,6 +128,11 @@ def suppress_close(peaks: np.ndarray, min_distance: float) -> np.ndarray:
     return peaks[keep]
 
 
+# Above this many candidate pixels a dilation prefilters them before the exact tie rules;
+# below, testing them all directly is cheaper than dilating every map.
+PREFILTER_ABOVE = 512
+
+
 def find_peaks(
     heatmap: np.ndarray,
     threshold: float,
@@ -159,13 +166,17 @@ def find_peaks_per_map(
     if maps.ndim != 3:
         raise ValueError(f"find_peaks_per_map expects (C, H, W) maps, got shape {maps.shape}")
     values = finite_or(maps, -np.inf)
-    # Only pixels that reach the maximum of their window can be peaks: a dilation (cheap in
-    # OpenCV) leaves a handful of them for the exact tie rules.
-    element = np.ones((kernel, kernel), np.uint8)
-    window_max = np.stack([cv2.dilate(v, element, borderType=cv2.BORDER_REPLICATE) for v in values]) if len(values) else values
-    flat = np.flatnonzero(values > threshold)  # a few thousand of the pixels; faster than a 3-D nonzero
-    flat = flat[values.ravel()[flat] >= window_max.ravel()[flat]]
-    cs, rest = np.divmod(flat, values.shape[1] * values.shape[2])
+    plane = values.shape[1] * values.shape[2]
+    flat = np.flatnonzero(values > threshold)  # a few thousand of the pixels at most; faster than a 3-D nonzero
+    if len(flat) > PREFILTER_ABOVE:
+        # Only pixels that reach the maximum of their window can be peaks: a dilation (cheap
+        # in OpenCV) of the maps that have candidates leaves a handful for the exact tie rules.
+        element = np.ones((kernel, kernel), np.uint8)
+        window_max = np.empty_like(values)
+        for c in np.unique(flat // plane):
+            cv2.dilate(values[c], element, dst=window_max[c], borderType=cv2.BORDER_REPLICATE)
+        flat = flat[values.ravel()[flat] >= window_max.ravel()[flat]]
+    cs, rest = np.divmod(flat, plane)
     ys, xs = np.divmod(rest, values.shape[2])
     keep = _local_maxima_at(values, cs, ys, xs, kernel)
     cs, ys, xs = cs[keep], ys[keep], xs[keep]

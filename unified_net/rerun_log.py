@@ -68,6 +68,8 @@ class RerunLogger:
         self._robots_shown: dict[str, int] = {}
         self._shown: set[str] = set()  # optional overlay entities that hold something
         self._closed = False
+        for topic in self.topics:  # legends up front: the first frame costs no more than the rest
+            self._init_topic(topic, topic_root(topic))
 
     def __enter__(self) -> RerunLogger:
         return self
