@@ -59,17 +59,21 @@ def sample_grid(maps: np.ndarray, stride: float, origin: tuple[float, float], st
 def argmax_over_zero(margins: np.ndarray) -> np.ndarray:
     """(C - 1, H, W) margins of channels 1..C-1 over channel 0 -> (H, W) uint8 index of the
     largest of (0, margins...), ties to the lowest index: the argmax of maps taken relative to
-    their first channel, plane by plane (several times faster than np.argmax over axis 0)."""
+    their first channel, plane by plane in OpenCV (several times faster than np.argmax over
+    axis 0 or numpy masks, and without holding the GIL)."""
+    margins = np.ascontiguousarray(margins, dtype=np.float32)
     if len(margins) == 0:
         return np.zeros(margins.shape[1:], dtype=np.uint8)
-    labels = (margins[0] > 0).astype(np.uint8)
+    labels = cv2.compare(margins[0], 0.0, cv2.CMP_GT)  # 255 where channel 1 beats channel 0
+    labels &= 1
     if len(margins) > 1:
-        best = np.maximum(margins[0], 0.0)
+        best = cv2.max(margins[0], 0.0)
         for c in range(1, len(margins)):
-            better = margins[c] > best
-            labels[better] = c + 1
+            better = cv2.compare(margins[c], best, cv2.CMP_GT)
+            better &= c + 1
+            cv2.max(labels, better, dst=labels)  # c + 1 is above every label so far
             if c + 1 < len(margins):
-                np.maximum(best, margins[c], out=best)
+                cv2.max(best, margins[c], dst=best)
     return labels
 
 
@@ -176,6 +180,8 @@ def find_peaks_per_map(
         for c in np.unique(flat // plane):
             cv2.dilate(values[c], element, dst=window_max[c], borderType=cv2.BORDER_REPLICATE)
         flat = flat[values.ravel()[flat] >= window_max.ravel()[flat]]
+    if not len(flat):  # the usual case for most maps: skip the per-candidate work
+        return [np.zeros((0, 3), np.float32) for _ in range(len(values))]
     cs, rest = np.divmod(flat, plane)
     ys, xs = np.divmod(rest, values.shape[2])
     keep = _local_maxima_at(values, cs, ys, xs, kernel)
