@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from synthetic_outputs import pose_outputs, robot
 
-from unified_net.pose_grouping import Connection, GroupingOptions, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb
+from unified_net.pose_grouping import Connection, GroupingOptions, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb, score_limbs
+from unified_net.vocab import SKELETON
 
 INPUT_HW = (384, 512)
 
@@ -134,3 +135,23 @@ def test_paf_scores_the_direction():
 def test_wrong_channel_count_is_a_clear_error():
     with pytest.raises(ValueError, match="robot_pose.s4"):
         decode({"robot_pose.s4": np.zeros((1, 12, 8, 8), np.float32)}, limb_encoding="paf")
+
+
+@pytest.mark.parametrize("encoding", ["heatmap", "paf"])
+def test_all_limbs_at_once_score_as_each_limb_alone(encoding):
+    """Batched scoring pads the candidate lists of the limbs to one size: the padding must
+    never be matched, and every limb must see only its own map."""
+    rng = np.random.default_rng(3)
+    opts = GroupingOptions(limb_encoding=encoding, limb_min_share=0.3)
+    per_limb = 2 if encoding == "paf" else 1
+    found = 0
+    for _ in range(30):
+        maps = rng.random((opts.limb_channels, 24, 32)).astype(np.float32)
+        if encoding == "paf":
+            maps = maps * 2 - 1
+        candidates = [np.concatenate([rng.random((k, 2)) * [128, 96], rng.random((k, 1))], 1).astype(np.float32) for k in rng.integers(0, 6, 6)]
+        together = score_limbs(maps, candidates, opts)
+        alone = [score_limb(maps[l * per_limb : (l + 1) * per_limb], candidates[s], candidates[d], opts) for l, (s, d) in enumerate(SKELETON)]
+        assert together == alone
+        found += sum(map(len, together))
+    assert found > 20  # the comparison covered real matches, not only empty lists

@@ -159,22 +159,25 @@ class FrameParser:
         opts = self.det
         out = []
         per_class = find_peaks_per_map(heat, opts.threshold, kernel=opts.nms_kernel, min_distance=opts.nms_distance / STRIDE)
+        limit = np.array([lb.orig_w, lb.orig_h], np.float32)
         for cls, peaks in zip(opts.classes, per_class):
             if not len(peaks):
                 continue
             anchors = cell_to_input(peaks[:, :2], STRIDE)
             keep = _inside_content(lb, anchors)
-            for (cx, cy, score), (x, y) in zip(peaks[keep], anchors[keep]):
-                box = None
-                if size is not None:
-                    iu = int(np.clip(round(float(cx)), 0, size.shape[2] - 1))
-                    iv = int(np.clip(round(float(cy)), 0, size.shape[1] - 1))
-                    bw, bh = (max(0.0, float(v)) * SIZE_SCALE if np.isfinite(v) else 0.0 for v in size[:, iv, iu])
-                    corners = _to_original(lb, np.array(box_from_anchor(cls, float(x), float(y), bw, bh)).reshape(2, 2))
-                    corners = np.clip(corners, 0, [lb.orig_w, lb.orig_h])
-                    box = tuple(float(v) for v in corners.ravel())
-                ox, oy = np.clip(_to_original(lb, np.array([x, y])), 0, [lb.orig_w, lb.orig_h])
-                out.append(Detection(cls, float(min(1.0, score)), float(ox), float(oy), box))
+            peaks, anchors = peaks[keep], anchors[keep]
+            points = np.clip(_to_original(lb, anchors), 0, limit).tolist()
+            boxes: list = [None] * len(peaks)
+            if size is not None:
+                iu = np.clip(np.rint(peaks[:, 0]).astype(np.int64), 0, size.shape[2] - 1)
+                iv = np.clip(np.rint(peaks[:, 1]).astype(np.int64), 0, size.shape[1] - 1)
+                wh = size[:, iv, iu].T.astype(np.float64)  # (n, 2) box width, height in size units
+                wh = np.where(np.isfinite(wh), np.maximum(wh, 0.0), 0.0) * SIZE_SCALE
+                corners = [box_from_anchor(cls, x, y, bw, bh) for (x, y), (bw, bh) in zip(anchors.tolist(), wh.tolist())]
+                corners = np.clip(_to_original(lb, np.array(corners).reshape(-1, 2, 2)), 0, limit)
+                boxes = [tuple(c) for c in corners.reshape(-1, 4).tolist()]
+            for score, (ox, oy), box in zip(peaks[:, 2].tolist(), points, boxes):
+                out.append(Detection(cls, min(1.0, score), ox, oy, box))
         out.sort(key=lambda d: -d.score)
         return tuple(out)
 
@@ -184,13 +187,12 @@ class FrameParser:
             grouped = group_robots(s4, s2, self.pose)
         except ValueError as err:
             raise ParseError(str(err)) from None
-        poses = []
-        for r in grouped:
-            kps = r.keypoints.copy()
-            present = kps[:, 2] > 0
-            kps[present, :2] = np.clip(_to_original(lb, kps[present, :2]), 0, [lb.orig_w, lb.orig_h])
-            poses.append(RobotPose(kps, r.score))
-        return tuple(poses)
+        if not grouped:
+            return ()
+        kps = np.stack([r.keypoints for r in grouped])  # (R, K, 3), one mapping for all robots
+        present = kps[..., 2] > 0
+        kps[..., :2] = np.where(present[..., None], np.clip(_to_original(lb, kps[..., :2]), 0, [lb.orig_w, lb.orig_h]), kps[..., :2])
+        return tuple(RobotPose(k, r.score) for k, r in zip(kps, grouped))
 
     def segmentation(self, logits: np.ndarray, lb: Letterbox) -> np.ndarray:
         """(C, h, w) class logits -> (orig_h, orig_w) uint8 vocab class ids. Logits are

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from unified_net.postprocess import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
@@ -96,10 +97,12 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> t
     if s2.ndim != 3 or s2.shape[0] != NUM_KEYPOINTS + 1 or tuple(s2.shape[1:]) != grid_hw:
         raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {grid_hw[0]}, {grid_hw[1]}), got {s2.shape}")
     # resize_maps samples at the centres of a stride-1 grid; the stride-2 grid is that grid of
-    # the s4 maps seen at half their stride.
-    fused = resize_maps(keypoints, 2, grid_hw)
-    fused += finite_or(s2[:NUM_KEYPOINTS], 0.0)
-    fused *= 0.5
+    # the s4 maps seen at half their stride. Halving before the sum (exact in binary) takes
+    # one pass over the large maps less and cannot overflow.
+    fused = resize_maps(keypoints * np.float32(0.5), 2, grid_hw)
+    fine = finite_or(s2[:NUM_KEYPOINTS], 0.0)
+    for k in range(NUM_KEYPOINTS):
+        cv2.scaleAdd(fine[k], 0.5, fused[k], dst=fused[k])
     return fused, 2, limbs
 
 
@@ -112,45 +115,58 @@ def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingOption
     return out
 
 
-def _sample(maps: np.ndarray, xs: np.ndarray, ys: np.ndarray, stride: int = 4) -> np.ndarray:
-    """(C, h, w) maps of `stride`, sampled bilinearly at continuous input points (border
-    replicated) -> (C, *xs.shape)."""
+def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarray, stride: int = 4) -> np.ndarray:
+    """(C, h, w) maps of `stride`, channel `channels` (broadcast against xs) sampled
+    bilinearly at continuous input points (border replicated) -> xs.shape."""
     h, w = maps.shape[1:]
     u = np.clip(input_to_cell(xs, stride), 0, w - 1)
     v = np.clip(input_to_cell(ys, stride), 0, h - 1)
     u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
     u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
     fu, fv = u - u0, v - v0
-    top = maps[:, v0, u0] * (1 - fu) + maps[:, v0, u1] * fu
-    bottom = maps[:, v1, u0] * (1 - fu) + maps[:, v1, u1] * fu
+    top = maps[channels, v0, u0] * (1 - fu) + maps[channels, v0, u1] * fu
+    bottom = maps[channels, v1, u0] * (1 - fu) + maps[channels, v1, u1] * fu
     return top * (1 - fv) + bottom * fv
 
 
-def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingOptions) -> list[Connection]:
-    """Line-integral scores of all (src, dst) candidate pairs of one limb, greedily matched
-    one-to-one by match score. limb: (1, h, w) heatmap or (2, h, w) PAF (x, y) at stride 4."""
-    if len(src) == 0 or len(dst) == 0:
-        return []
-    img_h = limb.shape[1] * 4  # the input height, for the long-limb penalty
-    a = src[:, None, :2]  # (na, 1, 2)
-    b = dst[None, :, :2]  # (1, nb, 2)
+def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: GroupingOptions, skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
+    """Per limb of `skeleton`, the line-integral scores of all (src, dst) candidate pairs,
+    greedily matched one-to-one by match score. limb_maps: (L, h, w) heatmaps or (2L, h, w)
+    PAF (x, y per limb) at stride 4; candidates: per keypoint type (n, 3) x, y, peak value.
+    All limbs are sampled in one vectorised pass (candidate lists padded to the longest)."""
+    paf = opts.limb_encoding == "paf"
+    srcs = [candidates[s] for s, _ in skeleton]
+    dsts = [candidates[d] for _, d in skeleton]
+    na, nb = max((len(c) for c in srcs), default=0), max((len(c) for c in dsts), default=0)
+    if na == 0 or nb == 0:
+        return [[] for _ in skeleton]
+    num = len(skeleton)
+    src = np.zeros((num, na, 3), np.float32)
+    dst = np.zeros((num, nb, 3), np.float32)
+    for l in range(num):
+        src[l, : len(srcs[l])] = srcs[l]
+        dst[l, : len(dsts[l])] = dsts[l]
+    img_h = limb_maps.shape[1] * 4  # the input height, for the long-limb penalty
+    a = src[:, :, None, :2]  # (L, na, 1, 2)
+    b = dst[:, None, :, :2]  # (L, 1, nb, 2)
     vec = b - a
-    dist = np.hypot(vec[..., 0], vec[..., 1])  # (na, nb)
+    dist = np.hypot(vec[..., 0], vec[..., 1])  # (L, na, nb)
     n = np.minimum(np.rint(dist + 1), MAX_LINE_SAMPLES).astype(np.int64)
     # Sample MAX_LINE_SAMPLES points per pair and mask the ones beyond each pair's own n, so
-    # that all pairs are scored in one vectorised pass.
+    # that all pairs of all limbs are scored in one pass.
     steps = np.arange(MAX_LINE_SAMPLES)
-    t = steps / np.maximum(n - 1, 1)[..., None]  # (na, nb, S)
+    t = steps / np.maximum(n - 1, 1)[..., None]  # (L, na, nb, S)
     in_use = steps < n[..., None]
     t = np.minimum(t, 1.0)
     px = a[..., 0, None] + t * vec[..., 0, None]
     py = a[..., 1, None] + t * vec[..., 1, None]
-    values = _sample(limb, px, py)  # (C, na, nb, S)
-    if limb.shape[0] == 2:
+    limb = np.arange(num).reshape(num, 1, 1, 1)
+    if paf:
         safe = np.maximum(dist, 1e-6)
-        values = values[0] * (vec[..., 0] / safe)[..., None] + values[1] * (vec[..., 1] / safe)[..., None]
+        fx, fy = _sample(limb_maps, 2 * limb, px, py), _sample(limb_maps, 2 * limb + 1, px, py)
+        values = fx * (vec[..., 0] / safe)[..., None] + fy * (vec[..., 1] / safe)[..., None]
     else:
-        values = values[0]
+        values = _sample(limb_maps, limb, px, py)
     values = np.where(in_use, values, 0.0)
     mean = values.sum(-1) / n
     with np.errstate(divide="ignore"):
@@ -158,19 +174,30 @@ def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: Groupin
     conn = mean + penalty
     share = ((values > opts.limb_min_value) & in_use).sum(-1) / n
     ok = (share >= opts.limb_min_share) & (conn > 0)
-    match = 0.5 * conn + 0.25 * src[:, None, 2] + 0.25 * dst[None, :, 2]
-    pairs = np.argwhere(ok)
-    order = np.argsort(-match[ok], kind="stable")
-    used_src: set[int] = set()
-    used_dst: set[int] = set()
-    out: list[Connection] = []
-    for i, j in pairs[order]:
-        if i in used_src or j in used_dst:
-            continue
-        used_src.add(int(i))
-        used_dst.add(int(j))
-        out.append(Connection(int(i), int(j), float(conn[i, j]), float(match[i, j])))
+    match = 0.5 * conn + 0.25 * src[:, :, None, 2] + 0.25 * dst[:, None, :, 2]
+    out: list[list[Connection]] = []
+    for l in range(num):
+        ka, kb = len(srcs[l]), len(dsts[l])
+        ok_l, match_l, conn_l = ok[l, :ka, :kb], match[l, :ka, :kb], conn[l, :ka, :kb]
+        pairs = np.argwhere(ok_l)
+        order = np.argsort(-match_l[ok_l], kind="stable")
+        used_src: set[int] = set()
+        used_dst: set[int] = set()
+        accepted: list[Connection] = []
+        for i, j in pairs[order].tolist():
+            if i in used_src or j in used_dst:
+                continue
+            used_src.add(i)
+            used_dst.add(j)
+            accepted.append(Connection(i, j, float(conn_l[i, j]), float(match_l[i, j])))
+        out.append(accepted)
     return out
+
+
+def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingOptions) -> list[Connection]:
+    """One limb: limb (1, h, w) heatmap or (2, h, w) PAF (x, y) at stride 4, candidates
+    src (na, 3) and dst (nb, 3) -> its accepted connections (see score_limbs)."""
+    return score_limbs(limb, [np.asarray(src, np.float32), np.asarray(dst, np.float32)], opts, skeleton=((0, 1),))[0]
 
 
 def _root_keypoints(skeleton: tuple[tuple[int, int], ...]) -> set[int]:
@@ -230,11 +257,7 @@ def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -
     """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
     keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
     candidates = keypoint_candidates(keypoint_maps, stride, opts)
-    per_limb = 2 if opts.limb_encoding == "paf" else 1
-    connections = [
-        score_limb(limb_maps[l * per_limb : (l + 1) * per_limb], candidates[s], candidates[d], opts)
-        for l, (s, d) in enumerate(SKELETON)
-    ]
+    connections = score_limbs(limb_maps, candidates, opts)
     robots = []
     for idx, scores in assemble(candidates, connections):
         kps = np.zeros((NUM_KEYPOINTS, 3), dtype=np.float32)
