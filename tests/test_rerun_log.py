@@ -145,3 +145,18 @@ def test_rerun_cli_verifies_the_file(logged):
         pytest.skip("the rerun CLI is not installed beside this Python")
     result = subprocess.run([rerun, "rrd", "verify", str(logged[0])], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
+
+
+def test_timings_sent_in_batches_keep_one_row_per_frame_and_stage(tmp_path):
+    path = tmp_path / "timing.rrd"
+    with RerunLogger(path, ["/cam"], timing_batch=4) as logger:
+        for i in range(10):  # two full batches and a rest sent at close; frames 3 and 7 have no stamp
+            stamp = None if i in (3, 7) else T0 + i * 1000
+            source = SourceFrame(i, "/cam", f"/cam#{i}", stamp, stamp, np.zeros((8, 8, 3), np.uint8))
+            logger.log(source, Frame(8, 8), {"decode": float(i), "network": 10.0 + i})
+    temporal, _ = read_rrd(path)
+    for stage in ("decode", "network", "log"):
+        assert [r["frame"] for r in temporal[f"/timing/{stage}"]] == list(range(10)), stage
+    decode = temporal["/timing/decode"]
+    assert [r["Scalars:scalars"][0] for r in decode] == [float(i) for i in range(10)]
+    assert [r.get("capture_time") for r in decode] == [None if i in (3, 7) else T0 + i * 1000 for i in range(10)]

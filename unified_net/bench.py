@@ -13,6 +13,7 @@ PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after w
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import statistics
 import tempfile
@@ -210,6 +211,10 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
                 if m.int8 is not None:
                     fns[(m.name, "onnx-int8")] = OnnxRunner(m.int8, threads=t)
             ms = interleaved_medians(fns, x, runs, warmup)
+            # The pipeline runs as `infer` does, in a process that holds one model: the other
+            # sessions' thread pools and arenas are let go first (they slowed it measurably).
+            fns.clear()
+            gc.collect()
             for m in models:
                 for backend in ("torch", "onnx", "onnx-int8"):
                     if (m.name, backend) in ms:

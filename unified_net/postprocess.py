@@ -177,7 +177,8 @@ def find_peaks_per_map(
         # in OpenCV) of the maps that have candidates leaves a handful for the exact tie rules.
         element = np.ones((kernel, kernel), np.uint8)
         window_max = np.empty_like(values)
-        for c in np.unique(flat // plane):
+        per_map = np.diff(np.searchsorted(flat, np.arange(len(values) + 1) * plane))  # flat is sorted
+        for c in np.flatnonzero(per_map):
             cv2.dilate(values[c], element, dst=window_max[c], borderType=cv2.BORDER_REPLICATE)
         flat = flat[values.ravel()[flat] >= window_max.ravel()[flat]]
     if not len(flat):  # the usual case for most maps: skip the per-candidate work

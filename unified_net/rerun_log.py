@@ -12,6 +12,8 @@ ns), the `Frame` of results in original-image pixels and stage timings in ms. Ou
   /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
 timelines "frame" (index in the topic) and "capture_time" (the message's own stamp),
 and a default blueprint: the camera views with the overlays beside a timing plot.
+The timings are sent in columns of `timing_batch` frames (and the rest at close): the same
+rows, for a fraction of the per-call cost.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ class RerunLogger:
     first seen later is added by re-sending it. Call close() (or use `with`) to finish
     the file; everything logged before close is in it."""
 
-    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID):
+    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30):
         self.path = Path(path)
         self.topics: list[str] = list(topics)
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
@@ -67,6 +69,8 @@ class RerunLogger:
         self._initialised: set[str] = set()
         self._robots_shown: dict[str, int] = {}
         self._shown: set[str] = set()  # optional overlay entities that hold something
+        self._timing_batch = max(1, int(timing_batch))
+        self._timings: list[tuple[int, int | None, dict[str, float]]] = []  # (frame, stamp ns, ms per stage)
         self._closed = False
         for topic in self.topics:  # legends up front: the first frame costs no more than the rest
             self._init_topic(topic, topic_root(topic))
@@ -80,6 +84,7 @@ class RerunLogger:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            self._send_timings()
             self.rec.flush()
             self.rec.disconnect()
 
@@ -168,6 +173,21 @@ class RerunLogger:
             boundary = rr.LineStrips2D([np.asarray(frame.field_boundary, dtype=np.float32)], colors=_BOUNDARY_RGBA, radii=1.5)
         self._log_or_clear(f"{root}/field_boundary", boundary)
 
-        for stage, ms in timings_ms.items():
-            rec.log(f"{TIMING_ROOT}/{stage}", rr.Scalars(float(ms)))
-        rec.log(f"{TIMING_ROOT}/log", rr.Scalars((time.perf_counter() - t0) * 1e3))
+        stages = {stage: float(ms) for stage, ms in timings_ms.items()}
+        stages["log"] = (time.perf_counter() - t0) * 1e3
+        self._timings.append((source.index, source.stamp_ns, stages))
+        if len(self._timings) >= self._timing_batch:
+            self._send_timings()
+
+    def _send_timings(self) -> None:
+        """The buffered timing rows, one column per stage (and per set of timelines: frames
+        without a capture stamp are on the frame timeline only)."""
+        rows, self._timings = self._timings, []
+        for stamped in (True, False):
+            part = [r for r in rows if (r[1] is not None) == stamped]
+            for stage in dict.fromkeys(k for r in part for k in r[2]):  # first-seen order
+                have = [r for r in part if stage in r[2]]
+                indexes = [rr.TimeColumn("frame", sequence=[r[0] for r in have])]
+                if stamped:
+                    indexes.append(rr.TimeColumn("capture_time", timestamp=np.array([r[1] for r in have], dtype="datetime64[ns]")))
+                self.rec.send_columns(f"{TIMING_ROOT}/{stage}", indexes=indexes, columns=rr.Scalars.columns(scalars=[r[2][stage] for r in have]))
