@@ -80,16 +80,14 @@ def logged(tmp_path_factory, shared_data):
 def test_entities_and_row_counts(logged):
     path, _, _ = logged
     temporal, static = read_rrd(path)
-    per_frame = ["image", "ball_goal"]
+    per_frame = ["image", "ball_goal", "robot_pose"]
     for name in per_frame:
         assert len(temporal[f"{ROOT}/{name}"]) == 3, name
     # Optional overlays: logged where present, cleared once when they disappear.
     assert len(temporal[f"{ROOT}/ball_goal/boxes"]) == 2
     assert len(temporal[f"{ROOT}/field_lines"]) == 2
     assert len(temporal[f"{ROOT}/field_boundary"]) == 2
-    assert len(temporal[f"{ROOT}/robot_pose/robot_0"]) == 3
-    assert len(temporal[f"{ROOT}/robot_pose/robot_1"]) == 2
-    assert temporal[f"{ROOT}/robot_pose/robot_1"][1]["Clear:is_recursive"] == [False]
+    assert len(temporal[f"{ROOT}/robot_pose"]) == 3  # every frame: all its robots in one row
     assert len(temporal["/side_cam/image"]) == 1
     for stage in ("decode", "network", "log"):
         assert len(temporal[f"/timing/{stage}"]) == 4
@@ -124,12 +122,20 @@ def test_detections_poses_and_segmentation_sit_where_the_frames_put_them(logged)
     centers = np.array(boxes["Boxes2D:centers"])
     half = np.array(boxes["Boxes2D:half_sizes"])
     assert np.allclose(centers - half, [[90, 190], [280, 200]]) and np.allclose(centers + half, [[111, 210.5], [320, 340]])
-    r1 = temporal[f"{ROOT}/robot_pose/robot_1"][0]
-    assert r1["Points2D:keypoint_ids"] == [0, 1, 2, 4, 5]  # left_hand missing
-    assert np.allclose(r1["Points2D:positions"], frames[0].robots[1].keypoints[[0, 1, 2, 4, 5], :2])
-    context = static[f"{ROOT}/robot_pose"][0]["AnnotationContext:context"][0][0]["class_description"]
-    assert [k["label"] for k in context["keypoint_annotations"]] == ["head", "trunk", "right_hand", "left_hand", "right_foot", "left_foot"]
-    assert [(c["keypoint0"], c["keypoint1"]) for c in context["keypoint_connections"]] == [(1, 0), (1, 2), (1, 3), (1, 4), (1, 5)]
+    robots = temporal[f"{ROOT}/robot_pose"]
+    # One class id per robot of the frame: the viewer draws one skeleton per class id.
+    assert robots[0]["Points2D:class_ids"] == [0] * 6 + [1] * 5
+    assert robots[0]["Points2D:keypoint_ids"] == [0, 1, 2, 3, 4, 5] + [0, 1, 2, 4, 5]  # robot 1: left_hand missing
+    want = np.concatenate([frames[0].robots[0].keypoints[:, :2], frames[0].robots[1].keypoints[[0, 1, 2, 4, 5], :2]])
+    assert np.allclose(robots[0]["Points2D:positions"], want)
+    assert robots[1]["Points2D:class_ids"] == [0] * 6 and np.allclose(robots[1]["Points2D:positions"], frames[1].robots[0].keypoints[:, :2])
+    assert not robots[2]["Points2D:positions"]  # no robot: an empty row replaces the last frame's
+    classes = static[f"{ROOT}/robot_pose"][-1]["AnnotationContext:context"][0]
+    assert [c["class_id"] for c in classes][:2] == [0, 1] and len(classes) >= 10
+    for c in classes:
+        description = c["class_description"]
+        assert [k["label"] for k in description["keypoint_annotations"]] == ["head", "trunk", "right_hand", "left_hand", "right_foot", "left_foot"]
+        assert [(e["keypoint0"], e["keypoint1"]) for e in description["keypoint_connections"]] == [(1, 0), (1, 2), (1, 3), (1, 4), (1, 5)]
     seg = temporal[f"{ROOT}/field_lines"][0]
     fmt = seg["SegmentationImage:format"][0]
     assert (fmt["width"], fmt["height"]) == (frames[0].width, frames[0].height)
@@ -160,3 +166,14 @@ def test_timings_sent_in_batches_keep_one_row_per_frame_and_stage(tmp_path):
     decode = temporal["/timing/decode"]
     assert [r["Scalars:scalars"][0] for r in decode] == [float(i) for i in range(10)]
     assert [r.get("capture_time") for r in decode] == [None if i in (3, 7) else T0 + i * 1000 for i in range(10)]
+
+
+def test_more_robots_than_the_legend_extends_it(tmp_path):
+    path = tmp_path / "crowd.rrd"
+    crowd = tuple(robot([10.0 * i + k for k in range(6)], 20.0 + i) for i in range(12))
+    with RerunLogger(path, ["/cam"]) as logger:
+        logger.log(SourceFrame(0, "/cam", "/cam#0", T0, T0, np.zeros((8, 8, 3), np.uint8)), Frame(640, 480, robots=crowd), {})
+    temporal, static = read_rrd(path)
+    (row,) = temporal["/cam/robot_pose"]
+    assert row["Points2D:class_ids"] == [n for n in range(12) for _ in range(6)]
+    assert len(static["/cam/robot_pose"][-1]["AnnotationContext:context"][0]) == 12

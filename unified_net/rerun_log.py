@@ -6,7 +6,8 @@ ns), the `Frame` of results in original-image pixels and stage timings in ms. Ou
   /T/image                    the camera's own JPEG/PNG bytes (EncodedImage) or rr.Image
   /T/ball_goal                detection anchors as Points2D (class label + score)
   /T/ball_goal/boxes          Boxes2D, when the head regresses box sizes
-  /T/robot_pose/robot_N       one Points2D per robot with keypoint ids (skeleton drawn)
+  /T/robot_pose               all robots as one Points2D: class id n = the n-th robot of the
+                              frame (best first), keypoint ids (each robot's skeleton drawn)
   /T/field_lines              SegmentationImage at image resolution, class colours
   /T/field_boundary           LineStrips2D
   /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
@@ -34,6 +35,7 @@ from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CL
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
+ROBOT_CLASSES = 10  # skeleton classes in the legend up front (the parser's default max_robots)
 # Packed 0xRRGGBBAA: rerun converts tuples per call, a packed array is a cheap copy.
 _BOUNDARY_RGBA = np.array([(BOUNDARY_COLOR[0] << 24) | (BOUNDARY_COLOR[1] << 16) | (BOUNDARY_COLOR[2] << 8) | 0xFF], dtype=np.uint32)
 
@@ -67,7 +69,7 @@ class RerunLogger:
         self.rec.save(self.path, default_blueprint=blueprint(self.topics))
         self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}
         self._initialised: set[str] = set()
-        self._robots_shown: dict[str, int] = {}
+        self._robot_classes = ROBOT_CLASSES
         self._shown: set[str] = set()  # optional overlay entities that hold something
         self._timing_batch = max(1, int(timing_batch))
         self._timings: list[tuple[int, int | None, dict[str, float]]] = []  # (frame, stamp ns, ms per stage)
@@ -97,14 +99,17 @@ class RerunLogger:
             self.topics.append(topic)
             self.rec.send_blueprint(blueprint(self.topics))
         self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
-        skeleton = rr.ClassDescription(
-            info=rr.AnnotationInfo(0, "robot", POSE_COLOR),
-            keypoint_annotations=[rr.AnnotationInfo(k, name) for k, name in enumerate(KEYPOINT_NAMES)],
-            keypoint_connections=list(SKELETON),
-        )
-        self.rec.log(f"{root}/robot_pose", rr.AnnotationContext([skeleton]), static=True)
+        self.rec.log(f"{root}/robot_pose", self._robot_context(), static=True)
         seg = [rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)]
         self.rec.log(f"{root}/field_lines", rr.AnnotationContext(seg), static=True)
+
+    def _robot_context(self) -> rr.AnnotationContext:
+        """One class per robot rank: the viewer connects keypoints of the same class id, so
+        every robot of the one entity gets its own skeleton."""
+        keypoints = [rr.AnnotationInfo(k, name) for k, name in enumerate(KEYPOINT_NAMES)]
+        return rr.AnnotationContext(
+            [rr.ClassDescription(info=rr.AnnotationInfo(n, f"robot {n}", POSE_COLOR), keypoint_annotations=keypoints, keypoint_connections=list(SKELETON)) for n in range(self._robot_classes)]
+        )
 
     def _class_id(self, cls: str, root: str) -> int:
         if cls not in self._classes:  # a task trained on extra classes: extend the legend
@@ -156,15 +161,20 @@ class RerunLogger:
             )
         self._log_or_clear(f"{root}/ball_goal/boxes", boxes)
 
-        for n, robot in enumerate(frame.robots):
-            present = np.flatnonzero(robot.present())
-            rec.log(
-                f"{root}/robot_pose/robot_{n}",
-                rr.Points2D(robot.keypoints[present, :2], class_ids=0, keypoint_ids=present, radii=3.0),
-            )
-        for n in range(len(frame.robots), self._robots_shown.get(source.topic, 0)):
-            rec.log(f"{root}/robot_pose/robot_{n}", rr.Clear(recursive=False))
-        self._robots_shown[source.topic] = len(frame.robots)
+        if len(frame.robots) > self._robot_classes:  # more robots than the legend has skeletons
+            self._robot_classes = len(frame.robots)
+            for topic in self._initialised:
+                rec.log(f"{topic_root(topic)}/robot_pose", self._robot_context(), static=True)
+        present = [np.flatnonzero(robot.present()) for robot in frame.robots]
+        rec.log(
+            f"{root}/robot_pose",
+            rr.Points2D(
+                np.concatenate([robot.keypoints[p, :2] for robot, p in zip(frame.robots, present)]) if present else np.zeros((0, 2), np.float32),
+                class_ids=np.repeat(np.arange(len(present)), [len(p) for p in present]),
+                keypoint_ids=np.concatenate(present) if present else np.zeros(0, np.int64),
+                radii=3.0,
+            ),
+        )
 
         seg = None if frame.segmentation is None else rr.SegmentationImage(frame.segmentation, opacity=0.5)
         self._log_or_clear(f"{root}/field_lines", seg)
