@@ -23,8 +23,8 @@ class OnnxRunner:
     `threads` intra-op threads (None: ONNX Runtime's default). `spinning` is when idle worker
     threads busy-wait for work: "always" (ONNX Runtime's default, fastest back to back, but
     idle workers keep spinning for a while after each call), "in-run" (between the operators
-    of a call, never after it: as fast inside a call, and leaves the cores to decoding and
-    parsing between calls) or "never"."""
+    of a call, stopped when it returns, so the cores go to decoding and parsing between
+    calls) or "never". In the 2-core log pipeline the three measured alike."""
 
     def __init__(self, path: str | Path, threads: int | None = None, spinning: str = "always"):
         import onnxruntime as ort
