@@ -80,8 +80,7 @@ def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, L
 # Per channel, the normalised value of every uint8 level: one table lookup per pixel replaces
 # the convert / scale / subtract / divide / transpose passes (the hot path of inference).
 _LEVELS = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
-_RGB_LUT = ((_LEVELS[None, :] - MEAN_RGB[:, None]) / STD_RGB[:, None]).astype(np.float32)  # (3, 256)
-_RGB_LUT_CV = [np.ascontiguousarray(_RGB_LUT[c]).reshape(256, 1) for c in range(3)]
+_RGB_LUT = [((_LEVELS - MEAN_RGB[c]) / STD_RGB[c]).reshape(256, 1) for c in range(3)]  # per RGB channel, (256, 1) float32
 
 
 def normalize(images_bgr: np.ndarray) -> np.ndarray:
@@ -93,7 +92,7 @@ def normalize(images_bgr: np.ndarray) -> np.ndarray:
         # OpenCV's split and lookup run without holding the GIL (numpy's take does not), so
         # the decode thread does not stall the parse thread working beside it.
         for c, plane in enumerate(cv2.split(np.ascontiguousarray(image))):  # BGR plane c is RGB channel 2 - c
-            cv2.LUT(plane, _RGB_LUT_CV[2 - c], dst=out[b, 2 - c])
+            cv2.LUT(plane, _RGB_LUT[2 - c], dst=out[b, 2 - c])
     return out
 
 
