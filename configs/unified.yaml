@@ -1,32 +1,40 @@
 # The default unified model: ball/goal-post/robot detection, field/line segmentation and
-# multi-robot pose on one ResNet-18, trained from scratch on the real data beside the
-# checkout (../shared/data) mixed with synthetic scenes; each source supervises only the
-# tasks it labels. Sized to train on 2 CPU cores in about two hours:
+# multi-robot pose on one ResNet-18, trained on the real data beside the checkout
+# (../shared/data) mixed with synthetic scenes; each source supervises only the tasks it labels.
 #   unified-net train --config configs/unified.yaml --out runs/unified   (add --resume to continue)
+# Recipe for a 2-core CPU (see the README's model card):
+# - 256x192 crops at the inference scale (640x480 -> 384x288, scale jitter around it), so balls
+#   and posts keep the size the model sees live;
+# - focal loss on the blob and keypoint heatmaps (sigmoid maps), limb MSE per target mass;
+# - started from the weights of the previous shipped model (train.init), whose heatmap readouts
+#   were trained with another loss and so start fresh (train.init_fresh).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
   planes: 128
-  input: {height: 192, width: 256, test_short_side: 192}   # 640x480 -> 256x192
+  input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 at inference
 tasks:
-  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, peak_threshold: 0.03}  # thresholds chosen on the validation split
-  ball_goal: {weight: 10.0, classes: [ball, goalpost, robot], box_size: true, threshold: 0.2}
-  field_lines: {}
+  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, peak_threshold: 0.2}
+  ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
+  field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.33}
+    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.36,
+       options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.13,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.08,
+    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.07,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.09}
+    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.08}
     - {kind: seg_masks, path: ../shared/data/bonn_seg_extra, name: bonn_seg_extra, split: all, weight: 0.02}
     - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.05,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
     - {kind: yolo, path: ../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.01}
-    - {kind: synthetic, path: generate, name: synthetic, weight: 0.29, options: {count: 1000, seed: 1, width: 640, height: 480}}
+    # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100
+    # steps, so validation runs about every 40 minutes on 2 cores.
+    - {kind: synthetic, path: generate, name: synthetic, weight: 0.28, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val}
+    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
     - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: val,
@@ -34,20 +42,24 @@ data:
     - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: val}
     - {kind: synthetic, path: generate, name: synthetic_val, options: {count: 100, seed: 7, width: 640, height: 480}}
   augment:
+    scale_reference: inference
     flip: 0.5
-    scale: [0.7, 1.4]
-    rotation: 20
-    translation: 0.2
+    scale: [0.6, 1.5]
+    rotation: 15
+    translation: 0.1
 train:
-  epochs: 8
+  epochs: 100               # the schedule is max_steps long
+  max_steps: 2400
   batch_size: 16
   lr: 1.0e-3
   weight_decay: 1.0e-4
   schedule: cosine
-  warmup_steps: 150
+  warmup_steps: 100
   seed: 0
-  val_every: 2
-  best_metric: loss
+  val_every: 1
+  best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
   grad_clip: 5.0
+  init: unified_net/weights/unified.safetensors
+  init_fresh: [heads.ball_goal.heatmap.2, heads.robot_pose.s4.2, heads.robot_pose.s2.2]

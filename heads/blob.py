@@ -1,7 +1,8 @@
 """Blob detection head and codec (ball / goal post / robot), NimbRoNet style.
 
 Module: stride-4 features (B, C_in, H/4, W/4) -> {"heatmap": (B, C, H/4, W/4),
-"size": (B, 2, H/4, W/4) when box sizes are regressed}. One Gaussian blob per object,
+"size": (B, 2, H/4, W/4) when box sizes are regressed}. The heatmap is linear (MSE training)
+or a sigmoid probability (focal-loss training); both are read alike. One Gaussian blob per object,
 anchored at the box centre (ball) or the bottom centre (goal post, robot). "size" holds
 the box width and height in input pixels / SIZE_SCALE, read at the anchor cell.
 """
@@ -12,7 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from heads.common import gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.common import FOCAL_PRIOR_BIAS, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 
 SIZE_SCALE = 64.0
 CENTRE_ANCHORED = frozenset({"ball"})  # every other class is anchored at its bottom centre
@@ -33,13 +34,17 @@ def box_from_anchor(cls: str, x: float, y: float, w: float, h: float) -> tuple[f
 
 
 class BlobHead(nn.Module):
-    def __init__(self, in_channels: int, num_classes: int, box_size: bool):
+    def __init__(self, in_channels: int, num_classes: int, box_size: bool, sigmoid: bool = False):
         super().__init__()
         self.heatmap = output_conv(in_channels, num_classes)
         self.size = output_conv(in_channels, 2) if box_size else None
+        self.sigmoid = sigmoid
+        if sigmoid:
+            nn.init.constant_(self.heatmap[-1].bias, FOCAL_PRIOR_BIAS)
 
     def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        out = {"heatmap": self.heatmap(f4)}
+        heat = self.heatmap(f4)
+        out = {"heatmap": torch.sigmoid(heat) if self.sigmoid else heat}
         if self.size is not None:
             out["size"] = self.size(f4)
         return out

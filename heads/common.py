@@ -58,3 +58,37 @@ def masked_mean(per_sample: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     Unlabelled samples (weight 0) contribute exactly zero, even when their loss is not finite."""
     per_sample = torch.where(weight > 0, per_sample, torch.zeros_like(per_sample))
     return (per_sample * weight).sum() / weight.sum().clamp(min=1e-6)
+
+
+# Logit of the focal heads' prior (CenterNet): an untrained head predicts p = 0.1 everywhere, so
+# the first steps are not swamped by the loss of millions of confident background cells.
+FOCAL_PRIOR_BIAS = -2.19
+
+
+def heatmap_peaks(target: torch.Tensor, min_value: float = 0.3) -> torch.Tensor:
+    """(B, C, h, w) Gaussian target maps -> float mask of their peaks: the cells that hold the
+    maximum of their 3x3 window. An object's centre lies between cells, so its Gaussian rarely
+    reaches exactly 1; the local maximum is the cell nearest to it."""
+    window = torch.nn.functional.max_pool2d(target, 3, 1, 1)
+    return ((target >= window) & (target > min_value)).to(target.dtype)
+
+
+def focal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, alpha: float = 2.0, beta: float = 4.0) -> torch.Tensor:
+    """Penalty-reduced focal loss (CornerNet / CenterNet) on probabilities.
+
+    pred, target: (B, C, h, w), pred in (0, 1), target Gaussians with peaks near 1; mask
+    (B, 1, h, w), 0 = not counted -> (B, C) loss per map: summed over cells and divided by the
+    map's number of peaks (at least 1, so a map without objects still learns "nothing here").
+    """
+    p = pred.clamp(1e-4, 1 - 1e-4)
+    pos = heatmap_peaks(target)
+    pos_term = torch.log(p) * (1 - p) ** alpha * pos
+    neg_term = torch.log1p(-p) * p**alpha * (1 - target) ** beta * (1 - pos)
+    per_map = -(mask * (pos_term + neg_term)).sum((2, 3))
+    return per_map / (mask * pos).sum((2, 3)).clamp(min=1.0)
+
+
+def weighted_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, foreground_weight: float) -> torch.Tensor:
+    """(B, C, h, w) maps, (B, 1, h, w) mask -> (B, C) mean of (1 + fw * target) (pred - target)^2:
+    MSE whose few foreground cells weigh as much as the many background ones at fw ~ 1/share."""
+    return (mask * (1 + foreground_weight * target) * (pred - target) ** 2).mean((2, 3))

@@ -3,7 +3,9 @@
 Module: stride-4 features f4 (B, C_in, H/4, W/4) and the backbone stem (B, 64, H/2, W/2) ->
 {"s4": (B, L + K + 1, H/4, W/4)  L limb maps (5 heatmaps, or 10 PAF channels), K keypoint
 maps, 1 background; "s2": (B, K + 1, H/2, W/2) when multi-scale}. The s4 output is fed back
-into the features (concat) before the stride-2 step, exactly as published.
+into the features (concat) before the stride-2 step, exactly as published. Keypoint maps are
+linear (MSE training, the paper) or sigmoid probabilities (focal-loss training); limb and
+background maps are always linear.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from heads.common import cell_centres, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 from unified_net.decoder import init_decoder_weights, lateral, step, up2
 from unified_net.vocab import SKELETON
 
@@ -21,24 +23,45 @@ def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:
     return num_limbs * (2 if encoding == "paf" else 1)
 
 
+def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
+    """(B, C, h, w) -> the same with sigmoid applied to channels [start, stop)."""
+    return torch.cat([x[:, :start], torch.sigmoid(x[:, start:stop]), x[:, stop:]], 1)
+
+
 class PoseHead(nn.Module):
-    def __init__(self, in_channels: int, stem_channels: int, num_keypoints: int, limb_encoding: str, multi_scale: bool, s2_planes: int):
+    def __init__(self, in_channels: int, stem_channels: int, num_keypoints: int, limb_encoding: str, multi_scale: bool, s2_planes: int, sigmoid: bool = False):
         super().__init__()
-        c4 = limb_channels(limb_encoding) + num_keypoints + 1
+        self.num_limb_channels, self.num_keypoints = limb_channels(limb_encoding), num_keypoints
+        c4 = self.num_limb_channels + num_keypoints + 1
         self.s4 = output_conv(in_channels, c4)
         self.multi_scale = multi_scale
+        self.sigmoid = sigmoid
         if multi_scale:
             self.s2_step = step(in_channels + c4, s2_planes)
             self.lat_stem = lateral(stem_channels, s2_planes)
             self.s2 = output_conv(2 * s2_planes, num_keypoints + 1)
         init_decoder_weights(self)
+        if sigmoid:
+            with torch.no_grad():
+                self.s4[-1].bias[self.num_limb_channels : self.num_limb_channels + num_keypoints] = FOCAL_PRIOR_BIAS
+                if multi_scale:
+                    self.s2[-1].bias[:num_keypoints] = FOCAL_PRIOR_BIAS
+
+    def activate_s4(self, o4: torch.Tensor) -> torch.Tensor:
+        """Raw s4 conv output -> the published map (sigmoid on the keypoint channels when
+        trained with the focal loss; extra channels after them stay as they are)."""
+        nl = self.num_limb_channels
+        return sigmoid_channels(o4, nl, nl + self.num_keypoints) if self.sigmoid else o4
+
+    def activate_s2(self, o2: torch.Tensor) -> torch.Tensor:
+        return sigmoid_channels(o2, 0, self.num_keypoints) if self.sigmoid else o2
 
     def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        o4 = self.s4(f4)
+        o4 = self.activate_s4(self.s4(f4))
         out = {"s4": o4}
         if self.multi_scale:
             x = up2(self.s2_step(torch.cat([f4, o4], 1)))
-            out["s2"] = self.s2(torch.cat([x, self.lat_stem(feats["stem"])], 1))
+            out["s2"] = self.activate_s2(self.s2(torch.cat([x, self.lat_stem(feats["stem"])], 1)))
         return out
 
 

@@ -7,12 +7,13 @@ Outputs: ball_goal.heatmap (C, H/4, W/4), ball_goal.size (2, H/4, W/4).
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
+
 import torch
 from pydantic import Field, field_validator
 
 from heads.blob import BlobCodec, BlobHead
-from heads.common import masked_mean
+from heads.common import focal_loss, masked_mean
 from tasks.base import Task, TaskOptions
 from unified_net.vocab import DETECTION_CLASSES
 
@@ -22,7 +23,10 @@ class BallGoalOptions(TaskOptions):
     sigma: dict[str, float] = Field(default_factory=lambda: {"ball": 2.0, "goalpost": 2.0, "robot": 3.0})  # output cells
     box_size: bool = True
     size_weight: float = 0.1
-    threshold: float = 0.3
+    # "mse": linear maps, the paper's loss; "focal": sigmoid maps, CenterNet's penalty-reduced
+    # focal loss, which learns sparse blobs much faster.
+    heatmap_loss: Literal["mse", "focal"] = "mse"
+    threshold: float | dict[str, float] = 0.3  # one for all classes, or per class (operating points)
     nms_distance: float = 12.0  # input pixels
     match_distance: float = 10.0  # input pixels, evaluation
 
@@ -43,7 +47,7 @@ class BallGoalTask(Task):
         self.codec = BlobCodec(self.opts.classes, self.opts.sigma, self.opts.box_size)
 
     def build_head(self, in_channels, feature_channels, planes):
-        return BlobHead(in_channels, len(self.opts.classes), self.opts.box_size)
+        return BlobHead(in_channels, len(self.opts.classes), self.opts.box_size, sigmoid=self.opts.heatmap_loss == "focal")
 
     def encode(self, sample, hw):
         return self.codec.encode(sample.boxes, sample.box_classes or [], sample.det_labelled, sample.valid, hw)
@@ -51,7 +55,10 @@ class BallGoalTask(Task):
     def loss(self, outputs, targets):
         cw = targets["class_weight"]  # (B, C)
         mask = targets["mask"]
-        per_class = (mask * (outputs["heatmap"] - targets["heatmap"]) ** 2).mean((2, 3))  # (B, C)
+        if self.opts.heatmap_loss == "focal":
+            per_class = focal_loss(outputs["heatmap"], targets["heatmap"], mask)  # (B, C)
+        else:
+            per_class = (mask * (outputs["heatmap"] - targets["heatmap"]) ** 2).mean((2, 3))
         losses = {"heatmap": masked_mean(per_class.flatten(), cw.flatten())}
         if self.opts.box_size:
             sm = targets["size_mask"]

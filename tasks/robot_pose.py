@@ -10,9 +10,9 @@ from typing import Literal
 
 import numpy as np
 
-from heads.pose import PoseCodec, PoseHead
+from heads.common import focal_loss, masked_mean, weighted_mse
+from heads.pose import PoseCodec, PoseHead, limb_channels
 from tasks.base import Task, TaskOptions
-from heads.common import masked_mean
 from unified_net.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 
 
@@ -22,6 +22,14 @@ class RobotPoseOptions(TaskOptions):
     sigma: float = 2.0  # keypoint Gaussian sigma in output cells (both scales)
     limb_sigma: float = 8.0  # limb Gaussian sigma in input pixels
     s2_planes: int | None = None  # channels of the stride-2 branch; None = decoder planes
+    # Keypoint maps: "mse" the paper's masked MSE (mean over cells); "weighted_mse" the same with
+    # foreground cells weighted 1 + keypoint_foreground_weight * target; "focal" sigmoid maps and
+    # CenterNet's penalty-reduced focal loss (per keypoint, normalised by the number of robots).
+    keypoint_loss: Literal["mse", "weighted_mse", "focal"] = "mse"
+    keypoint_foreground_weight: float = 10.0
+    # Limb maps: "mse" the mean over cells (the paper); "mse_per_mass" the sum over cells divided
+    # by the target's mass (about one per robot limb), on the scale of the focal loss.
+    limb_loss: Literal["mse", "mse_per_mass"] = "mse"
     peak_threshold: float = 0.1
     top_k: int = 10
     max_robots: int = 10
@@ -39,24 +47,38 @@ class RobotPoseTask(Task):
 
     def build_head(self, in_channels, feature_channels, planes):
         o = self.opts
-        return PoseHead(in_channels, feature_channels["stem"], len(KEYPOINT_NAMES), o.limb_encoding, o.multi_scale, o.s2_planes or planes)
+        return PoseHead(in_channels, feature_channels["stem"], len(KEYPOINT_NAMES), o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
 
     def encode(self, sample, hw):
         t = self.codec.encode(sample.keypoints, sample.valid, hw)
         t["weight"] = np.float32(1.0 if sample.keypoints is not None else 0.0)
         return t
 
+    def keypoint_terms(self, pred, target, mask):
+        """(B, K + 1, h, w) keypoint + background maps -> (B,) loss: keypoints by the chosen
+        loss, the background channel (training only, never decoded) always by MSE."""
+        o, k = self.opts, target.shape[1] - 1
+        if o.keypoint_loss == "focal":
+            return focal_loss(pred[:, :k], target[:, :k], mask).mean(1) + self.codec.masked_mse(pred[:, k:], target[:, k:], mask)
+        if o.keypoint_loss == "weighted_mse":
+            return weighted_mse(pred, target, mask, o.keypoint_foreground_weight).mean(1)
+        return self.codec.masked_mse(pred, target, mask)
+
+    def limb_terms(self, pred, target, mask):
+        if self.opts.limb_loss == "mse_per_mass":
+            return (mask * (pred - target) ** 2).sum((2, 3)).div(target.sum((2, 3)).clamp(min=1.0)).mean(1)
+        return self.codec.masked_mse(pred, target, mask)
+
     def loss(self, outputs, targets):
         w = targets["weight"]
-        nl = self.codec.limb_maps(None, (4, 4)).shape[0]
+        nl = limb_channels(self.opts.limb_encoding)
         s4 = outputs["s4"]
-        mse = self.codec.masked_mse
         losses = {
-            "keypoints_s4": masked_mean(mse(s4[:, nl:], targets["keypoints_s4"], targets["mask_s4"]), w),
-            "limbs": masked_mean(mse(s4[:, :nl], targets["limbs"], targets["mask_s4"]), w),
+            "keypoints_s4": masked_mean(self.keypoint_terms(s4[:, nl:], targets["keypoints_s4"], targets["mask_s4"]), w),
+            "limbs": masked_mean(self.limb_terms(s4[:, :nl], targets["limbs"], targets["mask_s4"]), w),
         }
         if self.opts.multi_scale:
-            losses["keypoints_s2"] = masked_mean(mse(outputs["s2"], targets["keypoints_s2"], targets["mask_s2"]), w)
+            losses["keypoints_s2"] = masked_mean(self.keypoint_terms(outputs["s2"], targets["keypoints_s2"], targets["mask_s2"]), w)
         return losses
 
     def metadata(self):

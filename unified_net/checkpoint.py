@@ -132,6 +132,31 @@ def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float3
     return model.eval(), cfg
 
 
+def load_init_weights(model: torch.nn.Module, path: str | Path, fresh: list[str] = ()) -> dict[str, list[str]]:
+    """Weights of a checkpoint / shipped model into `model`, in place: every tensor whose name
+    and shape match, except names starting with a prefix in `fresh`. -> {"loaded", "fresh",
+    "missing", "mismatched"} name lists, so the caller can report what was not taken."""
+    ckpt = read_checkpoint(path)
+    own = model.state_dict()
+    report: dict[str, list[str]] = {"loaded": [], "fresh": [], "missing": [], "mismatched": []}
+    take = {}
+    for name, tensor in own.items():
+        theirs = ckpt["model"].get(name)
+        if any(name.startswith(p) for p in fresh):
+            report["fresh"].append(name)
+        elif theirs is None:
+            report["missing"].append(name)
+        elif theirs.shape != tensor.shape:
+            report["mismatched"].append(name)
+        else:
+            take[name] = theirs.to(tensor.dtype)
+            report["loaded"].append(name)
+    if not take:
+        raise CheckpointError(f"{path}: no tensor fits this architecture (train.init)")
+    model.load_state_dict(take, strict=False)
+    return report
+
+
 def save_safetensors(ckpt_path: str | Path, out: str | Path, fp16: bool = True) -> Path:
     """A training checkpoint -> a shipped model file (weights only, FP16 by default)."""
     from safetensors.torch import save

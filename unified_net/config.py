@@ -67,9 +67,13 @@ class AugmentConfig(Strict):
 
     enabled: bool = True
     flip: float = 0.5
+    # What scale 1 means: "canvas" the letterbox fit of the whole image to the training canvas;
+    # "inference" the image at the inference size (model.input.test_short_side), the canvas then
+    # being a crop window that roams over it, so small balls keep the size the model sees live.
+    scale_reference: Literal["canvas", "inference"] = "canvas"
     scale: tuple[float, float] = (0.5, 1.5)
     rotation: float = 40.0  # degrees, uniform in [-r, r]
-    translation: float = 0.4  # share of the canvas size
+    translation: float = 0.4  # share of the canvas size (beyond the crop window's roaming range)
     brightness: float = 0.3
     contrast: float = 0.3
     saturation: float = 0.3
@@ -107,6 +111,11 @@ class TrainConfig(Strict):
     bf16: bool = False
     max_steps: int | None = None  # stop after this many optimiser steps (smoke tests)
     deterministic: bool = False
+    # Start from the weights of a checkpoint or shipped model (fresh optimiser and schedule):
+    # tensors of the same name and shape are loaded, except those under an `init_fresh` prefix
+    # (e.g. a head whose loss changed), which keep their initialisation.
+    init: str | None = None
+    init_fresh: list[str] = Field(default_factory=list)
 
 
 class Config(Strict):

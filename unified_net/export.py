@@ -183,9 +183,14 @@ class CpuPoseHead(nn.Module):
     output drops; the stride-1 step as a plain conv; the s2 head's BN folded into the two
     convs feeding it; BNs before ReLUs as depthwise convs. Outputs: the same s4 (and s2)."""
 
+    # The keypoint activation has no weights: the same methods, on the attributes copied below.
+    activate_s4 = PoseHead.activate_s4
+    activate_s2 = PoseHead.activate_s2
+
     def __init__(self, head: PoseHead):
         super().__init__()
         self.multi_scale = head.multi_scale
+        self.sigmoid, self.num_limb_channels, self.num_keypoints = head.sigmoid, head.num_limb_channels, head.num_keypoints
         bn4, _, conv4 = head.s4
         self.c4 = conv4.out_channels
         if not head.multi_scale:
@@ -200,11 +205,11 @@ class CpuPoseHead(nn.Module):
         self.s2_conv = copy.deepcopy(head.s2[-1])
 
     def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        o4 = self.s4(f4)
+        o4 = self.activate_s4(self.s4(f4))
         if not self.multi_scale:
             return {"s4": o4}
         x = up2(self.s2_step(F.relu(self.s2_bn(torch.cat([f4, o4], 1)))))
-        return {"s4": o4[:, : self.c4], "s2": self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1)))}
+        return {"s4": o4[:, : self.c4], "s2": self.activate_s2(self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1))))}
 
 
 def cpu_friendly(model: UnifiedNet) -> UnifiedNet:

@@ -33,17 +33,16 @@ class ParseError(ValueError):
 @dataclass(frozen=True)
 class DetectionOptions:
     classes: tuple[str, ...] = DETECTION_CLASSES
-    threshold: float = 0.3
+    thresholds: tuple[float, ...] = (0.3,) * len(DETECTION_CLASSES)  # one per class
     nms_distance: float = 12.0  # input pixels
     nms_kernel: int = 3
 
     @classmethod
     def from_task_options(cls, options: dict) -> "DetectionOptions":
-        return cls(
-            classes=tuple(options.get("classes", DETECTION_CLASSES)),
-            threshold=float(options.get("threshold", cls.threshold)),
-            nms_distance=float(options.get("nms_distance", cls.nms_distance)),
-        )
+        classes = tuple(options.get("classes", DETECTION_CLASSES))
+        t = options.get("threshold", 0.3)
+        thresholds = tuple(float(t.get(c, 0.3)) if isinstance(t, dict) else float(t) for c in classes)
+        return cls(classes=classes, thresholds=thresholds, nms_distance=float(options.get("nms_distance", cls.nms_distance)))
 
 
 def _to_original(lb: Letterbox, xy: np.ndarray) -> np.ndarray:
@@ -158,9 +157,10 @@ class FrameParser:
         """(C, h, w) blob maps [+ (2, h, w) sizes] of one image -> detections, best first."""
         opts = self.det
         out = []
-        per_class = find_peaks_per_map(heat, opts.threshold, kernel=opts.nms_kernel, min_distance=opts.nms_distance / STRIDE)
+        per_class = find_peaks_per_map(heat, min(opts.thresholds), kernel=opts.nms_kernel, min_distance=opts.nms_distance / STRIDE)
         limit = np.array([lb.orig_w, lb.orig_h], np.float32)
-        for cls, peaks in zip(opts.classes, per_class):
+        for cls, threshold, peaks in zip(opts.classes, opts.thresholds, per_class):
+            peaks = peaks[peaks[:, 2] > threshold]
             if not len(peaks):
                 continue
             anchors = cell_to_input(peaks[:, :2], STRIDE)

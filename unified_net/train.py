@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from unified_net.checkpoint import CheckpointError, atomic_write, read_checkpoint, save_checkpoint
+from unified_net.checkpoint import CheckpointError, atomic_write, load_init_weights, read_checkpoint, save_checkpoint
 from unified_net.config import Config, dump_config
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
@@ -141,6 +141,11 @@ class Trainer:
             raise TrainingError(f"train.device {t.device}: no CUDA GPU is visible to torch (use --device cpu)")
         self.tasks = build_tasks(cfg)
         self.model = build_model(cfg, self.tasks, log=log if rank == 0 else (lambda *_: None)).to(self.device)
+        if t.init:
+            report = load_init_weights(self.model, t.init, t.init_fresh)
+            if rank == 0:
+                kept = {k: len(v) for k, v in report.items() if k != "loaded" and v}
+                log(f"initialised {len(report['loaded'])} tensors from {t.init}" + (f"; kept fresh: {kept} (e.g. {(report['fresh'] + report['missing'] + report['mismatched'])[:3]})" if kept else ""))
         if t.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.param_dtype = next(self.model.parameters()).dtype
@@ -156,7 +161,7 @@ class Trainer:
         if not train_sources:
             raise TrainingError("no training data: list sources under data.train in the config")
         self.val_sources = val_sources if val_sources is not None else (load_sources(cfg.data.val, cfg.data.max_bad_fraction, log) if cfg.data.val else [])
-        self.train_set = TaskDataset(SourceList(train_sources), self.tasks, hw, cfg.data.augment, t.seed)
+        self.train_set = TaskDataset(SourceList(train_sources), self.tasks, hw, cfg.data.augment, t.seed, cfg.model.input.test_short_side)
         weights = [s.weight for s in cfg.data.train] if len(cfg.data.train) == len(train_sources) else [1.0] * len(train_sources)
         self.sampler = make_sampler(self.train_set.samples.sizes, weights, t.seed, rank, world_size)
         self.val_set = TaskDataset(SourceList(self.val_sources), self.tasks, hw, None, t.seed) if self.val_sources else None

@@ -120,13 +120,17 @@ def _jitter(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> 
 
 
 class Augmenter:
-    """Random affine (letterbox fit, then scale, rotation, translation, flip about the
-    canvas centre) + photometric jitter; with cfg.enabled False only the letterbox fit."""
+    """Random affine (scale 1 = the letterbox fit or the inference size, then scale,
+    rotation, translation, flip about the canvas centre) + photometric jitter; with
+    cfg.enabled False only the letterbox fit."""
 
-    def __init__(self, cfg: AugmentConfig, out_hw: tuple[int, int], seed: int):
+    def __init__(self, cfg: AugmentConfig, out_hw: tuple[int, int], seed: int, test_short_side: int | None = None):
         self.cfg = cfg
         self.out_hw = (int(out_hw[0]), int(out_hw[1]))
         self.seed = seed
+        if cfg.scale_reference == "inference" and not test_short_side:
+            raise ValueError("data.augment.scale_reference 'inference' needs model.input.test_short_side")
+        self.test_short_side = test_short_side
 
     def rng(self, epoch: int, index: int) -> np.random.Generator:
         """The generator for one sample in one epoch: reproducible whatever worker runs it."""
@@ -135,10 +139,17 @@ class Augmenter:
     def random_affine(self, image_hw: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, bool]:
         """3x3 affine original pixels -> canvas pixels, and whether it mirrors x."""
         cfg, (out_h, out_w), (h, w) = self.cfg, self.out_hw, image_hw
-        fit = min(out_h / h, out_w / w)
-        scale = fit * rng.uniform(*cfg.scale)
+        inference = cfg.scale_reference == "inference"
+        base = self.test_short_side / min(h, w) if inference else min(out_h / h, out_w / w)
+        scale = base * rng.uniform(*cfg.scale)
         angle = math.radians(rng.uniform(-cfg.rotation, cfg.rotation))
-        tx, ty = rng.uniform(-cfg.translation, cfg.translation, size=2) * (out_w, out_h)
+        if inference:
+            # The window roams over the whole scaled image (where it is larger than the canvas),
+            # plus the translation jitter.
+            roam = np.maximum(0.0, (w * scale - out_w, h * scale - out_h)) / 2
+            tx, ty = rng.uniform(-1, 1, size=2) * (roam + cfg.translation * np.array([out_w, out_h]))
+        else:
+            tx, ty = rng.uniform(-cfg.translation, cfg.translation, size=2) * (out_w, out_h)
         flipped = bool(rng.random() < cfg.flip)
         cos, sin = math.cos(angle) * scale, math.sin(angle) * scale
         mirror = -1.0 if flipped else 1.0

@@ -38,7 +38,7 @@ class SourceList(torch.utils.data.Dataset):
 
 
 class TaskDataset(torch.utils.data.Dataset):
-    def __init__(self, samples: SourceList, tasks: dict[str, Task], hw: tuple[int, int], augment: AugmentConfig | None, seed: int = 0):
+    def __init__(self, samples: SourceList, tasks: dict[str, Task], hw: tuple[int, int], augment: AugmentConfig | None, seed: int = 0, test_short_side: int | None = None):
         from unified_net.data.augment import Augmenter
 
         self.samples = samples
@@ -46,7 +46,7 @@ class TaskDataset(torch.utils.data.Dataset):
         self.hw = hw
         self.seed = seed
         self.epoch = 0
-        self.augmenter = Augmenter(augment, hw, seed) if augment is not None and augment.enabled else None
+        self.augmenter = Augmenter(augment, hw, seed, test_short_side) if augment is not None and augment.enabled else None
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch

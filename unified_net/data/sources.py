@@ -174,6 +174,10 @@ class CocoKeypointsOptions(_Options):
     rename: dict[str, str] = {}  # file keypoint name -> vocab.KEYPOINT_NAMES name
     category: str | None = None  # None: every category that has keypoints
     ungrouped_block: int = 25  # images without youtube_url: groups of this many sorted names
+    # Also label robot detections: each pose's keypoint span as a "robot" box (anchor = bottom
+    # centre, between the feet), in images where every pose shows its head and a foot (elsewhere
+    # the span would put the anchor at a knee or a shoulder, so such images stay unlabelled).
+    robot_boxes: bool = False
 
 
 def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
@@ -215,7 +219,8 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
     """COCO keypoint JSON (HumanoidRobotPose quirks handled) -> pose samples.
 
     boxes: the keypoint span of each pose (the stored bbox is [x, y, h, w] in HRP and is
-    ignored) with class "robot"; det_labelled stays None, so they are no detection labels.
+    ignored) with class "robot"; det_labelled stays None, so they are no detection labels,
+    unless options.robot_boxes labels the class robot.
     Crowd regions (iscrowd RLE: robots nobody labelled) become valid=0 pixels.
     """
     opts = _options(CocoKeypointsOptions, cfg)
@@ -272,7 +277,10 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                     poses.append(kps)
             keypoints = np.stack(poses).astype(np.float32) if poses else np.zeros((0, len(KEYPOINT_NAMES), 3), np.float32)
             spans = [[*p[p[:, 2] > 0, :2].min(axis=0), *p[p[:, 2] > 0, :2].max(axis=0)] for p in keypoints]
+            head, feet = KEYPOINT_NAMES.index("head"), [KEYPOINT_NAMES.index("left_foot"), KEYPOINT_NAMES.index("right_foot")]
+            whole = all(p[head, 2] > 0 and (p[feet, 2] > 0).any() for p in keypoints)
             return {
+                "det_labelled": frozenset({"robot"}) if opts.robot_boxes and whole else None,
                 "keypoints": keypoints,
                 "boxes": _boxes_array(spans),
                 "box_classes": ["robot"] * len(spans),
