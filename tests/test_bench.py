@@ -74,3 +74,16 @@ def test_bench_arguments_are_checked():
         bench.parse_threads("two")
     with pytest.raises(ValueError, match="exactly one --config"):
         bench.run(_args("--config", "a.yaml", "--config", "b.yaml", "--checkpoint", "x.pt"))
+
+
+def test_bench_train_rows_side_by_side(tmp_path, capsys):
+    out = tmp_path / "train.json"
+    # tiny.yaml: 16 synthetic scenes = 4 batches, so 5 full steps also cross an epoch end.
+    assert bench.run(_args("--train", "--config", "configs/tiny.yaml", "--train-steps", "5", "--json", str(out))) == 0
+    rows = {r["backend"]: r for r in json.loads(out.read_text())}
+    assert set(rows) == {"train-full", "train-network"}
+    for r in rows.values():
+        assert r["steps"] == 5 and r["batch_size"] == 4 and r["canvas"] == "128x128"
+        assert r["samples_per_s"] > 0 and 0 < r["share_of_ceiling"] == pytest.approx(r["gflops_per_s"] / 370, rel=0.02)
+    printed = capsys.readouterr().out
+    assert "whole training step vs network step alone" in printed and "train-network" in printed

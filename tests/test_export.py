@@ -95,8 +95,9 @@ def test_convt_as_conv_is_exact():
         {},
         {"robot_pose": {"multi_scale": True, "limb_encoding": "paf", "s2_planes": 24}, "field_lines": {}},
         {"robot_pose": {"multi_scale": False}},
+        {"robot_pose": {"s2_planes": 16, "keypoint_loss": "focal"}, "ball_goal": {"heatmap_loss": "focal"}},
     ],
-    ids=["tiny", "paf", "single-scale"],
+    ids=["tiny", "paf", "single-scale", "focal"],
 )
 def test_cpu_friendly_matches_model(overrides):
     tree = load_config("configs/tiny.yaml").model_dump(mode="json")

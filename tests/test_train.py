@@ -59,7 +59,13 @@ def eval_losses(trainer, batch):
 
 
 def test_overfitting_a_handful_of_scenes_halves_every_task_loss(tmp_path):
-    cfg = tiny_cfg(max_steps=70)
+    overfit_halves_every_task_loss(tiny_cfg(max_steps=70), tmp_path)
+    rows = [l for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
+    assert len(rows) >= 70 and "robot_pose.limbs" in rows[0]
+
+
+def overfit_halves_every_task_loss(cfg, tmp_path) -> None:
+    """Train `cfg` on 4 toy scenes; every task's loss on them must at least halve."""
     samples = make_toy_samples(4, seed=3)
     # The same 4 scenes 20 times per epoch: few epoch-end checkpoints, many steps.
     trainer = Trainer(cfg, tmp_path, train_sources=[samples * 20], progress=False, log=lambda *a: None)
@@ -70,8 +76,6 @@ def test_overfitting_a_handful_of_scenes_halves_every_task_loss(tmp_path):
     for task in ("robot_pose", "ball_goal", "field_lines"):
         assert after[task] < 0.5 * before[task], (task, before[task], after[task])
     assert (tmp_path / "last.pt").is_file() and (tmp_path / "config.yaml").is_file()
-    rows = [l for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
-    assert len(rows) >= 70 and "robot_pose.limbs" in rows[0]
 
 
 def test_checkpoint_carries_config_and_names(tmp_path):

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 BASELINE_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_pose.yaml"
+TRAIN_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "unified.yaml"
 DEFAULT_LOG = Path("logs/sample_match.mcap")
 FP32_CEILING_GFLOPS = 370.0  # practical ONNX Runtime FP32 ceiling on the 2-core dev machine
 TARGET_SIZE, TARGET_THREADS = "512x384", 2
@@ -284,7 +285,9 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", action="append", required=True, help="model config (repeatable); its file stem names the rows")
+    parser.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
+    parser.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
+    parser.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
     parser.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
     parser.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
     parser.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
@@ -313,10 +316,29 @@ def _load(config: str, checkpoint: str | None, seed: int = 0):
     return build_model(cfg, log=lambda *_: None).eval(), cfg
 
 
+def run_training_bench(args: argparse.Namespace) -> int:
+    from unified_net.config import load_config
+    from unified_net.train_bench import bench_training, report
+
+    config = (args.config or [str(TRAIN_CONFIG)])[0]
+    rows = bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
+    print("\n".join(report(rows)))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=1))
+        print(f"wrote {args.json}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
     from unified_net.memory import reuse_freed_memory
+
+    if args.train:
+        return run_training_bench(args)
+    if not args.config:
+        raise ValueError("bench needs --config (e.g. --config configs/unified.yaml)")
 
     reuse_freed_memory()  # as `infer` runs, for every row alike
     sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)

@@ -157,16 +157,32 @@ def load_init_weights(model: torch.nn.Module, path: str | Path, fresh: list[str]
     return report
 
 
-def save_safetensors(ckpt_path: str | Path, out: str | Path, fp16: bool = True) -> Path:
-    """A training checkpoint -> a shipped model file (weights only, FP16 by default)."""
+def save_safetensors(ckpt_path: str | Path | dict, out: str | Path, fp16: bool = True) -> Path:
+    """A training checkpoint (path, or as read) -> a shipped model file (weights only, FP16 by default)."""
     from safetensors.torch import save
 
-    ckpt = read_checkpoint(ckpt_path)
+    ckpt = read_checkpoint(ckpt_path) if isinstance(ckpt_path, (str, Path)) else ckpt_path
     tensors = {k: (v.half() if fp16 and v.is_floating_point() else v).contiguous() for k, v in ckpt["model"].items()}
     meta = {"format": FORMAT, "config": json.dumps(ckpt["config"]), "metadata": json.dumps(ckpt["metadata"])}
     data = save(tensors, metadata=meta)
     atomic_write(Path(out), lambda f: f.write(data))
     return Path(out)
+
+
+def save_with_task_options(ckpt_path: str | Path, out: str | Path, updates: dict[str, dict]) -> Path:
+    """The checkpoint with some task options replaced (operating points) -> `out`: a .pt keeps
+    everything else as it was, a .safetensors becomes a shipped FP16 model."""
+    ckpt = read_checkpoint(ckpt_path)
+    tree = json.loads(json.dumps(ckpt["config"]))
+    for task, options in updates.items():
+        tree["tasks"][task] = {**tree["tasks"][task], **options}
+    cfg = validate_tree(tree, f"{ckpt_path} with new options")
+    ckpt = {**ckpt, "config": cfg.model_dump(mode="json")}
+    out = Path(out)
+    if out.suffix == ".safetensors":
+        return save_safetensors(ckpt, out)
+    atomic_write(out, lambda f: torch.save(ckpt, f))
+    return out
 
 
 def default_model_path() -> Path:

@@ -14,6 +14,7 @@ import sys
 SUBCOMMANDS = {
     "train": ("unified_net.train_cli", "train a network from a YAML config"),
     "eval": ("unified_net.eval_cli", "evaluate a checkpoint (pose AP, detection F1, segmentation IoU)"),
+    "tune": ("unified_net.tune_cli", "choose decoding thresholds on validation data and store them in the checkpoint"),
     "export": ("unified_net.export_cli", "export a checkpoint to ONNX (optionally INT8)"),
     "infer": ("unified_net.infer", "run the network on an MCAP log, image folder or video; write .rrd/.jsonl/.mcap"),
     "bench": ("unified_net.bench", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),

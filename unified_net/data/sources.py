@@ -808,6 +808,24 @@ def load_synthetic_source(cfg: SourceConfig, progress: bool = True, max_bad_frac
     return SampleList(_select(list(scenes), cfg), [])
 
 
+class PackedOptions(_Options):
+    source: str | None = None  # the pack's source of this name; None: all of it
+
+
+def load_packed(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
+    """A data pack written by `unified_net.gpu_recipe pack` (unified_net.data.pack) -> its samples."""
+    from unified_net.data.pack import read_pack
+
+    opts = _options(PackedOptions, cfg)
+    path = _existing(cfg.path, "data pack", want_dir=False)
+    try:
+        samples = read_pack(path, opts.source)
+    except ValueError as err:
+        raise DataError(str(err)) from None
+    name = source_name(cfg)
+    return SampleList(_select([s.copy_with(source=name) for s in samples], cfg), [])
+
+
 LOADERS: dict[str, Callable[..., SampleList]] = {
     "coco_keypoints": load_coco_keypoints,
     "yolo": load_yolo,
@@ -816,6 +834,7 @@ LOADERS: dict[str, Callable[..., SampleList]] = {
     "seg_masks": load_seg_masks,
     "images": load_images,
     "synthetic": load_synthetic_source,
+    "packed": load_packed,
 }
 
 

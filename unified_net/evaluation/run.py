@@ -60,9 +60,12 @@ def evaluate_samples(
     test_short_side: int = 384,
     where: str = "evaluation",
     progress: bool = False,
+    cache: dict[int, dict[str, np.ndarray]] | None = None,
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
-    Usable from training with an in-memory model wrapped in a TorchRunner."""
+    Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
+    index -> raw maps) keeps the network's outputs, so that decoding options can be swept
+    without running the network again."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
     tasks = tasks_to_evaluate(list(task_options), samples, where)
@@ -73,12 +76,18 @@ def evaluate_samples(
     seg_classes = list(task_options.get("field_lines", {}).get("classes", SEGMENTATION_CLASSES))
     seg = ConfusionMatrix(len(SEGMENTATION_CLASSES)) if "field_lines" in tasks else None
     counted = 0
-    for sample in tqdm(samples, desc="eval", disable=not progress, dynamic_ncols=True):
+    for index, sample in enumerate(tqdm(samples, desc="eval", disable=not progress, dynamic_ncols=True)):
         wanted = [t for t in tasks if LABEL_CHECKS[t](sample)]
         if not wanted:
             continue
         batch, lb = prepare(sample.image, short_side=test_short_side)
-        (frame,) = parser.parse(runner(batch), [lb], image_ids=[sample.image_id])
+        if cache is None:
+            outputs = runner(batch)
+        elif index in cache:
+            outputs = cache[index]
+        else:
+            outputs = cache[index] = runner(batch)
+        (frame,) = parser.parse(outputs, [lb], image_ids=[sample.image_id])
         counted += 1
         if pose is not None and "robot_pose" in wanted:
             crowd = None if sample.valid is None else (sample.valid == 0)

@@ -1,0 +1,91 @@
+"""Operating points: thresholds swept over cached network outputs, chosen per class / per task,
+written into the checkpoint's config and used from there by the parser."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from test_recipe import tiny_tree
+from toy_data import make_toy_samples
+from unified_net.checkpoint import load_model, read_checkpoint, save_with_task_options
+from unified_net.config import validate_tree
+from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_THRESHOLDS, choose_operating_points
+from unified_net.evaluation.run import evaluate_samples
+from unified_net.runners import TorchRunner
+from unified_net.train import Trainer
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny focal-loss model trained a little on toy scenes, saved as last.pt."""
+    out = tmp_path_factory.mktemp("op")
+    tree = tiny_tree(max_steps=40, val_every=1000)
+    tree["data"]["val"] = [{"kind": "synthetic", "path": "generate", "options": {"count": 3, "seed": 5, "width": 160, "height": 128}}]
+    cfg = validate_tree(tree)
+    trainer = Trainer(cfg, out, train_sources=[make_toy_samples(4, seed=3) * 10], progress=False, log=lambda *a: None)
+    trainer.run()
+    return out / "last.pt"
+
+
+class CountingRunner(TorchRunner):
+    calls = 0
+
+    def __call__(self, batch):
+        CountingRunner.calls += 1
+        return super().__call__(batch)
+
+
+def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
+    model, cfg = load_model(trained)
+    samples = make_toy_samples(6, seed=11)
+    CountingRunner.calls = 0
+    runner = CountingRunner(model)
+    chosen, report = choose_operating_points(runner, cfg.tasks, samples, cfg.model.input.test_short_side)
+    assert CountingRunner.calls == len(samples)  # the sweep replays cached outputs
+    thresholds = chosen["ball_goal"]["threshold"]
+    assert set(thresholds) == {"ball", "goalpost", "robot"}
+    assert thresholds["ball"] in BLOB_THRESHOLDS and thresholds["robot"] in BLOB_THRESHOLDS
+    assert thresholds["goalpost"] == cfg.tasks["ball_goal"]["threshold"]  # no goal posts in the toy scenes: kept
+    assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS
+    assert any("best F1" in line for line in report) and any("best AP" in line for line in report)
+    # The chosen threshold is at least as good as any other on the same data, class by class.
+    best = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": thresholds}}, samples, cfg.model.input.test_short_side)
+    for t in (0.1, 0.5, 0.9):
+        other = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": t}}, samples, cfg.model.input.test_short_side)
+        for c in ("ball", "robot"):
+            assert (best["ball_goal"]["per_class"][c]["F1"] or 0) >= (other["ball_goal"]["per_class"][c]["F1"] or 0) - 1e-9
+
+
+@pytest.mark.parametrize("suffix", [".pt", ".safetensors"])
+def test_operating_points_travel_in_the_checkpoint(trained, tmp_path, suffix):
+    out = save_with_task_options(trained, tmp_path / f"tuned{suffix}", {"ball_goal": {"threshold": {"ball": 0.65, "goalpost": 0.3, "robot": 0.45}}, "robot_pose": {"peak_threshold": 0.15}})
+    model, cfg = load_model(out)
+    assert cfg.tasks["ball_goal"]["threshold"] == {"ball": 0.65, "goalpost": 0.3, "robot": 0.45}
+    assert cfg.tasks["robot_pose"]["peak_threshold"] == 0.15
+    original, _ = load_model(trained)
+    x = torch.randn(1, 3, 128, 128)
+    with torch.no_grad():
+        a, b = original(x), model(x)
+    assert all(torch.allclose(a[k], b[k], atol=2e-3) for k in a)  # same weights (FP16 in .safetensors)
+    if suffix == ".pt":
+        assert "optimizer" in read_checkpoint(out)  # a .pt copy keeps the training state
+
+
+def test_tune_cli_refuses_to_overwrite_its_input(trained):
+    from unified_net.cli import main
+
+    assert main(["tune", "--checkpoint", str(trained), "--out", str(trained)]) == 2
+
+
+def test_tune_cli_writes_a_model_the_other_commands_read(trained, tmp_path, capsys):
+    from unified_net.cli import main
+
+    out = tmp_path / "tuned.safetensors"
+    before = trained.read_bytes()
+    assert main(["tune", "--checkpoint", str(trained), "--out", str(out), "--no-progress"]) == 0  # data: the config's data.val
+    printed = capsys.readouterr().out
+    assert "blob threshold per class" in printed and f"written to {out}" in printed
+    _, cfg = load_model(out)
+    assert isinstance(cfg.tasks["ball_goal"]["threshold"], dict) and set(cfg.tasks["ball_goal"]["threshold"]) == {"ball", "goalpost", "robot"}
+    assert trained.read_bytes() == before

@@ -1,0 +1,85 @@
+"""Operating points chosen on validation data: the decoding thresholds that the checkpoint then
+carries in its config, so that `infer`, `eval` and `export` use them without flags.
+
+In: a runner, the checkpoint's task options, labelled samples, the test size. The network runs
+once per image; the decoding options are swept over its cached outputs:
+- ball_goal: one blob threshold per class, the one with the best F1 on that class;
+- robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
+  combination with the best keypoint AP.
+Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from unified_net.data.sample import Sample
+from unified_net.evaluation.run import evaluate_samples
+
+BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05))
+PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
+LIMB_MIN_SHARES = (0.5, 0.65, 0.8)
+LIMB_MIN_VALUES = (0.02, 0.05, 0.1, 0.2)
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.1f}"
+
+
+def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
+    """Sweep one shared threshold, read each class's F1 at every value -> the best per class
+    (ties: the higher threshold); classes without labelled objects keep their threshold."""
+    per_class: dict[str, list[tuple[float, float | None, dict]]] = {c: [] for c in options["classes"]}
+    for t in BLOB_THRESHOLDS:
+        result = evaluate({"ball_goal": {**options, "threshold": t}})["ball_goal"]["per_class"]
+        for c in per_class:
+            per_class[c].append((t, result[c]["F1"], result[c]))
+    current = options["threshold"]
+    chosen, lines = {}, ["| class | threshold | precision | recall | F1 |", "|---|---|---|---|---|"]
+    for c, rows in per_class.items():
+        if all(r["tp"] + r["fn"] == 0 for _, _, r in rows):  # nothing of this class in the data
+            chosen[c] = float(current.get(c, 0.3)) if isinstance(current, dict) else float(current)
+            lines.append(f"| {c} | {chosen[c]:.2f} (kept: no labelled {c}) | - | - | - |")
+            continue
+        t, f1, r = max(rows, key=lambda row: (row[1] or 0.0, row[0]))
+        chosen[c] = t
+        lines.append(f"| {c} | {t:.2f} | {_fmt(r['precision'])} | {_fmt(r['recall'])} | {_fmt(f1)} |")
+    return chosen, lines
+
+
+def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
+    """Grid over the grouping thresholds -> the combination with the best AP (ties: the
+    first, i.e. the lowest thresholds)."""
+    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | AP | AP50 | AR |", "|---|---|---|---|---|---|"]
+    for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
+        trial = {"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value}
+        result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
+        ap = result["AP"] if result["AP"] is not None else -1.0
+        lines.append(f"| {peak} | {share} | {value} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
+        if ap > best_ap:
+            best, best_ap = trial, ap
+    return best, lines
+
+
+def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation") -> tuple[dict[str, dict], list[str]]:
+    """-> ({task: chosen options}, report lines). Tasks the data does not label are left out."""
+    cache: dict[int, dict[str, np.ndarray]] = {}
+    baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache)
+
+    def evaluate(options: dict) -> dict:
+        return evaluate_samples(runner, options, samples, test_short_side, where, cache=cache)
+
+    chosen: dict[str, dict] = {}
+    report: list[str] = []
+    if "ball_goal" in baseline:
+        thresholds, lines = choose_blob_thresholds(evaluate, task_options["ball_goal"])
+        chosen["ball_goal"] = {"threshold": thresholds}
+        report += ["ball_goal: blob threshold per class (best F1)", *lines, ""]
+    if "robot_pose" in baseline:
+        options, lines = choose_pose_options(evaluate, task_options["robot_pose"])
+        chosen["robot_pose"] = options
+        report += [f"robot_pose: grouping thresholds (best AP): {options}", *lines, ""]
+    return chosen, report

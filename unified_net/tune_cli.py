@@ -1,0 +1,49 @@
+"""`unified-net tune`: choose the decoding operating points of a checkpoint on labelled data and
+write them into a copy of it (its config), so that `infer`, `eval` and `export` use them.
+
+In: --checkpoint (.pt or .safetensors), data as for `eval` (default: the checkpoint config's
+data.val sources), --out (.pt: the full checkpoint; .safetensors: a shipped FP16 model).
+Out: the chosen per-class blob thresholds and pose grouping thresholds, with the sweep tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
+    p.add_argument("--data", action="append", default=None, metavar="KIND:PATH", help="labelled data, as for eval (repeatable; default: the config's data.val)")
+    p.add_argument("--source", action="append", default=None, metavar="NAME", help="only the config's data.val source(s) of this name (repeatable)")
+    p.add_argument("--out", required=True, help="where to write the checkpoint with the chosen operating points (.pt or .safetensors)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from unified_net.checkpoint import load_model, save_with_task_options
+    from unified_net.config import SourceConfig
+    from unified_net.eval_cli import named_val_sources
+    from unified_net.evaluation.operating_points import choose_operating_points
+    from unified_net.evaluation.run import load_samples
+    from unified_net.runners import TorchRunner
+
+    if Path(args.out).resolve() == Path(args.checkpoint).resolve():
+        raise ValueError(f"--out {args.out} is the checkpoint itself: write the tuned copy elsewhere")
+    model, cfg = load_model(args.checkpoint)
+    sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
+    if args.source:
+        sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
+    sources = sources if sources is not None else list(cfg.data.val)
+    if not sources:
+        raise ValueError(f"{args.checkpoint}: its config names no validation sources (data.val); pass --data KIND:PATH")
+    samples = load_samples(sources, progress=not args.no_progress)
+    where = ", ".join(s.path for s in sources)
+    chosen, report = choose_operating_points(TorchRunner(model, threads=args.threads), cfg.tasks, samples, cfg.model.input.test_short_side, where)
+    print("\n".join(report))
+    if not chosen:
+        raise ValueError(f"{where}: labels neither detections nor poses; no operating point to choose")
+    out = save_with_task_options(args.checkpoint, args.out, chosen)
+    print(f"operating points {chosen} written to {out}")
+    return 0
