@@ -4,7 +4,8 @@
 #   unified-net train --config configs/unified.yaml --out runs/unified   (add --resume to continue)
 # Recipe for a 2-core CPU (see the README's model card):
 # - 256x192 crops at the inference scale (640x480 -> 384x288, scale jitter around it), so balls
-#   and posts keep the size the model sees live;
+#   and posts keep the size the model sees live, and a third of the samples letterboxed whole
+#   (from step 1100 of the shipped run on: before, large robots were almost always cut);
 # - focal loss on the blob and keypoint heatmaps (sigmoid maps), limb MSE per target mass;
 # - started from the weights of the previous shipped model (train.init), whose heatmap readouts
 #   were trained with another loss and so start fresh (train.init_fresh).
@@ -43,8 +44,9 @@ data:
     - {kind: synthetic, path: generate, name: synthetic_val, options: {count: 100, seed: 7, width: 640, height: 480}}
   augment:
     scale_reference: inference
+    whole_share: 0.35         # and a third of the samples whole (letterboxed): large robots uncut
     flip: 0.5
-    scale: [0.6, 1.5]
+    scale: [0.6, 1.4]
     rotation: 15
     translation: 0.1
 train:

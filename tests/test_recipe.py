@@ -31,7 +31,7 @@ def tiny_tree(tasks=None, **train):
         "model": {"planes": 32, "input": {"height": 128, "width": 128, "test_short_side": 128}},
         "tasks": tasks or FOCAL_TASKS,
         "data": {"augment": {"enabled": False}},
-        "train": {"batch_size": 4, "lr": 2e-3, "epochs": 1000, "threads": 2, "seed": 0, **train},
+        "train": {"batch_size": 4, "lr": 2e-3, "epochs": 1000, "threads": 1, "seed": 0, **train},
     }
     return yaml.safe_load(yaml.safe_dump(tree))
 
@@ -136,6 +136,9 @@ def test_crops_at_the_inference_scale_keep_object_sizes():
     xs = [aug(sample, np.random.default_rng(i)).boxes for i in range(40)]
     centres = [float(b[0, 0] + b[0, 2]) / 2 for b in xs if len(b)]
     assert max(centres) - min(centres) > 80
+    # whole_share: that share of the samples is letterboxed whole, as with "canvas".
+    whole = Augmenter(AugmentConfig(**fixed, scale_reference="inference", whole_share=1.0), (192, 256), seed=0, test_short_side=288)
+    assert size(whole(sample, np.random.default_rng(0))) == pytest.approx(20 * 0.4, abs=0.1)
     with pytest.raises(ValueError, match="test_short_side"):
         Augmenter(AugmentConfig(scale_reference="inference"), (192, 256), seed=0)
 

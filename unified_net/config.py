@@ -71,6 +71,9 @@ class AugmentConfig(Strict):
     # "inference" the image at the inference size (model.input.test_short_side), the canvas then
     # being a crop window that roams over it, so small balls keep the size the model sees live.
     scale_reference: Literal["canvas", "inference"] = "canvas"
+    # With "inference": the share of samples letterboxed whole onto the canvas instead (as with
+    # "canvas"), so large robots are also seen uncut, with every limb in view.
+    whole_share: float = 0.0
     scale: tuple[float, float] = (0.5, 1.5)
     rotation: float = 40.0  # degrees, uniform in [-r, r]
     translation: float = 0.4  # share of the canvas size (beyond the crop window's roaming range)

@@ -139,7 +139,7 @@ class Augmenter:
     def random_affine(self, image_hw: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, bool]:
         """3x3 affine original pixels -> canvas pixels, and whether it mirrors x."""
         cfg, (out_h, out_w), (h, w) = self.cfg, self.out_hw, image_hw
-        inference = cfg.scale_reference == "inference"
+        inference = cfg.scale_reference == "inference" and not (cfg.whole_share > 0 and rng.random() < cfg.whole_share)
         base = self.test_short_side / min(h, w) if inference else min(out_h / h, out_w / w)
         scale = base * rng.uniform(*cfg.scale)
         angle = math.radians(rng.uniform(-cfg.rotation, cfg.rotation))

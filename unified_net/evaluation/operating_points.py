@@ -21,7 +21,7 @@ from unified_net.evaluation.run import evaluate_samples
 
 BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05))
 PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
-LIMB_MIN_SHARES = (0.5, 0.65, 0.8)
+LIMB_MIN_SHARES = (0.3, 0.5, 0.65, 0.8)
 LIMB_MIN_VALUES = (0.02, 0.05, 0.1, 0.2)
 
 
