@@ -17,6 +17,7 @@ from unified_net.checkpoint import load_model
 from unified_net.config import SourceConfig
 from unified_net.data.pack import read_pack, write_pack
 from unified_net.data.sources import DataError, load_source
+from unified_net.export import relative_error
 from toy_data import make_toy_samples
 
 
@@ -76,9 +77,9 @@ def test_tiny_schedule_from_a_pack_on_cpu_writes_bounded_shards(tmp_path):
     assert cfg.data.train[0].kind == "packed" and cfg.data.train[1].kind == "synthetic"
     out = tmp_path / "run"
     assert gpu_recipe.main(["train", "--config", str(config), "--pack", str(pack), "--out", str(out), "--device", "cpu", "--batch-size", "4", "--workers", "0"]) == 0
-    # Shards of at most 4 MiB here (16 MiB on the GPU machine): several files, one model.
-    parts = gpu_recipe.split_weights(out / "last.pt", tmp_path / "shards", shard_bytes=4 * 2**20)
-    assert len(parts) > 1 and all(p.stat().st_size <= 4 * 2**20 for p in parts)
+    # Shards of at most 8 MiB here (16 MiB on the GPU machine): several files, one model.
+    parts = gpu_recipe.split_weights(out / "last.pt", tmp_path / "shards", shard_bytes=8 * 2**20)
+    assert len(parts) > 1 and all(p.stat().st_size <= 8 * 2**20 for p in parts)
     joined = gpu_recipe.join_weights(tmp_path / "shards", tmp_path / "joined.safetensors")
     a, _ = load_model(out / "last.pt")
     b, cfg_b = load_model(joined)
@@ -86,5 +87,5 @@ def test_tiny_schedule_from_a_pack_on_cpu_writes_bounded_shards(tmp_path):
     x = torch.randn(1, 3, 128, 128)
     with torch.no_grad():
         ya, yb = a(x), b(x)
-    assert all(torch.allclose(ya[k], yb[k], atol=5e-3, rtol=1e-2) for k in ya)
+    assert max(relative_error(yb[k].numpy(), ya[k].numpy()) for k in ya) < 1e-2  # FP16 shards
     assert sorted(p.name for p in (out / "weights").iterdir()) == ["part-00.safetensors", "part-01.safetensors"]

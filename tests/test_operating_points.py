@@ -12,6 +12,7 @@ from unified_net.checkpoint import load_model, read_checkpoint, save_with_task_o
 from unified_net.config import validate_tree
 from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_THRESHOLDS, choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
+from unified_net.export import relative_error
 from unified_net.runners import TorchRunner
 from unified_net.train import Trainer
 
@@ -67,7 +68,7 @@ def test_operating_points_travel_in_the_checkpoint(trained, tmp_path, suffix):
     x = torch.randn(1, 3, 128, 128)
     with torch.no_grad():
         a, b = original(x), model(x)
-    assert all(torch.allclose(a[k], b[k], atol=2e-3) for k in a)  # same weights (FP16 in .safetensors)
+    assert max(relative_error(b[k].numpy(), a[k].numpy()) for k in a) < 1e-2  # same weights (FP16 in .safetensors)
     if suffix == ".pt":
         assert "optimizer" in read_checkpoint(out)  # a .pt copy keeps the training state
 

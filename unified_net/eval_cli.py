@@ -30,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--limit", type=int, default=None, help="evaluate at most this many images")
     p.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the metrics as JSON to OUT")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--short-side", type=int, default=None, help="test size: short side in pixels (default: the checkpoint's model.input.test_short_side)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if args.source:
         sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
     try:
-        result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads)
+        result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side)
     except EvaluationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -138,8 +138,10 @@ def evaluate(
     limit: int | None = None,
     progress: bool = True,
     threads: int | None = None,
+    short_side: int | None = None,
 ) -> dict:
-    """Checkpoint + data -> metrics dict (see the module docstring)."""
+    """Checkpoint + data -> metrics dict (see the module docstring); `short_side` replaces the
+    checkpoint's test size (to choose the inference size)."""
     from unified_net.checkpoint import load_model
     from unified_net.runners import TorchRunner
 
@@ -150,7 +152,9 @@ def evaluate(
             raise EvaluationError(f"{checkpoint_path}: its config names no validation sources (data.val); pass --data KIND:PATH")
     samples = load_samples(sources, images_dir, progress, limit)
     where = ", ".join(s.path for s in sources)
-    return evaluate_samples(TorchRunner(model, threads=threads), cfg.tasks, samples, cfg.model.input.test_short_side, where, progress)
+    if short_side is not None and short_side <= 0:
+        raise EvaluationError(f"--short-side {short_side}: must be a positive number of pixels")
+    return evaluate_samples(TorchRunner(model, threads=threads), cfg.tasks, samples, short_side or cfg.model.input.test_short_side, where, progress)
 
 
 def _pct(value: float | None) -> str:
