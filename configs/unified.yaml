@@ -50,8 +50,8 @@ data:
     rotation: 15
     translation: 0.1
 train:
-  epochs: 100               # the schedule is max_steps long
-  max_steps: 2400
+  epochs: 100               # the schedule is max_steps long: 2 epochs of 1093 steps
+  max_steps: 2186
   batch_size: 16
   lr: 1.0e-3
   weight_decay: 1.0e-4
