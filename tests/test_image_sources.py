@@ -90,7 +90,7 @@ def test_cut_off_mcap_is_noted(tmp_path, jpegs):
 def test_unsupported_input(tmp_path):
     path = tmp_path / "table.csv"
     path.write_text("a,b\n")
-    with pytest.raises(ImageSourceError, match="table.csv: not an MCAP file, an image folder or a video"):
+    with pytest.raises(ImageSourceError, match="table.csv: not an MCAP file, a rosbag2 folder or .db3 bag, an image folder or a video"):
         ImageSource(path)
     with pytest.raises(FileNotFoundError, match="nothing.mcap"):
         ImageSource(tmp_path / "nothing.mcap")

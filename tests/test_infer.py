@@ -14,17 +14,14 @@ import cv2
 import numpy as np
 import pytest
 import rerun.chunk as rrc
-import torch
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
 from unified_net import cli, infer
-from unified_net.checkpoint import default_model_path, load_model, save_checkpoint
-from unified_net.config import load_config
+from unified_net.checkpoint import default_model_path, load_model
 from unified_net.image_sources import ImageSource
 from unified_net.mcap_io import NoImageTopicError, Ros2ImageWriter
 from unified_net.mcap_results import annotations_topic
-from unified_net.model import UnifiedNet
 from unified_net.parser import FrameParser
 from unified_net.preprocess import prepare
 from unified_net.rerun_log import topic_root
@@ -34,20 +31,6 @@ T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
 CAM = "/head/image/compressed"
 SIDE = "/side/image_raw"
-
-
-@pytest.fixture(scope="module")
-def tiny_ckpt(tmp_path_factory, repo_root):
-    cfg = load_config(repo_root / "configs" / "tiny.yaml")
-    torch.manual_seed(0)
-    model = UnifiedNet(cfg).eval()
-    with torch.no_grad():  # untrained heads are near zero; scaled up they give peaks to parse
-        for name, p in model.named_parameters():
-            if name.startswith("heads.") and name.endswith(".2.weight"):
-                p.mul_(50.0)
-    path = tmp_path_factory.mktemp("model") / "tiny.pt"
-    save_checkpoint(path, model, cfg)
-    return path
 
 
 @pytest.fixture(scope="module")

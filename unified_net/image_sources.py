@@ -1,4 +1,5 @@
-"""Camera frames from an MCAP recording, a folder of images or a video file, one shape.
+"""Camera frames from a robot log (an MCAP file, a rosbag2 folder or a .db3 bag: see
+log_reader), a folder of images or a video file, one shape.
 
 In: a path (+ topic choice, every-Nth, a time window in seconds from the start). Out:
 `SourceFrame`s with the decoded (h, w, 3) uint8 BGR image (None when it could not be
@@ -18,11 +19,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from unified_net.mcap_io import ImageMessage, McapImageReader
+from unified_net.log_reader import ImageMessage, LogReader, is_log, open_log
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg"}
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_TOPIC = "camera"  # topic name of frames from a folder or a video
 
 # ROS encodings (sensor_msgs/image_encodings) -> (channels per pixel, conversion to BGR).
@@ -106,7 +106,7 @@ class SourceFrame:
     media_type: str | None = None
     error: str | None = None
     decode_ms: float = 0.0
-    message: ImageMessage | None = None  # the MCAP message it came from, for verbatim copies
+    message: ImageMessage | None = None  # the log message it came from, for verbatim copies
 
 
 def decode_message(msg: ImageMessage, index: int) -> SourceFrame:
@@ -129,7 +129,7 @@ def decode_message(msg: ImageMessage, index: int) -> SourceFrame:
 
 
 class ImageSource:
-    """Iterable of SourceFrame over an MCAP file, an image folder or a video file.
+    """Iterable of SourceFrame over a log (MCAP, rosbag2 folder, .db3), an image folder or a video file.
 
     every: keep every Nth frame of each topic; start_s / end_s: a window in seconds from
     the first frame (MCAP log time, video position; folders have no time). Frames that
@@ -150,36 +150,36 @@ class ImageSource:
         self._end_ns = None if end_s is None else round(end_s * 1e9)
         self.skipped: Counter[str] = Counter()
         self.notes: list[str] = []
-        self._mcap: McapImageReader | None = None
+        self.log: LogReader | None = None
         if not self.path.exists():
             raise FileNotFoundError(f"{self.path}: no such file or folder")
-        if self.path.is_dir():
+        if is_log(self.path):
+            self.kind = "log"
+            self.log = open_log(self.path, topics)
+        elif self.path.is_dir():
             self.kind = "folder"
             self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
             if not self._files:
-                raise ImageSourceError(f"{self.path}: no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in this folder")
+                bags = sorted(p.name for p in self.path.iterdir() if p.suffix.lower() in (".mcap", ".db3"))
+                hint = f"; it holds {', '.join(bags)} but no metadata.yaml (not a rosbag2 folder): pass the file instead" if bags else ""
+                raise ImageSourceError(f"{self.path}: no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in this folder{hint}")
             if start_s is not None or end_s is not None:
-                raise ImageSourceError(f"{self.path}: --start/--end need a timed source (an MCAP file or a video), not a folder")
-        elif self.path.suffix.lower() == ".mcap" or self._has_mcap_magic():
-            self.kind = "mcap"
-            self._mcap = McapImageReader(self.path, topics)
+                raise ImageSourceError(f"{self.path}: --start/--end need a timed source (a log or a video), not a folder")
         elif self.path.suffix.lower() in VIDEO_SUFFIXES:
             self.kind = "video"
         else:
-            raise ImageSourceError(f"{self.path}: not an MCAP file, an image folder or a video ({', '.join(sorted(VIDEO_SUFFIXES))})")
-        if self.kind != "mcap" and topics and list(topics) != [DEFAULT_TOPIC]:
-            raise ImageSourceError(f"{self.path}: --topic only applies to MCAP input (this {self.kind} has the single topic {DEFAULT_TOPIC!r})")
-
-    def _has_mcap_magic(self) -> bool:
-        with open(self.path, "rb") as f:
-            return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+            raise ImageSourceError(
+                f"{self.path}: not an MCAP file, a rosbag2 folder or .db3 bag, an image folder or a video ({', '.join(sorted(VIDEO_SUFFIXES))})"
+            )
+        if self.kind != "log" and topics and list(topics) != [DEFAULT_TOPIC]:
+            raise ImageSourceError(f"{self.path}: --topic only applies to log input (this {self.kind} has the single topic {DEFAULT_TOPIC!r})")
 
     @property
     def topics(self) -> list[str]:
-        """The topics this source yields (for MCAP: the image topics chosen, as far as known)."""
-        if self._mcap is None:
+        """The topics this source yields (for a log: the image topics chosen, as far as known)."""
+        if self.log is None:
             return [DEFAULT_TOPIC]
-        return self._mcap.requested or self._mcap.image_topics()
+        return self.log.requested or self.log.image_topics()
 
     def _in_window(self, offset_ns: int) -> bool:
         return (self._start_ns is None or offset_ns >= self._start_ns) and (self._end_ns is None or offset_ns <= self._end_ns)
@@ -190,13 +190,13 @@ class ImageSource:
         elif self.kind == "video":
             yield from self._iter_video()
         else:
-            yield from self._iter_mcap()
+            yield from self._iter_log()
 
-    def _iter_mcap(self) -> Iterator[SourceFrame]:
+    def _iter_log(self) -> Iterator[SourceFrame]:
         counts: Counter[str] = Counter()
         first_log: int | None = None
         try:
-            for msg in self._mcap:
+            for msg in self.log:
                 index = counts[msg.topic]
                 counts[msg.topic] += 1
                 first_log = msg.log_time_ns if first_log is None else first_log
@@ -204,9 +204,9 @@ class ImageSource:
                     continue
                 yield decode_message(msg, index)
         finally:
-            self.skipped.update(self._mcap.skipped)
-            if self._mcap.lost:
-                self.notes.append(f"{self.path}: recording cut off: {self._mcap.lost}")
+            self.skipped.update(self.log.skipped)
+            if self.log.lost:
+                self.notes.append(f"{self.path}: recording cut off: {self.log.lost}")
 
     def _iter_folder(self) -> Iterator[SourceFrame]:
         for index, file in enumerate(self._files):

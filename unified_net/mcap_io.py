@@ -1,7 +1,7 @@
 """Read camera images out of MCAP recordings and write MCAP files (images as a robot
 records them, results as `foxglove.ImageAnnotations`).
 
-Reading: an MCAP path -> `ImageMessage`s (topic, capture stamp and log time in integer
+Reading: an MCAP path -> a LogReader (see log_reader) of `ImageMessage`s (topic, capture stamp and log time in integer
 nanoseconds since the epoch, the still-encoded image payload) in log-time order, from
 ROS 2 `sensor_msgs/msg/CompressedImage` / `Image` and `foxglove.CompressedImage` /
 `RawImage` (protobuf or JSON). Writing: image bytes (JPEG/PNG) or (h, w[, c]) uint8
@@ -13,9 +13,7 @@ from __future__ import annotations
 import base64
 import json
 import logging
-from collections import Counter
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Callable
 
@@ -24,7 +22,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage as PbC
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage as PbRawImage
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.decoder import DecoderFactory
-from mcap.exceptions import InvalidMagic
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -33,6 +31,11 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import build_file_descriptor_set
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+from unified_net.log_reader import (  # noqa: F401  (re-exported: the names callers of this module know)
+    FOXGLOVE_COMPRESSED_IMAGE, FOXGLOVE_RAW_IMAGE, IMAGE_SCHEMAS, MCAP_MAGIC, ROS2_COMPRESSED_IMAGE, ROS2_IMAGE,
+    ImageMessage, LogReadError, LogReader, LogRecord, NoDecoderError, NoImageTopicError, image_message,
+)
 
 log = logging.getLogger(__name__)
 
@@ -48,8 +51,6 @@ MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
 """
-ROS2_COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
-ROS2_IMAGE = "sensor_msgs/msg/Image"
 ROS2_SCHEMAS = {
     ROS2_COMPRESSED_IMAGE: "std_msgs/Header header\nstring format\nuint8[] data\n" + _HEADER_DEPENDENCIES,
     ROS2_IMAGE: (
@@ -197,42 +198,7 @@ class Ros2ImageWriter:
 
 # ----------------------------------------------------------------------------- reading
 
-FOXGLOVE_COMPRESSED_IMAGE = "foxglove.CompressedImage"
-FOXGLOVE_RAW_IMAGE = "foxglove.RawImage"
-IMAGE_SCHEMAS = (ROS2_COMPRESSED_IMAGE, ROS2_IMAGE, FOXGLOVE_COMPRESSED_IMAGE, FOXGLOVE_RAW_IMAGE)
-
-
-class McapReadError(ValueError):
-    """The file is not a readable MCAP recording, or holds nothing this reader can use."""
-
-
-class NoImageTopicError(McapReadError):
-    """The recording has no image topic (or not the one asked for); the message lists the
-    topics found with their schema names."""
-
-
-@dataclass(frozen=True)
-class ImageMessage:
-    """One camera message, still encoded. Compressed: `format` ("jpeg", "png",
-    "bgr8; jpeg compressed bgr8") and the file bytes in `data`. Raw: `encoding` (rgb8,
-    bgr8, mono8, bayer_*, yuv422, ...), width, height and `step` bytes per row.
-    `record` is the original (schema, channel, message) for copying it verbatim."""
-
-    topic: str
-    schema_name: str
-    stamp_ns: int
-    log_time_ns: int
-    data: bytes
-    format: str = ""
-    encoding: str = ""
-    width: int = 0
-    height: int = 0
-    step: int = 0
-    record: tuple[Schema | None, Channel, Message] | None = None
-
-    @property
-    def compressed(self) -> bool:
-        return self.schema_name in (ROS2_COMPRESSED_IMAGE, FOXGLOVE_COMPRESSED_IMAGE)
+McapReadError = LogReadError  # the name this module's callers know
 
 
 class JsonDecoderFactory(DecoderFactory):
@@ -242,105 +208,48 @@ class JsonDecoderFactory(DecoderFactory):
         return json.loads if message_encoding == "json" else None
 
 
-def _field(msg: Any, name: str) -> Any:
-    return msg[name] if isinstance(msg, dict) else getattr(msg, name)
+class McapImageReader(LogReader):
+    """A LogReader over one MCAP file (see log_reader). With a summary the messages are read
+    by index in log-time order and only the chunks of the topics asked for are decoded; a
+    file cut off mid-write (no summary) is read record by record up to the last complete
+    one, `lost` then describes the tail. check: raise NoImageTopicError at once when the
+    summary shows no (or not the requested) image topic."""
 
+    kind = "MCAP file"
 
-def _stamp_ns(msg: Any, schema_name: str) -> int:
-    if schema_name.startswith("sensor_msgs/"):
-        t = _field(_field(msg, "header"), "stamp")
-        return int(_field(t, "sec")) * 1_000_000_000 + int(_field(t, "nanosec"))
-    t = _field(msg, "timestamp")
-    if isinstance(t, dict):  # Foxglove JSON: {"sec", "nsec"}
-        return int(t.get("sec", 0)) * 1_000_000_000 + int(t.get("nsec", 0))
-    return int(t.seconds) * 1_000_000_000 + int(t.nanos)
-
-
-def _payload(msg: Any) -> bytes:
-    data = _field(msg, "data")
-    # JSON carries bytes as base64 text (Foxglove's convention).
-    return base64.b64decode(data) if isinstance(data, str) else bytes(data)
-
-
-def image_message(schema_name: str, msg: Any, log_time_ns: int, topic: str, record=None) -> ImageMessage:
-    """A decoded message of one of IMAGE_SCHEMAS -> ImageMessage. The capture stamp falls
-    back to the log time when the camera left it at zero. Raises KeyError/AttributeError/
-    ValueError on a malformed message."""
-    stamp = _stamp_ns(msg, schema_name) or log_time_ns
-    common = dict(topic=topic, schema_name=schema_name, stamp_ns=stamp, log_time_ns=log_time_ns, data=_payload(msg), record=record)
-    if schema_name in (ROS2_COMPRESSED_IMAGE, FOXGLOVE_COMPRESSED_IMAGE):
-        return ImageMessage(format=str(_field(msg, "format")), **common)
-    return ImageMessage(
-        encoding=str(_field(msg, "encoding")),
-        width=int(_field(msg, "width")),
-        height=int(_field(msg, "height")),
-        step=int(_field(msg, "step")),
-        **common,
-    )
-
-
-def _describe_topics(channels: dict[str, str]) -> str:
-    return ", ".join(f"{t} ({s})" for t, s in sorted(channels.items())) or "none"
-
-
-class McapImageReader:
-    """Iterate the image messages of one MCAP file in log-time order.
-
-    topics: the image topics to read; None = every image topic. After iteration,
-    `skipped` counts messages left out by reason and `lost` describes a cut-off tail
-    (None when the file was complete). Only image channels are decoded, so channels of
-    other types or without a decoder cost nothing."""
-
-    def __init__(self, path: str | Path, topics: Sequence[str] | None = None):
-        self.path = Path(path)
+    def __init__(self, path: str | Path, topics: Sequence[str] | None = None, check: bool = True):
+        super().__init__(path, topics)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such MCAP file")
-        self.requested = list(topics) if topics else None
-        self.skipped: Counter[str] = Counter()
-        self.lost: str | None = None
-        self.channels: dict[str, str] = {}  # topic -> schema name, as far as known
+        size = self.path.stat().st_size
+        with open(self.path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+        if size == 0:
+            raise McapReadError(f"{self.path}: empty file (0 bytes), not an MCAP recording")
+        if not head.startswith(MCAP_MAGIC[:len(head)]):
+            raise McapReadError(f"{self.path}: not an MCAP file (it starts with {head[:8]!r}, not the MCAP magic)")
+        if len(head) < len(MCAP_MAGIC):
+            raise McapReadError(f"{self.path}: only {size} bytes, cut off inside the MCAP magic: no recording in it")
         self._factories = [Ros2DecoderFactory(), ProtobufDecoderFactory(), JsonDecoderFactory()]
         self._decoders: dict[int, Callable[[bytes], Any] | None] = {}
         self._summary = self._read_summary()
+        self.complete = self._summary is not None
         if self._summary is not None:
             for ch in self._summary.channels.values():
                 schema = self._summary.schemas.get(ch.schema_id)
                 self.channels[ch.topic] = schema.name if schema else "no schema"
-            self._check_topics(self.image_topics())
+            if check:
+                self.check_topics()
 
     def _read_summary(self):
         with open(self.path, "rb") as f:
             try:
-                reader = SeekingReader(f)
-            except InvalidMagic as e:
-                raise McapReadError(f"{self.path}: not an MCAP file ({e})") from e
-            try:
-                summary = reader.get_summary()
+                summary = SeekingReader(f).get_summary()
             except Exception:  # a cut-off file ends in the middle of a record, not in a footer
                 return None
         return summary if summary is not None and summary.chunk_indexes else None
 
-    def image_topics(self) -> list[str]:
-        """The image topics known so far (all of them once the summary was readable)."""
-        return sorted(t for t, s in self.channels.items() if s in IMAGE_SCHEMAS)
-
-    def _check_topics(self, image_topics: list[str]) -> None:
-        if not image_topics:
-            raise NoImageTopicError(f"{self.path}: no image topic; topics found: {_describe_topics(self.channels)}")
-        if self.requested:
-            missing = [t for t in self.requested if t not in image_topics]
-            if missing:
-                raise NoImageTopicError(
-                    f"{self.path}: no image topic {', '.join(missing)}; image topics: {', '.join(image_topics)}; "
-                    f"all topics: {_describe_topics(self.channels)}"
-                )
-
-    def _wanted(self, schema: Schema | None, channel: Channel) -> bool:
-        if schema is None or schema.name not in IMAGE_SCHEMAS:
-            return False
-        return self.requested is None or channel.topic in self.requested
-
-    def _decode(self, schema: Schema, channel: Channel, message: Message) -> ImageMessage | None:
+    def _decoder(self, schema: Schema, channel: Channel) -> Callable[[bytes], Any] | None:
         if channel.id not in self._decoders:
             decoder = None
             for factory in self._factories:
@@ -351,32 +260,35 @@ class McapImageReader:
                 if decoder is not None:
                     break
             self._decoders[channel.id] = decoder
-        decoder = self._decoders[channel.id]
-        if decoder is None:
-            self.skipped[f"no decoder for {channel.topic} ({channel.message_encoding}, schema {schema.encoding})"] += 1
-            return None
-        try:
-            return image_message(schema.name, decoder(message.data), message.log_time, channel.topic, (schema, channel, message))
-        except Exception:  # one bad message (truncated CDR, wrong field types) must not end the run
-            self.skipped[f"malformed {schema.name} message"] += 1
-            return None
+        return self._decoders[channel.id]
 
-    def __iter__(self) -> Iterator[ImageMessage]:
+    def _record(self, schema: Schema | None, channel: Channel, message: Message) -> LogRecord:
+        def decode() -> Any:
+            decoder = None if schema is None else self._decoder(schema, channel)
+            if decoder is None:
+                raise NoDecoderError(f"{channel.message_encoding}, schema {schema.encoding if schema else 'none'}")
+            return decoder(message.data)
+
+        return LogRecord(channel.topic, schema.name if schema else "no schema", message.log_time, decode, (schema, channel, message))
+
+    def _records(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
+        if topics is not None and not topics:
+            return
         if self._summary is not None:
-            yield from self._iter_indexed()
+            yield from self._iter_indexed(topics)
         else:
-            yield from self._iter_stream()
+            yield from self._iter_stream(topics)
 
-    def _iter_indexed(self) -> Iterator[ImageMessage]:
-        topics = self.requested or self.image_topics()
+    def _iter_indexed(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
         with open(self.path, "rb") as f:
-            for schema, channel, message in SeekingReader(f).iter_messages(topics=topics, log_time_order=True):
-                if self._wanted(schema, channel):
-                    item = self._decode(schema, channel, message)
-                    if item is not None:
-                        yield item
+            try:
+                for schema, channel, message in SeekingReader(f).iter_messages(topics=None if topics is None else list(topics), log_time_order=True):
+                    yield self._record(schema, channel, message)
+            except (McapError, EndOfFile, ValueError, OSError) as e:  # a corrupt chunk: keep what came before it
+                self.lost = f"unreadable data after the messages read ({type(e).__name__}: {e})"
+                log.warning("%s: %s", self.path, self.lost)
 
-    def _iter_stream(self) -> Iterator[ImageMessage]:
+    def _iter_stream(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
         """Linear read for files without a usable summary: every complete record, then a
         warning for the unreadable tail."""
         size = self.path.stat().st_size
@@ -406,10 +318,5 @@ class McapImageReader:
                     channel = channels.get(record.channel_id)
                     if channel is None:
                         self.skipped["message before its channel"] += 1
-                        continue
-                    schema = schemas.get(channel.schema_id)
-                    if self._wanted(schema, channel):
-                        item = self._decode(schema, channel, record)
-                        if item is not None:
-                            yield item
-        self._check_topics(self.image_topics())
+                    elif topics is None or channel.topic in topics:
+                        yield self._record(schemas.get(channel.schema_id), channel, record)
