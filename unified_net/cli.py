@@ -1,4 +1,4 @@
-"""The `unified-net` command: train, eval, export, infer, bench, synth.
+"""The `unified-net` command: train, eval, export, infer, info, bench, synth.
 
 Each subcommand lives in its own module exposing `add_arguments(parser)` and `run(args) -> int`;
 this file only routes. Expected errors (bad config, data, checkpoint) print one clear
@@ -16,6 +16,7 @@ SUBCOMMANDS = {
     "eval": ("unified_net.eval_cli", "evaluate a checkpoint (pose AP, detection F1, segmentation IoU)"),
     "export": ("unified_net.export_cli", "export a checkpoint to ONNX (optionally INT8)"),
     "infer": ("unified_net.infer", "run the network on an MCAP log, image folder or video; write .rrd/.jsonl/.mcap"),
+    "info": ("unified_net.info_cli", "list what a log holds: storage, duration, topics with type, count and rate"),
     "bench": ("unified_net.bench", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),
     "synth": ("unified_net.synth_cli", "render synthetic RoboCup scenes or a recorded match"),
 }

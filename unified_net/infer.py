@@ -253,7 +253,7 @@ def run_pipeline(
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("input", type=Path, help="an MCAP recording, a folder of images or a video file")
+    p.add_argument("input", type=Path, help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images or a video file")
     p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
@@ -337,7 +337,19 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
 
 def run(args: argparse.Namespace) -> int:
-    summary = infer(args)
+    from unified_net.log_reader import NoImageTopicError, open_log
+
+    try:
+        summary = infer(args)
+    except NoImageTopicError as err:  # the error line, then what the log does hold
+        print(f"error: {err}", file=sys.stderr)
+        try:
+            from unified_net.info_cli import listing
+
+            print(listing(open_log(args.input, check=False)), file=sys.stderr)
+        except (ValueError, OSError):
+            pass
+        return 2
     print(summary.report(), file=sys.stderr)
     if args.rrd is not None:
         print(f"open it with: rerun {args.rrd}", file=sys.stderr)

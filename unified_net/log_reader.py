@@ -267,10 +267,10 @@ def is_log(path: str | Path) -> bool:
     return head.startswith(MCAP_MAGIC) or head == SQLITE_MAGIC
 
 
-def open_log(path: str | Path, topics: Sequence[str] | None = None) -> LogReader:
+def open_log(path: str | Path, topics: Sequence[str] | None = None, check: bool = True) -> LogReader:
     """The reader for a .mcap file, a rosbag2 folder or a .db3 file (see the module docstring).
-    Raises FileNotFoundError, LogReadError (one line naming the file and the problem) or
-    NoImageTopicError (when the topics are known up front)."""
+    Raises FileNotFoundError, LogReadError (one line naming the file and the problem) or, with
+    `check`, NoImageTopicError (when the topics are known up front)."""
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such file or folder")
@@ -285,7 +285,7 @@ def open_log(path: str | Path, topics: Sequence[str] | None = None) -> LogReader
     else:
         from unified_net.mcap_io import McapImageReader
 
-        reader = McapImageReader(p, topics)
-    if reader.complete:
+        reader = McapImageReader(p, topics, check=False)
+    if check and reader.complete:
         reader.check_topics()
     return reader
