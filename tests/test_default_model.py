@@ -30,3 +30,25 @@ def test_default_model_on_the_sample_log(repo_root, tmp_path):
     assert all(f["segmentation_share"][1] > 0.2 for f in frames)
     assert sum(len(f.get("field_boundary", [])) > 0 for f in frames) >= 7
     assert sum(len(f["detections"]) for f in frames) > 0
+
+
+def test_eval_without_checkpoint_reads_the_shipped_model(capsys):
+    # The shipped model's config names its validation sources: asking for an unknown one
+    # shows that eval opened that model (and costs no evaluation).
+    assert main(["eval", "--source", "no_such_source", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"{DEFAULT_MODEL}: no validation source named no_such_source" in err and "hrp" in err
+
+
+def test_export_without_checkpoint_exports_the_default_model(tmp_path, tiny_ckpt, monkeypatch, capsys):
+    import unified_net.checkpoint as checkpoint
+    from unified_net.export import read_metadata
+
+    # The tiny checkpoint stands in for the shipped model: same code path, a smaller graph.
+    monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tiny_ckpt)
+    out = tmp_path / "m.onnx"
+    assert main(["export", "--out", str(out)]) == 0
+    assert read_metadata(out)["config"]["model"]["planes"] == 32  # configs/tiny.yaml, not the shipped model
+    monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tmp_path / "not_shipped.safetensors")
+    assert main(["export", "--out", str(tmp_path / "n.onnx")]) == 2
+    assert "no default model shipped" in capsys.readouterr().err

@@ -10,7 +10,7 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
+    p.add_argument("--checkpoint", default=None, help="training checkpoint (.pt) or .safetensors model; default: the shipped model")
     p.add_argument(
         "--data",
         action="append",
@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.evaluation import EvaluationError
     from unified_net.evaluation.run import evaluate, format_report
 
+    from unified_net.checkpoint import default_model_path
+
+    args.checkpoint = args.checkpoint or str(default_model_path())
     sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
     if args.source:
         sources = (sources or []) + named_val_sources(args.checkpoint, args.source)

@@ -1,6 +1,6 @@
 """`unified-net export`: checkpoint -> ONNX (CPU-friendly FP32, optionally INT8).
 
-In: --checkpoint (.pt or .safetensors), --out MODEL.onnx, optional --height/--width (the
+In: --checkpoint (.pt or .safetensors; default: the shipped model), --out MODEL.onnx, optional --height/--width (the
 recorded input size; the graph accepts any multiple of 32), --int8 --calib SRC.
 Out: MODEL.onnx (and MODEL.int8.onnx with --int8); prints the parity and INT8 accuracy checks.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
+    parser.add_argument("--checkpoint", default=None, help="training checkpoint (.pt) or .safetensors model; default: the shipped model")
     parser.add_argument("--out", required=True, help="output .onnx path")
     parser.add_argument("--height", type=int, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
     parser.add_argument("--width", type=int, help="input width recorded in the model (multiple of 32)")
@@ -27,7 +27,7 @@ def int8_path(out: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net.checkpoint import load_model
+    from unified_net.checkpoint import default_model_path, load_model
     from unified_net.export import default_input_size, export_onnx
 
     if args.int8 and not args.calib:
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise ValueError(f"--out {out}: the file name must end in .onnx")
-    model, cfg = load_model(args.checkpoint)
+    model, cfg = load_model(args.checkpoint or default_model_path())
     hw = default_input_size(cfg)
     if args.height or args.width:
         hw = (args.height or hw[0], args.width or hw[1])
