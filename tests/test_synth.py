@@ -261,7 +261,7 @@ def _read_match(path):
         topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
         for _, channel, message, decoded in reader.iter_decoded_messages(topics=[IMAGE_TOPIC], log_time_order=True):
             stamps.append(decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec)
-            assert decoded.format == "jpeg" and decoded.header.frame_id == "camera"
+            assert decoded.format == "jpeg" and decoded.header.frame_id == "camera_optical_frame"
             images.append(cv2.imdecode(np.frombuffer(bytes(decoded.data), np.uint8), cv2.IMREAD_COLOR))
             log_times.append(message.log_time)
         f.seek(0)
@@ -275,7 +275,8 @@ def test_match_recording_reads_back(tmp_path):
     summary = render_match(tmp_path / "m.mcap", seconds=1.0, fps=4, seed=3, width=160, height=120, progress=False)
     assert summary["frames"] == 4
     topics, stamps, images, truths, log_times = _read_match(tmp_path / "m.mcap")
-    assert topics == {IMAGE_TOPIC: "sensor_msgs/msg/CompressedImage", GROUND_TRUTH_TOPIC: "unified_net.SyntheticGroundTruth"}
+    assert topics == {IMAGE_TOPIC: "sensor_msgs/msg/CompressedImage", GROUND_TRUTH_TOPIC: "unified_net.SyntheticGroundTruth", "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+                      "/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage"}
     assert len(images) == len(truths) == 4
     assert np.allclose(np.diff(stamps), 0.25e9) and all(lt > st for lt, st in zip(log_times, stamps))
     assert all(im is not None and im.shape == (120, 160, 3) for im in images)
@@ -305,7 +306,7 @@ def test_committed_sample_log_reads_back(repo_root):
     path = repo_root / "logs" / "sample_match.mcap"
     assert path.is_file() and path.stat().st_size < 4_000_000
     topics, stamps, images, truths, _ = _read_match(path)
-    assert set(topics) == {IMAGE_TOPIC, GROUND_TRUTH_TOPIC}
+    assert set(topics) == {IMAGE_TOPIC, GROUND_TRUTH_TOPIC, "/camera/camera_info", "/tf", "/tf_static"}
     assert len(images) == len(truths) >= 50
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     assert all(im is not None and im.shape == (480, 640, 3) for im in images[:: max(1, len(images) // 10)])

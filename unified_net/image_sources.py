@@ -107,6 +107,7 @@ class SourceFrame:
     error: str | None = None
     decode_ms: float = 0.0
     message: ImageMessage | None = None  # the log message it came from, for verbatim copies
+    camera: object | None = None  # geometry.CameraView of this frame, set when the log places the camera
 
 
 def decode_message(msg: ImageMessage, index: int) -> SourceFrame:

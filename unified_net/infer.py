@@ -126,6 +126,7 @@ def run_pipeline(
     on_frame: Callable[[int], None] | None = None,
     queue_size: int = 4,
     overlap: bool | None = None,
+    locate: Callable | None = None,
 ) -> Summary:
     """Decode + preprocess (thread) -> runner (this thread) -> parse + write (thread).
 
@@ -134,7 +135,8 @@ def run_pipeline(
     Schedules: with `overlap` the decode and write threads work while the network runs
     (up to queue_size frames ahead); without it they run between network calls, decoding
     the next frame beside parsing the last, so the network has every core to itself while
-    it runs. None picks by the spare cores (overlaps_network).
+    it runs. None picks by the spare cores (overlaps_network). locate(source, frame) -> frame
+    adds ground positions after parsing (geometry.GroundProjector.locate; counted in "parse").
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
     be written, and returns with `interrupted` set; the caller closes the writers."""
     if overlap is None:
@@ -178,6 +180,8 @@ def run_pipeline(
                 sf, maps, lb, timings = item
                 t0 = time.perf_counter()
                 frame = parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
+                if locate is not None:
+                    frame = locate(sf, frame)
                 timings["parse"] = (time.perf_counter() - t0) * 1e3
                 t0 = time.perf_counter()
                 for w in writers:
@@ -264,6 +268,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--end", type=float, default=None, metavar="S", help="stop after S seconds from the start")
     p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
     p.add_argument("--threads", type=int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--league", choices=("kid", "adult"), default="kid", help="field size for the top-down view and the ball radius (kid: 0.075 m, adult: 0.105 m)")
+    p.add_argument("--ball-radius", type=float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
+    p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
+                   help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
+    p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -297,6 +306,21 @@ def load_runner(model: Path | None, backend: str | None, threads: int | None):
     return runner, FrameParser(cfg.tasks), cfg.model.input.test_short_side
 
 
+def ground_projector(source: ImageSource, args: argparse.Namespace):
+    """The log's CameraInfo and TF -> (a GroundProjector, or None when no topic has both;
+    the topics left in pixels only and why, for the summary)."""
+    from unified_net.data.synth import league_spec
+    from unified_net.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
+
+    projector = GroundProjector.from_log(
+        source.log, source.topics, ground_frames=args.ground_frame or DEFAULT_GROUND_FRAMES,
+        ball_radius=league_spec(args.league).ball_diameter / 2 if args.ball_radius is None else args.ball_radius,
+        max_distance=args.max_distance or DEFAULT_MAX_DISTANCE,
+    )
+    missing = [projector.missing(t) for t in source.topics]
+    return (None if all(missing) else projector), [m for m in missing if m]
+
+
 def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
     """Run the whole command; outputs are moved into place when the run completes or is
     interrupted, and removed when it fails."""
@@ -305,6 +329,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
     outputs = {k: getattr(args, k) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
+    projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
     runner, parser, short_side = load_runner(args.model, args.backend, args.threads)
     from unified_net.jsonl_writer import JsonlWriter
     from unified_net.mcap_results import McapResultsWriter
@@ -317,12 +342,13 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         writers: list = []
         try:
             if "rrd" in partial:
-                writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics)))
+                writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics, league=args.league if projector else None)))
             if "jsonl" in partial:
                 writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
             if "mcap_out" in partial:
                 writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
-            summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame)
+            summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
+                                   locate=projector.locate if projector else None)
         except BaseException:
             stack.close()
             for p in partial.values():
@@ -333,6 +359,9 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         summary.notes.append(f"wrote {outputs[key]}")
     summary.skipped.update(source.skipped)
     summary.notes[:0] = source.notes
+    if projector is not None:
+        geometry_notes += [f"{n} frames without ground positions: {reason}" for reason, n in projector.problems.items()]
+    summary.notes[:0] = geometry_notes
     return summary
 
 

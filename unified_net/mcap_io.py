@@ -51,7 +51,43 @@ MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
 """
+_ROI_DEPENDENCY = f"""{_SEPARATOR}
+MSG: sensor_msgs/RegionOfInterest
+uint32 x_offset
+uint32 y_offset
+uint32 height
+uint32 width
+bool do_rectify
+"""
+_TRANSFORM_DEPENDENCIES = f"""{_SEPARATOR}
+MSG: geometry_msgs/TransformStamped
+std_msgs/Header header
+string child_frame_id
+geometry_msgs/Transform transform
+{_HEADER_DEPENDENCIES}{_SEPARATOR}
+MSG: geometry_msgs/Transform
+geometry_msgs/Vector3 translation
+geometry_msgs/Quaternion rotation
+{_SEPARATOR}
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+{_SEPARATOR}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+"""
+ROS2_CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+ROS2_TF = "tf2_msgs/msg/TFMessage"
 ROS2_SCHEMAS = {
+    ROS2_CAMERA_INFO: (
+        "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
+        "float64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n" + _HEADER_DEPENDENCIES + _ROI_DEPENDENCY
+    ),
+    ROS2_TF: "geometry_msgs/TransformStamped[] transforms\n" + _TRANSFORM_DEPENDENCIES,
     ROS2_COMPRESSED_IMAGE: "std_msgs/Header header\nstring format\nuint8[] data\n" + _HEADER_DEPENDENCIES,
     ROS2_IMAGE: (
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n"
@@ -162,6 +198,28 @@ class Ros2ImageWriter:
             "data": data,
         }
         self._write_ros2(topic, ROS2_IMAGE, message, stamp_ns, log_time_ns)
+
+    def write_camera_info(self, topic: str, stamp_ns: int, width: int, height: int, K: np.ndarray, D: Sequence[float], model: str = "plumb_bob",
+                          frame_id: str = "camera", log_time_ns: int | None = None) -> None:
+        """sensor_msgs/msg/CameraInfo: K (3, 3) in OpenCV's pixel convention, distortion D of
+        `model`; R = identity and P = [K | 0] (a monocular camera)."""
+        K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+        message = {
+            "header": {"stamp": _ros_time(stamp_ns), "frame_id": frame_id}, "height": int(height), "width": int(width),
+            "distortion_model": model, "d": [float(v) for v in D], "k": K.ravel().tolist(), "r": np.eye(3).ravel().tolist(),
+            "p": np.hstack([K, np.zeros((3, 1))]).ravel().tolist(), "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+        }
+        self._write_ros2(topic, ROS2_CAMERA_INFO, message, stamp_ns, log_time_ns)
+
+    def write_tf(self, topic: str, stamp_ns: int, transforms: Sequence[tuple[str, str, Sequence[float], Sequence[float]]], log_time_ns: int | None = None) -> None:
+        """tf2_msgs/msg/TFMessage of (parent, child, translation xyz m, quaternion xyzw), all stamped stamp_ns."""
+        message = {"transforms": [
+            {"header": {"stamp": _ros_time(stamp_ns), "frame_id": parent}, "child_frame_id": child,
+             "transform": {"translation": dict(zip("xyz", map(float, t))), "rotation": dict(zip("xyzw", map(float, q)))}}
+            for parent, child, t, q in transforms
+        ]}
+        self._write_ros2(topic, ROS2_TF, message, stamp_ns, log_time_ns)
 
     def write_protobuf(self, topic: str, stamp_ns: int, message: Any, log_time_ns: int | None = None) -> None:
         """Any protobuf message (e.g. foxglove.ImageAnnotations), schema taken from its class."""

@@ -11,8 +11,14 @@ ns), the `Frame` of results in original-image pixels and stage timings in ms. Ou
   /T/field_lines              SegmentationImage at image resolution, class colours
   /T/field_boundary           LineStrips2D
   /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
+and, when the log places the camera (CameraInfo + TF, see geometry; `league` given):
+  /T                          Transform3D (camera pose in the ground frame) + Pinhole: the
+                              image and its overlays drawn in the camera's frustum
+  /field/lines                the league's field lines (LineStrips3D, z = 0), static
+  /field/T/ball_goal          detections' ground positions as Points3D, class colours
 timelines "frame" (index in the topic) and "capture_time" (the message's own stamp),
-and a default blueprint: the camera views with the overlays beside a timing plot.
+and a default blueprint: the camera views with the overlays beside a timing plot (and a
+top-down 3D field view when there is geometry).
 The timings are sent in columns of `timing_batch` frames (and the rest at close): the same
 rows, for a fraction of the per-call cost.
 """
@@ -29,12 +35,15 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from unified_net.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
+from unified_net.data.synth import FieldSpec, _field_lines, league_spec
 from unified_net.image_sources import SourceFrame
 from unified_net.results import Frame
 from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES, SKELETON
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
+FIELD_ROOT = "/field"
+FIELD_LINE_COLOR = (240, 240, 240)
 ROBOT_CLASSES = 10  # skeleton classes in the legend up front (the parser's default max_robots)
 # Packed 0xRRGGBBAA: rerun converts tuples per call, a packed array is a cheap copy.
 _BOUNDARY_RGBA = np.array([(BOUNDARY_COLOR[0] << 24) | (BOUNDARY_COLOR[1] << 16) | (BOUNDARY_COLOR[2] << 8) | 0xFF], dtype=np.uint32)
@@ -46,15 +55,28 @@ def topic_root(topic: str) -> str:
     return "/" + "/".join(parts or ["camera"])
 
 
-def blueprint(topics: Sequence[str]) -> rrb.Blueprint:
-    """Camera view(s) with all overlays on the left, the timing plot on the right."""
+def blueprint(topics: Sequence[str], field: FieldSpec | None = None) -> rrb.Blueprint:
+    """Camera view(s) with all overlays on the left, the timing plot on the right; with a
+    field, a top-down 3D view of it (ground positions, camera frustums) between them."""
     views = [rrb.Spatial2DView(origin=topic_root(t), name=t) for t in topics]
     camera = views[0] if len(views) == 1 else rrb.Tabs(*views) if views else rrb.Spatial2DView(origin="/")
-    return rrb.Blueprint(
-        rrb.Horizontal(camera, rrb.TimeSeriesView(origin=TIMING_ROOT, name="timing (ms)"), column_shares=[3, 1]),
-        rrb.TimePanel(timeline="frame"),
-        collapse_panels=False,
-    )
+    timing = rrb.TimeSeriesView(origin=TIMING_ROOT, name="timing (ms)")
+    if field is None:
+        layout = rrb.Horizontal(camera, timing, column_shares=[3, 1])
+    else:
+        eye = rrb.EyeControls3D(position=(0.0, -0.01, 1.3 * field.length), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 1.0, 0.0))
+        top = rrb.Spatial3DView(origin="/", name="field (top-down)", contents=[f"{FIELD_ROOT}/**"] + [f"{topic_root(t)}/**" for t in topics], eye_controls=eye)
+        layout = rrb.Horizontal(camera, rrb.Vertical(top, timing, row_shares=[3, 1]), column_shares=[1, 1])
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline="frame"), collapse_panels=False)
+
+
+def field_lines(spec: FieldSpec) -> list[np.ndarray]:
+    """The league's field markings as (N, 3) polylines at z = 0, metres."""
+    strips = [np.array([(a[0], a[1], 0.0), (b[0], b[1], 0.0)]) for a, b in _field_lines(spec)]
+    angle = np.linspace(0, 2 * np.pi, 65)
+    r = spec.centre_circle_diameter / 2 - spec.line_width / 2
+    strips.append(np.column_stack([r * np.cos(angle), r * np.sin(angle), np.zeros_like(angle)]))
+    return strips
 
 
 class RerunLogger:
@@ -62,11 +84,14 @@ class RerunLogger:
     first seen later is added by re-sending it. Call close() (or use `with`) to finish
     the file; everything logged before close is in it."""
 
-    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30):
+    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30, league: str | None = None):
         self.path = Path(path)
         self.topics: list[str] = list(topics)
+        self.field = None if league is None else league_spec(league)
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
-        self.rec.save(self.path, default_blueprint=blueprint(self.topics))
+        self.rec.save(self.path, default_blueprint=blueprint(self.topics, self.field))
+        if self.field is not None:
+            self.rec.log(f"{FIELD_ROOT}/lines", rr.LineStrips3D(field_lines(self.field), colors=FIELD_LINE_COLOR, radii=0.025), static=True)
         self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}
         self._initialised: set[str] = set()
         self._robot_classes = ROBOT_CLASSES
@@ -97,8 +122,10 @@ class RerunLogger:
         self._initialised.add(topic)
         if topic not in self.topics:
             self.topics.append(topic)
-            self.rec.send_blueprint(blueprint(self.topics))
+            self.rec.send_blueprint(blueprint(self.topics, self.field))
         self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
+        if self.field is not None:
+            self.rec.log(f"{FIELD_ROOT}{root}/ball_goal", self._class_context(), static=True)
         self.rec.log(f"{root}/robot_pose", self._robot_context(), static=True)
         seg = [rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)]
         self.rec.log(f"{root}/field_lines", rr.AnnotationContext(seg), static=True)
@@ -115,6 +142,8 @@ class RerunLogger:
         if cls not in self._classes:  # a task trained on extra classes: extend the legend
             self._classes[cls] = len(self._classes)
             self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
+            if self.field is not None:
+                self.rec.log(f"{FIELD_ROOT}{root}/ball_goal", self._class_context(), static=True)
         return self._classes[cls]
 
     def _log_or_clear(self, path: str, archetype: object | None) -> None:
@@ -160,6 +189,8 @@ class RerunLogger:
                 labels=[labels[i] for i in boxed],
             )
         self._log_or_clear(f"{root}/ball_goal/boxes", boxes)
+        if self.field is not None:
+            self._log_geometry(source, root, dets, ids, labels)
 
         if len(frame.robots) > self._robot_classes:  # more robots than the legend has skeletons
             self._robot_classes = len(frame.robots)
@@ -188,6 +219,20 @@ class RerunLogger:
         self._timings.append((source.index, source.stamp_ns, stages))
         if len(self._timings) >= self._timing_batch:
             self._send_timings()
+
+    def _log_geometry(self, source: SourceFrame, root: str, dets, ids: list[int], labels: list[str]) -> None:
+        """The camera's pose and intrinsics at the topic's root (the image and overlays then
+        sit in its frustum) and the detections' ground positions on the field."""
+        view = source.camera
+        if view is not None:
+            self.rec.log(root, rr.Transform3D(translation=view.translation, mat3x3=view.rotation),
+                         rr.Pinhole(image_from_camera=view.K, resolution=[view.width, view.height], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.5))
+        on_ground = [i for i, d in enumerate(dets) if d.ground is not None]
+        self.rec.log(
+            f"{FIELD_ROOT}{root}/ball_goal",
+            rr.Points3D(np.array([[*dets[i].ground, 0.0] for i in on_ground], dtype=np.float32).reshape(-1, 3),
+                        class_ids=[ids[i] for i in on_ground], labels=[labels[i] for i in on_ground], radii=0.08),
+        )
 
     def _send_timings(self) -> None:
         """The buffered timing rows, one column per stage (and per set of timelines: frames

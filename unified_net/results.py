@@ -17,18 +17,22 @@ from unified_net.vocab import KEYPOINT_NAMES
 class Detection:
     """One blob detection: class name, score in [0, 1], anchor point (x, y) in pixels
     (ball: box centre; goal post / robot: bottom centre) and, when the head regresses
-    sizes, a box (x1, y1, x2, y2) in pixels."""
+    sizes, a box (x1, y1, x2, y2) in pixels. ground: (x, y) in metres in the frame's
+    ground frame when the log's camera geometry places it (see geometry), else None."""
 
     cls: str
     score: float
     x: float
     y: float
     box: tuple[float, float, float, float] | None = None
+    ground: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
         d = {"class": self.cls, "score": round(float(self.score), 4), "x": round(float(self.x), 2), "y": round(float(self.y), 2)}
         if self.box is not None:
             d["box"] = [round(float(v), 2) for v in self.box]
+        if self.ground is not None:
+            d["ground"] = [round(float(v), 3) for v in self.ground]
         return d
 
 
@@ -53,7 +57,8 @@ class RobotPose:
 @dataclass(frozen=True)
 class Frame:
     """All results for one image. segmentation: (height, width) uint8 class ids or None;
-    field_boundary: (N, 2) float32 polyline (x, y), the topmost field pixel per column, or None."""
+    field_boundary: (N, 2) float32 polyline (x, y), the topmost field pixel per column, or None;
+    ground_frame: the TF frame of the detections' ground positions, None without geometry."""
 
     width: int
     height: int
@@ -65,6 +70,7 @@ class Frame:
     topic: str = ""
     stamp_ns: int | None = None
     extra: dict = field(default_factory=dict)
+    ground_frame: str | None = None
 
     def to_dict(self, include_segmentation: bool = False) -> dict:
         """Plain-JSON view. The segmentation map is summarised (class pixel shares) unless
@@ -80,6 +86,8 @@ class Frame:
             d["topic"] = self.topic
         if self.stamp_ns is not None:
             d["stamp_ns"] = int(self.stamp_ns)
+        if self.ground_frame is not None:
+            d["ground_frame"] = self.ground_frame
         if self.segmentation is not None:
             counts = np.bincount(self.segmentation.ravel(), minlength=1) / max(1, self.segmentation.size)
             d["segmentation_share"] = [round(float(c), 4) for c in counts]

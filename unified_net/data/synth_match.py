@@ -2,9 +2,13 @@
 
 In: output path, duration (s), frame rate (Hz), seed, image size, league. Out: an MCAP file as a
 robot records it: ROS 2 `sensor_msgs/msg/CompressedImage` (JPEG, header stamp = capture time,
-frame_id "camera") on /camera/image_raw/compressed, and per frame the ground truth as a JSON
+frame_id "camera_optical_frame") on /camera/image_raw/compressed, its `sensor_msgs/msg/CameraInfo`
+(plumb_bob: the renderer's k1, k2) on /camera/camera_info, TF on /tf (map -> base_footprint: the
+observer on the field; base_footprint -> camera_link: the head, pan/tilt/roll and walking bob) and
+/tf_static (camera_link -> camera_optical_frame), and per frame the ground truth as a JSON
 message on /ground_truth (boxes xyxy in pixels, robot keypoints (x, y, v), camera model, world
-positions, optionally the segmentation mask as a base64 index PNG), with the same stamp.
+positions in the map frame, optionally the segmentation mask as a base64 index PNG), all with
+the frame's stamp.
 
 The simulation is simple and deterministic in the seed: the observing robot walks towards the
 ball and pans/tilts its head camera after it (with walking bob and roll); the ball rolls with
@@ -27,10 +31,15 @@ from unified_net.data.synth import (
     Ball, Camera, Frame, Humanoid, Pose, SynthError, World, league_spec, render_frame, sample_ball, sample_pose,
     sample_robot_look, sample_world, walking_pose,
 )
+from unified_net.geometry import matrix_quaternion
 from unified_net.mcap_io import Ros2ImageWriter
 from unified_net.vocab import KEYPOINT_NAMES
 
 IMAGE_TOPIC = "/camera/image_raw/compressed"
+CAMERA_INFO_TOPIC = "/camera/camera_info"
+CAMERA_FRAME = "camera_optical_frame"
+# Optical axes (x right, y down, z forward) in camera_link axes (x forward, y left, z up), as ROS lays them.
+LINK_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 GROUND_TRUTH_TOPIC = "/ground_truth"
 GROUND_TRUTH_SCHEMA = "unified_net.SyntheticGroundTruth"
 START_NS = 1_700_000_000_000_000_000  # capture time of frame 0 (a fixed date keeps files reproducible)
@@ -219,6 +228,26 @@ class MatchSimulation:
         return Frame(self.world, cam, [p.body for p in self.players], Ball(self.ball.position.copy(), self.ball.orientation.copy(), self.ball.base, self.ball.patch), blur)
 
 
+def camera_info(cam: Camera) -> tuple[np.ndarray, list[float]]:
+    """The renderer's camera -> (K in OpenCV's convention, plumb_bob D). The renderer puts pixel
+    edges at integers (principal point w/2, h/2); OpenCV puts pixel centres there."""
+    K = np.array([[cam.fx, 0.0, cam.cx - 0.5], [0.0, cam.fx, cam.cy - 0.5], [0.0, 0.0, 1.0]])
+    return K, [cam.k1, cam.k2, 0.0, 0.0, 0.0]
+
+
+def camera_transforms(cam: Camera, observer: np.ndarray, heading: float) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """The dynamic TF of one frame: map -> base_footprint (the observer's feet, its heading) and
+    base_footprint -> camera_link (the head), such that with the static camera_link ->
+    camera_optical_frame the chain gives the rendered camera's pose exactly."""
+    c, s = math.cos(heading), math.sin(heading)
+    r_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    t_base = np.array([observer[0], observer[1], 0.0])
+    r_optical = cam.rotation.T  # columns: the optical axes in the map frame
+    r_link = r_base.T @ r_optical @ LINK_FROM_OPTICAL.T
+    t_link = r_base.T @ (np.asarray(cam.position) - t_base)
+    return [("map", "base_footprint", t_base, matrix_quaternion(r_base)), ("base_footprint", "camera_link", t_link, matrix_quaternion(r_link))]
+
+
 def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, include_mask: bool) -> dict:
     """The JSON ground truth of one frame (see the module docstring)."""
     robots, kp_row = [], 0
@@ -282,7 +311,12 @@ def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, wi
             ok, jpeg = cv2.imencode(".jpg", rendered.image, [cv2.IMWRITE_JPEG_QUALITY, quality])
             if not ok:
                 raise SynthError(f"frame {i}: JPEG encoding failed")
-            writer.write_compressed(IMAGE_TOPIC, stamp, jpeg.tobytes(), format="jpeg", frame_id="camera", log_time_ns=stamp + RECORD_LATENCY_NS)
+            if i == 0:
+                writer.write_tf("/tf_static", stamp, [("camera_link", CAMERA_FRAME, np.zeros(3), matrix_quaternion(LINK_FROM_OPTICAL))], log_time_ns=stamp)
+            writer.write_tf("/tf", stamp, camera_transforms(frame.camera, sim.observer, sim.heading), log_time_ns=stamp + 1_000_000)
+            K, D = camera_info(frame.camera)
+            writer.write_camera_info(CAMERA_INFO_TOPIC, stamp, width, height, K, D, frame_id=CAMERA_FRAME, log_time_ns=stamp + RECORD_LATENCY_NS)
+            writer.write_compressed(IMAGE_TOPIC, stamp, jpeg.tobytes(), format="jpeg", frame_id=CAMERA_FRAME, log_time_ns=stamp + RECORD_LATENCY_NS)
             writer.write_json(GROUND_TRUTH_TOPIC, stamp, ground_truth_message(frame, rendered, i, stamp, include_masks), GROUND_TRUTH_SCHEMA, log_time_ns=stamp + RECORD_LATENCY_NS)
             stamps.append(stamp)
     return {"path": str(out), "frames": n, "bytes": out.stat().st_size, "first_stamp_ns": stamps[0], "last_stamp_ns": stamps[-1]}
