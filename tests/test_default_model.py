@@ -4,7 +4,9 @@ the committed sample log (through the same command users run)."""
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from unified_net.checkpoint import DEFAULT_MODEL, load_model
@@ -30,6 +32,16 @@ def test_default_model_on_the_sample_log(repo_root, tmp_path):
     assert all(f["segmentation_share"][1] > 0.2 for f in frames)
     assert sum(len(f.get("field_boundary", [])) > 0 for f in frames) >= 7
     assert sum(len(f["detections"]) for f in frames) > 0
+    # The log carries CameraInfo and TF: robots found land near a robot of the ground truth
+    # (the anchor is the feet, the ground truth the body's centre, so not exactly on it).
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        truth = {t["stamp"]["sec"] * 10**9 + t["stamp"]["nanosec"]: t for t in (json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/ground_truth"]))}
+    assert all(f["ground_frame"] == "map" for f in frames)
+    errors = [min(math.dist(d["ground"], r["world"][:2]) for r in truth[f["stamp_ns"]]["robots"])
+              for f in frames for d in f["detections"] if d["class"] == "robot" and "ground" in d and truth[f["stamp_ns"]]["robots"]]
+    assert len(errors) >= 3 and float(np.median(errors)) < 0.5, errors
 
 
 def test_eval_without_checkpoint_reads_the_shipped_model(capsys):
