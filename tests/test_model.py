@@ -56,6 +56,9 @@ def test_every_parameter_of_a_labelled_head_gets_gradient(task):
     from toy_data import make_toy_samples
 
     cfg = _tiny([task])
+    # Seeded: the size head's L1 gradient on a bias is a sum of signs over a few anchor cells,
+    # which some initialisations (the RNG state earlier tests leave) balance to exactly zero.
+    torch.manual_seed(0)
     model = build_model(cfg)
     tasks, (images, targets) = _batch(make_toy_samples(2), cfg)
     total, _, _ = compute_losses(model(images), targets, tasks)
