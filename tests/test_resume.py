@@ -19,6 +19,7 @@ import yaml
 from toy_data import make_toy_samples
 from unified_net.checkpoint import CheckpointError, read_checkpoint
 from unified_net.config import load_config, validate_tree
+from unified_net.outputs import stale_temps
 from unified_net.train import Trainer, TrainingError
 
 # Real rendered scenes (synthetic source) through the real CLI; 8 scenes, batch 2: 4 steps an epoch.
@@ -66,7 +67,7 @@ def test_sigkill_mid_epoch_then_resume_matches_an_uninterrupted_run(tmp_path, re
     final = read_checkpoint(run / "last.pt")
     assert (final["epoch"], final["step"]) == (2, 8)
     assert metric_steps(run) == list(range(1, 9))  # rows after the resumed checkpoint were replaced
-    assert not list(run.glob(".*.tmp"))
+    assert not stale_temps(run)
 
     # The same config and seed without interruption (and without per-step checkpoints, which
     # must not change training), in this process.
@@ -117,7 +118,7 @@ def test_full_disk_at_checkpoint_time_keeps_the_previous_checkpoint(tmp_path, mo
     monkeypatch.undo()
     good = read_checkpoint(tmp_path / "last.pt")
     assert good["step"] == 2
-    assert not list(tmp_path.glob(".*.tmp"))  # the half-written temporary is gone
+    assert not stale_temps(tmp_path)  # the half-written temporary is gone
 
 
 @pytest.fixture(scope="module")

@@ -9,14 +9,13 @@ epoch, step, sampler and RNG states. A shipped model (.safetensors) holds the we
 from __future__ import annotations
 
 import json
-import os
-import secrets
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from unified_net.config import Config, validate_tree
+from unified_net.outputs import atomic_write
 
 FORMAT = "unified-net/1"
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
@@ -25,38 +24,6 @@ DEFAULT_MODEL = WEIGHTS_DIR / "unified.safetensors"
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be read or does not fit; the message names the file."""
-
-
-def atomic_write(path: Path, write) -> None:
-    """Write through `write(file_object)` into a temporary file beside `path`, flush, fsync and
-    rename, so a crash never leaves a half-written file and the old one stays until then."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, unlike mkstemp's 0600
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)  # makes the rename itself survive a power cut
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _fsync_dir(folder: Path) -> None:
-    if os.name != "posix":
-        return  # directories cannot be opened for fsync on Windows
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def task_metadata(cfg: Config) -> dict[str, Any]:

@@ -2,13 +2,15 @@
 
 Each subcommand lives in its own module exposing `add_arguments(parser)` and `run(args) -> int`;
 this file only routes. Expected errors (bad config, data, checkpoint) print one clear
-message and exit 2, without a stack trace.
+message and exit 2, without a stack trace; SIGINT and SIGTERM stop a command cleanly with
+exit code 128 + the signal.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 
 SUBCOMMANDS = {
@@ -19,6 +21,28 @@ SUBCOMMANDS = {
     "bench": ("unified_net.bench", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),
     "synth": ("unified_net.synth_cli", "render synthetic RoboCup scenes or a recorded match"),
 }
+
+
+def positive_int(text: str) -> int:
+    """argparse type: text -> an integer >= 1; anything else is argparse's error naming the flag."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def seconds(text: str) -> float:
+    """argparse type: text -> a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
+    return value
 
 
 def _load(name: str):
@@ -60,11 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     if module is None:
         print(f"unified-net {args.command}: not implemented yet", file=sys.stderr)
         return 2
+    from unified_net import signals
+
     try:
-        return int(module.run(args) or 0)
+        with signals.interruptible():
+            return int(module.run(args) or 0)
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        print(f"interrupted ({signals.signal_name()})", file=sys.stderr)
+        return signals.exit_code()
     except expected_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

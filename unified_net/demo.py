@@ -48,7 +48,7 @@ def main() -> int:
     except CheckpointError:
         model = fallback_model()
     rrd = OUT_DIR / "sample_match.rrd"
-    code = cli(["infer", str(SAMPLE_LOG), "--model", str(model), "--rrd", str(rrd), "--jsonl", str(OUT_DIR / "sample_match.jsonl")])
+    code = cli(["infer", str(SAMPLE_LOG), "--model", str(model), "--rrd", str(rrd), "--jsonl", str(OUT_DIR / "sample_match.jsonl"), "--overwrite"])
     if code == 0:
         rel = rrd.relative_to(REPO) if rrd.is_relative_to(REPO) else rrd
         print(f"\nwrote {rel}; open it with:\n  .venv/bin/rerun {rel}")

@@ -10,6 +10,8 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from unified_net.cli import positive_int
+
     p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
     p.add_argument(
         "--data",
@@ -27,9 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="evaluate only the checkpoint config's data.val source(s) of this name, with their options and split (repeatable)",
     )
     p.add_argument("--images", default=None, metavar="DIR", help="image folder for sources that cannot infer it (coco_keypoints default: images/ beside the JSON)")
-    p.add_argument("--limit", type=int, default=None, help="evaluate at most this many images")
+    p.add_argument("--limit", type=positive_int, default=None, help="evaluate at most this many images")
     p.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the metrics as JSON to OUT")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -37,7 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.config import SourceConfig
     from unified_net.evaluation import EvaluationError
     from unified_net.evaluation.run import evaluate, format_report
+    from unified_net.outputs import atomic_write, check_outputs
 
+    if args.json_out:  # refused before the evaluation, not after it
+        check_outputs({"--json": args.json_out}, [args.checkpoint], overwrite=args.overwrite)
     sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
     if args.source:
         sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
@@ -49,8 +55,7 @@ def run(args: argparse.Namespace) -> int:
     print(format_report(result))
     if args.json_out:
         out = Path(args.json_out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2) + "\n")
+        atomic_write(out, lambda f: f.write((json.dumps(result, indent=2) + "\n").encode()))
         print(f"metrics written to {out}")
     return 0
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from unified_net.checkpoint import task_metadata
 from unified_net.config import Config
 from unified_net.decoder import PyramidDecoder, up2
 from unified_net.model import UnifiedNet
+from unified_net.outputs import staged
 from unified_net.preprocess import MEAN_RGB, STD_RGB
 
 INPUT_NAME = "image"
@@ -291,7 +293,9 @@ def read_metadata(model_proto) -> dict[str, object]:
     return {p.key[len(METADATA_PREFIX):]: json.loads(p.value) for p in model_proto.metadata_props if p.key.startswith(METADATA_PREFIX)}
 
 
-def write_metadata(path: str | Path, props: dict[str, str]) -> None:
+def write_metadata(path: str | Path, props: dict[str, str], dest: str | Path | None = None) -> None:
+    """Set metadata properties of the ONNX file `path` and save it, weights included, as one
+    self-contained file to `dest` (default: in place)."""
     import onnx
 
     model = onnx.load(str(path))
@@ -300,7 +304,7 @@ def write_metadata(path: str | Path, props: dict[str, str]) -> None:
     model.metadata_props.extend(keep)
     for k, v in props.items():
         model.metadata_props.add(key=k, value=v)
-    onnx.save(model, str(path))
+    onnx.save(model, str(dest or path))
 
 
 def _export_graph(model: nn.Module, out: Path, hw: tuple[int, int], names: list[str], log) -> str:
@@ -353,20 +357,24 @@ def export_onnx(
         check_cpu_friendly(model, graph_model, hw)
     with torch.no_grad():
         names = list(graph_model(torch.zeros(1, 3, *hw)).keys())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    exporter = _export_graph(graph_model, out, hw, names, log)
-    write_metadata(out, onnx_metadata(cfg, "cpu-friendly" if fast else "published", hw) | {METADATA_PREFIX + "exporter": json.dumps(exporter)})
-    if check:
-        from unified_net.onnx_runner import OnnxRunner
+    # The exporter writes its weights beside the graph (NAME.onnx.data): export into a scratch
+    # folder, save one self-contained file to a temporary beside `out`, check that one, and only
+    # then rename it over `out` (a kill or a failed check leaves the previous model as it was).
+    with staged(out) as tmp, tempfile.TemporaryDirectory(prefix="unified-net-export-") as scratch:
+        graph = Path(scratch) / out.name
+        exporter = _export_graph(graph_model, graph, hw, names, log)
+        write_metadata(graph, onnx_metadata(cfg, "cpu-friendly" if fast else "published", hw) | {METADATA_PREFIX + "exporter": json.dumps(exporter)}, dest=tmp)
+        if check:
+            from unified_net.onnx_runner import OnnxRunner
 
-        runner = OnnxRunner(out, threads=1)
-        rng = np.random.default_rng(1)
-        for batch in (1, 2):
-            x = rng.standard_normal((batch, 3, *hw)).astype(np.float32)
-            errors = compare_outputs(runner(x), torch_outputs(model, x))
-            bad = {k: e for k, e in errors.items() if e > 1e-4}
-            if bad:
-                raise ExportError(f"{out}: ONNX Runtime outputs differ from torch at batch {batch}: {bad}")
+            runner = OnnxRunner(tmp, threads=1)
+            rng = np.random.default_rng(1)
+            for batch in (1, 2):
+                x = rng.standard_normal((batch, 3, *hw)).astype(np.float32)
+                errors = compare_outputs(runner(x), torch_outputs(model, x))
+                bad = {k: e for k, e in errors.items() if e > 1e-4}
+                if bad:
+                    raise ExportError(f"{out}: ONNX Runtime outputs differ from torch at batch {batch}: {bad}")
     return out
 
 

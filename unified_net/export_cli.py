@@ -12,14 +12,17 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from unified_net.cli import positive_int
+
     parser.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
     parser.add_argument("--out", required=True, help="output .onnx path")
-    parser.add_argument("--height", type=int, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
-    parser.add_argument("--width", type=int, help="input width recorded in the model (multiple of 32)")
+    parser.add_argument("--height", type=positive_int, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
+    parser.add_argument("--width", type=positive_int, help="input width recorded in the model (multiple of 32)")
     parser.add_argument("--published", action="store_true", help="export the graph as built (no BN folding / ConvT rewrite / channel padding)")
     parser.add_argument("--int8", action="store_true", help="also write an INT8 (static QDQ) model next to --out as NAME.int8.onnx")
     parser.add_argument("--calib", help="calibration frames for --int8: KIND:PATH data spec (as eval --data), image folder, MCAP log or video")
-    parser.add_argument("--calib-frames", type=int, default=64, help="at most this many calibration frames (every 4th is held out for the accuracy check)")
+    parser.add_argument("--calib-frames", type=positive_int, default=64, help="at most this many calibration frames (every 4th is held out for the accuracy check)")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
 def int8_path(out: Path) -> Path:
@@ -29,12 +32,15 @@ def int8_path(out: Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     from unified_net.checkpoint import load_model
     from unified_net.export import default_input_size, export_onnx
+    from unified_net.outputs import check_outputs
 
     if args.int8 and not args.calib:
         raise ValueError("--int8 needs --calib SRC (a KIND:PATH data spec, an image folder, an MCAP log or a video)")
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise ValueError(f"--out {out}: the file name must end in .onnx")
+    outputs = {"--out": out} | ({"--int8 output": int8_path(out)} if args.int8 else {})
+    check_outputs(outputs, [args.checkpoint, args.calib], overwrite=args.overwrite)
     model, cfg = load_model(args.checkpoint)
     hw = default_input_size(cfg)
     if args.height or args.width:

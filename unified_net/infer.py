@@ -28,6 +28,7 @@ import cv2
 from tqdm import tqdm
 
 from unified_net.image_sources import ImageSource, SourceFrame
+from unified_net.outputs import check_outputs, staged
 from unified_net.preprocess import prepare
 from unified_net.results import Frame
 
@@ -159,7 +160,11 @@ def run_pipeline(
                     continue
                 summary.decoded += 1
                 t0 = time.perf_counter()
-                x, lb = prepare(sf.image, short_side=short_side)
+                try:
+                    x, lb = prepare(sf.image, short_side=short_side)
+                except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
+                    summary.skipped[str(err)] += 1
+                    continue
                 timings = {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
                 if not _put(inputs, (sf, x, lb, timings), stop):
                     return
@@ -253,23 +258,21 @@ def run_pipeline(
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from unified_net.cli import positive_int, seconds
+
     p.add_argument("input", type=Path, help="an MCAP recording, a folder of images or a video file")
     p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
     p.add_argument("--jsonl", type=Path, default=None, help="write one JSON line of results per frame")
     p.add_argument("--mcap-out", type=Path, default=None, help="write an MCAP with the images and foxglove.ImageAnnotations")
-    p.add_argument("--every", type=int, default=1, metavar="N", help="process every Nth frame of each topic")
-    p.add_argument("--start", type=float, default=None, metavar="S", help="skip frames before S seconds from the start")
-    p.add_argument("--end", type=float, default=None, metavar="S", help="stop after S seconds from the start")
+    p.add_argument("--every", type=positive_int, default=1, metavar="N", help="process every Nth frame of each topic")
+    p.add_argument("--start", type=seconds, default=None, metavar="S", help="skip frames before S seconds from the start")
+    p.add_argument("--end", type=seconds, default=None, metavar="S", help="stop after S seconds from the start")
     p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
-    p.add_argument("--threads", type=int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--threads", type=positive_int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--overwrite", action="store_true", help="replace output files that already exist")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _partial(path: Path) -> Path:
-    """Temporary name beside the output (same folder, so the final move is atomic)."""
-    return path.with_name(f".{path.stem}.partial{path.suffix}")
 
 
 def load_runner(model: Path | None, backend: str | None, threads: int | None):
@@ -303,42 +306,42 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     from unified_net.memory import reuse_freed_memory
 
     reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
-    outputs = {k: getattr(args, k) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
+    outputs = {k: Path(getattr(args, k)) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
+    # Refused before any work: an output over the input or the model, or over another output.
+    check_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [args.input, args.model], overwrite=args.overwrite)
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
     runner, parser, short_side = load_runner(args.model, args.backend, args.threads)
     from unified_net.jsonl_writer import JsonlWriter
     from unified_net.mcap_results import McapResultsWriter
     from unified_net.rerun_log import RerunLogger
 
-    partial = {k: _partial(Path(p)) for k, p in outputs.items()}
-    for p in partial.values():
-        p.parent.mkdir(parents=True, exist_ok=True)
+    # Each output is written to a temporary beside it; the writers close first (LIFO), then
+    # the temporaries are renamed into place, or removed when the run failed.
     with ExitStack() as stack:
+        partial = {k: stack.enter_context(staged(p)) for k, p in outputs.items()}
         writers: list = []
-        try:
-            if "rrd" in partial:
-                writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics)))
-            if "jsonl" in partial:
-                writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
-            if "mcap_out" in partial:
-                writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
-            summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame)
-        except BaseException:
-            stack.close()
-            for p in partial.values():
-                p.unlink(missing_ok=True)
-            raise
-    for key, p in partial.items():
-        os.replace(p, outputs[key])
-        summary.notes.append(f"wrote {outputs[key]}")
+        if "rrd" in partial:
+            writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics)))
+        if "jsonl" in partial:
+            writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
+        if "mcap_out" in partial:
+            writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
+        summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame)
+    summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)
     summary.notes[:0] = source.notes
     return summary
 
 
 def run(args: argparse.Namespace) -> int:
+    from unified_net import signals
+
+    if not any(getattr(args, k) is not None for k in ("rrd", "jsonl", "mcap_out")):
+        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
     summary = infer(args)
     print(summary.report(), file=sys.stderr)
+    if summary.processed == 0 and not summary.interrupted:
+        print("warning: no frame was processed" + (" (every frame was skipped)" if summary.read else " (no frame in the chosen window, topics and --every)"), file=sys.stderr)
     if args.rrd is not None:
         print(f"open it with: rerun {args.rrd}", file=sys.stderr)
-    return 130 if summary.interrupted else 0
+    return signals.exit_code() if summary.interrupted else 0

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from unified_net.config import Config
+from unified_net.outputs import staged
 from unified_net.preprocess import Letterbox, prepare
 
 HOLDOUT_EVERY = 4  # every 4th frame is held out for the accuracy check
@@ -103,8 +104,7 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
     props = {p.key: p.value for p in model.metadata_props}
     props[METADATA_PREFIX + "graph"] = json.dumps("int8")
     props[METADATA_PREFIX + "calibration_frames"] = json.dumps(len(frames))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
+    with staged(out) as final, tempfile.TemporaryDirectory() as tmp:
         # Shape inference + ORT's own graph clean-up first, as onnxruntime recommends.
         from onnxruntime.quantization.shape_inference import quant_pre_process
 
@@ -114,8 +114,9 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
         except Exception as err:  # the pre-processing is an optimisation, not a requirement
             log(f"quantization pre-processing skipped ({type(err).__name__}: {str(err)[:120]})")
             pre = fp32_path
+        quantized = Path(tmp) / "int8.onnx"
         quantize_static(
-            str(pre), str(out), _reader(frames, input_name),
+            str(pre), str(quantized), _reader(frames, input_name),
             quant_format=QuantFormat.QDQ, per_channel=True,
             activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,  # U8S8: the VNNI kernels
             calibrate_method=CalibrationMethod.MinMax,
@@ -123,7 +124,7 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
             op_types_to_quantize=["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"],
             extra_options={"WeightSymmetric": True, "ActivationSymmetric": False},
         )
-    write_metadata(out, props)
+        write_metadata(quantized, props, dest=final)  # one self-contained file, renamed over `out` last
     return out
 
 

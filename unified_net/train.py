@@ -24,10 +24,25 @@ from unified_net.config import Config, dump_config
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
 from unified_net.model import build_model, build_tasks, split_outputs
+from unified_net.outputs import stale_temps
 
 
 class TrainingError(RuntimeError):
     """Training cannot go on (non-finite loss, unusable data); the message says where."""
+
+
+RUN_FILES = ("config.yaml", "metrics.jsonl", "last.pt", "best.pt")
+
+
+def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to start a new run over the files of an earlier one in `out` (TrainingError naming
+    them) unless it is resumed or `overwrite` is given: a new run would replace its checkpoints
+    and append its metrics to the old ones."""
+    if resume and overwrite:
+        raise TrainingError("--resume continues a run and --overwrite starts one from scratch: pass one of them")
+    found = [name for name in RUN_FILES if (Path(out) / name).exists()]
+    if found and not resume and not overwrite:
+        raise TrainingError(f"{out}: already holds a run ({', '.join(found)}); pass --resume to continue it or --overwrite to start again from scratch")
 
 
 def compute_losses(outputs: dict[str, torch.Tensor], targets: dict, tasks: dict) -> tuple[torch.Tensor, dict[str, float], dict[str, torch.Tensor]]:
@@ -125,8 +140,9 @@ class Trainer:
     config trains the same on any number of processes (and a run can resume on another).
     """
 
-    def __init__(self, cfg: Config, out_dir: str | Path, train_sources=None, val_sources=None, log=print, progress: bool = True, rank: int = 0, world_size: int = 1):
-        self.cfg, self.log, self.progress = cfg, log, progress
+    def __init__(self, cfg: Config, out_dir: str | Path, train_sources=None, val_sources=None, log=print, progress: bool = True, rank: int = 0, world_size: int = 1,
+                 overwrite: bool = False):
+        self.cfg, self.log, self.progress, self.overwrite = cfg, log, progress, overwrite
         self.rank, self.world = rank, world_size
         self.out = Path(out_dir)
         t = cfg.train
@@ -169,14 +185,20 @@ class Trainer:
         self.epoch, self.step, self.best = 0, 0, None
         self.consumed = 0  # indices of this rank's shard of the current epoch already trained on
         self.history: list[dict] = []
+        self.undefined_metrics: set[str] = set()  # metric names validation left undefined (None)
 
     # -- run folder and checkpoints ----------------------------------------------------------
     def prepare_out(self) -> None:
-        """Rank 0: create the run folder, drop temporaries of a write that was killed, write the
-        resolved config; a folder that cannot be written is a TrainingError naming it."""
+        """Rank 0: create the run folder, drop temporaries of a write that was killed (and with
+        `overwrite` the files of an earlier run), write the resolved config; a folder that cannot
+        be written is a TrainingError naming it."""
         try:
             self.out.mkdir(parents=True, exist_ok=True)
-            for stale in self.out.glob(".*.tmp"):  # atomic_write's temporaries: a write that was killed
+            for name in RUN_FILES if self.overwrite else ():
+                if (self.out / name).exists():
+                    (self.out / name).unlink()
+                    self.log(f"removed {self.out / name} of the earlier run (--overwrite)")
+            for stale in stale_temps(self.out):  # atomic_write's temporaries: a write that was killed
                 stale.unlink()
                 self.log(f"removed {stale.name}, left by an interrupted write")
             atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(self.cfg).encode()))
@@ -314,7 +336,12 @@ class Trainer:
             self.log(f"warning: {msg}; batch skipped (train.nan_policy=skip)")
             self.optimizer.zero_grad(set_to_none=True)
             return None
-        raise TrainingError(f"{msg}; stopped (train.nan_policy=stop). The last good checkpoint is {self.out / 'last.pt'}")
+        raise TrainingError(f"{msg}; stopped (train.nan_policy=stop). {self.last_good()}")
+
+    def last_good(self) -> str:
+        """Where a stopped run can be resumed from, as a sentence for its error message."""
+        last = self.out / "last.pt"
+        return f"The last good checkpoint is {last}" if self.rank != 0 or last.is_file() else f"No checkpoint was written yet (nothing in {self.out} to resume)"
 
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
@@ -357,6 +384,8 @@ class Trainer:
                     walk(f"{prefix}.{k}", v)
             elif isinstance(node, (int, float)) and not isinstance(node, bool):
                 flat[prefix] = float(node)
+            elif node is None:  # undefined this time (no ground truth of a class), but a metric
+                self.undefined_metrics.add(prefix)
 
         walk("val", {k: v for k, v in result.items() if k != "num_images"})
         return flat
@@ -365,6 +394,10 @@ class Trainer:
         name = self.cfg.train.best_metric
         key = "val.loss" if name == "loss" else (name if name in metrics else f"val.{name}")
         if key not in metrics:
+            if self.rank == 0 and key not in self.undefined_metrics:  # misspelt: best.pt would be just the first epoch
+                self.save("last")
+                known = ", ".join(sorted(k.removeprefix("val.") for k in metrics)) or "none"
+                raise TrainingError(f"train.best_metric {name!r}: validation produces no such metric; it produces: {known}. {self.last_good()}")
             return self.best is None
         value, lower = metrics[key], name == "loss" or name.endswith("loss")
         if self.best is None or (value < self.best if lower else value > self.best):
@@ -379,11 +412,18 @@ class Trainer:
                 f.write(json.dumps(row) + "\n")
 
     def run(self, resume: str | Path | None = None) -> dict:
-        t = self.cfg.train
         if self.rank == 0:
             self.prepare_out()
         if resume:
             self.resume(resume)
+        try:
+            return self._loop()
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the step in flight is discarded
+            self.log(f"interrupted at step {self.step} (epoch {self.epoch}). {self.last_good()}")
+            raise
+
+    def _loop(self) -> dict:
+        t = self.cfg.train
         backend = f", {torch.distributed.get_backend()}" if self.world > 1 else ""
         self.log(f"{self.world} process(es){backend} on {t.device}: effective batch size {t.batch_size} ({self.local_batch} per process), {self.steps_per_epoch} steps per epoch")
         self.model.train()
@@ -404,7 +444,7 @@ class Trainer:
                 if self.step >= self.total_steps:
                     break
             if n and self.step == steps_before:
-                raise TrainingError(f"every batch of epoch {self.epoch} was non-finite and skipped; stopped. The last good checkpoint is {self.out / 'last.pt'}")
+                raise TrainingError(f"every batch of epoch {self.epoch} was non-finite and skipped; stopped. {self.last_good()}")
             if self.consumed >= epoch_end:
                 self.epoch += 1
                 self.consumed = 0

@@ -16,6 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a config key, e.g. --set train.lr=3e-4 (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default: the folder of --resume PATH, else runs/<config stem>-<time>)")
     p.add_argument("--resume", nargs="?", const="auto", default=None, metavar="PATH", help="resume from PATH, or from <out>/last.pt when no path is given")
+    p.add_argument("--overwrite", action="store_true", help="start from scratch in a run folder that holds an earlier run (its checkpoints and metrics are removed)")
     p.add_argument("--device", default=None, help="cpu (default) or cuda[:N]; overrides train.device (under torchrun each rank takes cuda:LOCAL_RANK)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -39,8 +40,11 @@ def run(args: argparse.Namespace) -> int:
         resume = Path(args.resume) if args.resume else None
         out = Path(args.out) if args.out else resume.parent if resume else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
     from unified_net.distributed import train_maybe_distributed
+    from unified_net.train import check_run_folder
 
-    summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress)
+    # Every rank checks here, before any of them can write (rank 0 writes after DDP's start-up).
+    check_run_folder(out, resume is not None, args.overwrite)
+    summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress, overwrite=args.overwrite)
     if summary is not None:
         print(f"done: {summary['steps']} steps, {summary['epochs']} epochs in {summary['seconds']:.0f} s; checkpoints in {out}")
     return 0

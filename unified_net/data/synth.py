@@ -48,6 +48,7 @@ from tqdm import tqdm
 
 from unified_net.config import SourceConfig
 from unified_net.data.sample import Sample
+from unified_net.outputs import staged
 from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
 
 MIN_VISIBLE_PIXELS = 6
@@ -1386,6 +1387,7 @@ def bench_synth(n: int = 50, width: int = 640, height: int = 480, league: str = 
 
 CATEGORY_IDS = {name: i + 1 for i, name in enumerate(DETECTION_CLASSES)}
 ANNOTATIONS_FILE = "annotations.json"
+COMPLETE_FILE = "COMPLETE"  # written last: a folder without it was not finished
 
 
 def coco_categories() -> list[dict]:
@@ -1454,26 +1456,34 @@ def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, 
     keypoints; each image entry also names its mask file and group). Image i is the same
     scene as SyntheticSource(count, seed, ...)[i]. Returns the annotation file's path."""
     out = Path(out_dir)
-    ann_path = out / ANNOTATIONS_FILE
-    if ann_path.exists() and not overwrite:
-        raise SynthError(f"{ann_path} already exists (pass overwrite=True / --overwrite to replace it)")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not overwrite:
+            raise SynthError(f"{out} already exists and is not empty (pass overwrite=True / --overwrite to replace a dataset written by synth)")
+        if not (out / ANNOTATIONS_FILE).is_file():
+            raise SynthError(f"{out}: not a dataset written by `unified-net synth` (no {ANNOTATIONS_FILE}); not replacing it, choose another --out")
     if not 1 <= quality <= 100:
         raise SynthError(f"JPEG quality must lie in 1..100, got {quality}")
     source = SyntheticSource(count, seed, width, height, league)
-    (out / "images").mkdir(parents=True, exist_ok=True)
-    (out / "masks").mkdir(parents=True, exist_ok=True)
-    images, annotations = [], []
-    for i, sample in enumerate(tqdm(source, total=len(source), desc="rendering", unit="img", disable=None if progress else True)):
-        name = f"{i:06d}"
-        if not cv2.imwrite(str(out / "images" / f"{name}.jpg"), sample.image, [cv2.IMWRITE_JPEG_QUALITY, quality]):
-            raise SynthError(f"{out / 'images' / (name + '.jpg')}: could not write the image")
-        cv2.imwrite(str(out / "masks" / f"{name}.png"), sample.seg)
-        images.append({"id": i + 1, "file_name": f"{name}.jpg", "mask_file": f"{name}.png", "width": width, "height": height, "group": sample.group, "camera": sample.meta["camera"]})
-        annotations += coco_annotations(sample, i + 1, len(annotations) + 1)
-    info = {"description": "unified-net synthetic RoboCup scenes", "seed": seed, "count": count, "league": league, "width": width, "height": height,
-            "images_dir": "images", "masks_dir": "masks", "segmentation_classes": ["background", "field", "lines"]}
-    ann_path.write_text(json.dumps({"info": info, "images": images, "categories": coco_categories(), "annotations": annotations}))
-    return ann_path
+    # Rendered into a temporary folder beside `out` and renamed over it at the end, so the
+    # folder is complete or absent (or the previous dataset), never images of one seed under
+    # the labels of another.
+    with staged(out) as tmp:
+        (tmp / "images").mkdir(parents=True)
+        (tmp / "masks").mkdir()
+        images, annotations = [], []
+        for i, sample in enumerate(tqdm(source, total=len(source), desc="rendering", unit="img", disable=None if progress else True)):
+            name = f"{i:06d}"
+            if not cv2.imwrite(str(tmp / "images" / f"{name}.jpg"), sample.image, [cv2.IMWRITE_JPEG_QUALITY, quality]):
+                raise SynthError(f"{out / 'images' / (name + '.jpg')}: could not write the image")
+            if not cv2.imwrite(str(tmp / "masks" / f"{name}.png"), sample.seg):
+                raise SynthError(f"{out / 'masks' / (name + '.png')}: could not write the mask")
+            images.append({"id": i + 1, "file_name": f"{name}.jpg", "mask_file": f"{name}.png", "width": width, "height": height, "group": sample.group, "camera": sample.meta["camera"]})
+            annotations += coco_annotations(sample, i + 1, len(annotations) + 1)
+        info = {"description": "unified-net synthetic RoboCup scenes", "seed": seed, "count": count, "league": league, "width": width, "height": height,
+                "images_dir": "images", "masks_dir": "masks", "segmentation_classes": ["background", "field", "lines"]}
+        (tmp / ANNOTATIONS_FILE).write_text(json.dumps({"info": info, "images": images, "categories": coco_categories(), "annotations": annotations}))
+        (tmp / COMPLETE_FILE).write_text(json.dumps({"images": count}) + "\n")
+    return out / ANNOTATIONS_FILE
 
 
 def _generate_options(cfg: SourceConfig) -> dict:
@@ -1505,6 +1515,8 @@ def load_synthetic(cfg: SourceConfig) -> Sequence[Sample]:
         raise SynthError(f"{folder}: synthetic dataset folder not found (or use path: generate)")
     if not ann_path.is_file():
         raise SynthError(f"{ann_path}: not found; {folder} is not a folder written by `unified-net synth --out`")
+    if not (folder / COMPLETE_FILE).is_file():
+        raise SynthError(f"{folder}: incomplete synthetic dataset (no {COMPLETE_FILE} marker: its writing was interrupted); render it again with `unified-net synth --out {folder} --overwrite`")
     try:
         data = json.loads(ann_path.read_text())
         images, annotations, categories = data["images"], data["annotations"], data["categories"]

@@ -28,6 +28,7 @@ from unified_net.data.synth import (
     sample_robot_look, sample_world, walking_pose,
 )
 from unified_net.mcap_io import Ros2ImageWriter
+from unified_net.outputs import staged
 from unified_net.vocab import KEYPOINT_NAMES
 
 IMAGE_TOPIC = "/camera/image_raw/compressed"
@@ -251,9 +252,10 @@ def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, incl
 
 
 def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, width: int = 640, height: int = 480,
-                 league: str = "kid", quality: int = 80, include_masks: bool = True, progress: bool = True) -> dict:
-    """Simulate and record a match (see the module docstring). Returns a summary dict:
-    path, frames, bytes, first/last stamp in ns."""
+                 league: str = "kid", quality: int = 80, include_masks: bool = True, progress: bool = True, overwrite: bool = False) -> dict:
+    """Simulate and record a match (see the module docstring) into a temporary file renamed to
+    `out_mcap` at the end; an existing file is replaced only with `overwrite`. Returns a
+    summary dict: path, frames, bytes, first/last stamp in ns."""
     if not seconds > 0:
         raise SynthError(f"seconds must be positive, got {seconds}")
     if not 0 < fps <= 120:
@@ -265,13 +267,15 @@ def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, wi
     out = Path(out_mcap)
     if not out.parent.is_dir():
         raise SynthError(f"{out.parent}: output folder does not exist")
+    if out.is_dir() or (out.exists() and not overwrite):
+        raise SynthError(f"{out} already exists" + (" and is a folder" if out.is_dir() else " (pass overwrite=True / --overwrite to replace it)"))
     rng = np.random.default_rng(seed)
     sim = MatchSimulation(rng, width, height, league)
     n = max(1, int(round(seconds * fps)))
     dt = 1.0 / fps
     previous = None
     stamps = []
-    with Ros2ImageWriter(out) as writer:
+    with staged(out) as tmp, Ros2ImageWriter(tmp) as writer:
         for i in tqdm(range(n), desc="recording", unit="frame", disable=None if progress else True):
             if i:
                 sim.step(dt)
