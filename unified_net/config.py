@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 
 class Strict(BaseModel):
@@ -20,7 +20,7 @@ class Strict(BaseModel):
 class InputSize(Strict):
     height: int = 384  # training canvas (the paper warps to 384x384)
     width: int = 384
-    test_short_side: int = 384  # inference: short side, long side rounded up to 64
+    test_short_side: int = Field(384, gt=0, le=4096)  # inference: short side, long side rounded up to 64
 
     @field_validator("height", "width")
     @classmethod
@@ -33,7 +33,7 @@ class InputSize(Strict):
 class ModelConfig(Strict):
     backbone: Literal["resnet18", "resnet34", "resnet50"] = "resnet18"
     pretrained: str | None = None  # local torchvision/timm state dict (safetensors or torch file)
-    planes: int = 128  # decoder lateral/step channels
+    planes: int = Field(128, gt=0)  # decoder lateral/step channels
     input: InputSize = Field(default_factory=InputSize)
 
 
@@ -45,11 +45,11 @@ class SourceConfig(Strict):
     path: str
     name: str | None = None  # defaults to the folder/file stem
     images: str | None = None  # image folder where the loader cannot infer it
-    weight: float = 1.0  # sampling weight when sources are mixed
+    weight: float = Field(1.0, ge=0, allow_inf_nan=False)  # sampling weight when sources are mixed
     split: Literal["all", "train", "val"] = "all"
-    val_fraction: float = 0.15  # share of groups (videos / sequences) held out for "val"
+    val_fraction: float = Field(0.15, ge=0, le=1)  # share of groups (videos / sequences) held out for "val"
     split_seed: int = 0
-    limit: int | None = None  # use at most this many samples (smoke tests)
+    limit: int | None = Field(None, ge=1)  # use at most this many samples (smoke tests)
     options: dict[str, Any] = Field(default_factory=dict)
 
     @classmethod
@@ -66,46 +66,53 @@ class AugmentConfig(Strict):
     NimbRoNet3-like photometric ranges."""
 
     enabled: bool = True
-    flip: float = 0.5
+    flip: float = Field(0.5, ge=0, le=1)  # probability
     scale: tuple[float, float] = (0.5, 1.5)
-    rotation: float = 40.0  # degrees, uniform in [-r, r]
-    translation: float = 0.4  # share of the canvas size
-    brightness: float = 0.3
-    contrast: float = 0.3
-    saturation: float = 0.3
-    hue: float = 0.03  # share of the hue circle
-    blur: float = 0.2  # probability of a Gaussian blur
-    noise: float = 0.02  # std of additive noise in [0, 1] units
+    rotation: float = Field(40.0, ge=0, le=180)  # degrees, uniform in [-r, r]
+    translation: float = Field(0.4, ge=0, le=1)  # share of the canvas size
+    brightness: float = Field(0.3, ge=0, le=1)
+    contrast: float = Field(0.3, ge=0, le=1)
+    saturation: float = Field(0.3, ge=0, le=1)
+    hue: float = Field(0.03, ge=0, le=0.5)  # share of the hue circle
+    blur: float = Field(0.2, ge=0, le=1)  # probability of a Gaussian blur
+    noise: float = Field(0.02, ge=0, le=1)  # std of additive noise in [0, 1] units
+
+    @field_validator("scale")
+    @classmethod
+    def _scale_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0 < v[0] <= v[1] < float("inf"):
+            raise ValueError(f"must be [low, high] with 0 < low <= high, got {list(v)}")
+        return v
 
 
 class DataConfig(Strict):
     train: list[SourceConfig] = Field(default_factory=list)
     val: list[SourceConfig] = Field(default_factory=list)
     augment: AugmentConfig = Field(default_factory=AugmentConfig)
-    max_bad_fraction: float = 0.05  # stop when more samples than this are unreadable
+    max_bad_fraction: float = Field(0.05, ge=0, le=1)  # stop when more samples than this are unreadable
     cache_images: bool = True  # decode once, keep in RAM
 
 
 class TrainConfig(Strict):
-    epochs: int = 200
-    batch_size: int = 16
-    lr: float = 1e-4
-    weight_decay: float = 1e-4
+    epochs: int = Field(200, ge=1)
+    batch_size: int = Field(16, ge=1)
+    lr: float = Field(1e-4, gt=0, allow_inf_nan=False)
+    weight_decay: float = Field(1e-4, ge=0, allow_inf_nan=False)
     schedule: Literal["constant", "cosine", "onecycle"] = "constant"
-    warmup_steps: int = 0
+    warmup_steps: int = Field(0, ge=0)
     seed: int = 0
-    val_every: int = 1  # epochs
+    val_every: int = Field(1, ge=1)  # epochs
     best_metric: str = "loss"  # "loss" (lower is better) or e.g. "robot_pose.AP" (higher)
-    checkpoint_every_steps: int = 0  # 0: only at epoch ends
-    num_workers: int = 0
-    threads: int | None = None  # torch intra-op threads; None = torch default
-    device: str = "cpu"
+    checkpoint_every_steps: int = Field(0, ge=0)  # 0: only at epoch ends
+    num_workers: int = Field(0, ge=0)
+    threads: int | None = Field(None, ge=1)  # torch intra-op threads; None = torch default
+    device: str = Field("cpu", pattern=r"^(cpu|cuda(:\d+)?)$")
     channels_last: bool = True
-    grad_clip: float | None = None
+    grad_clip: float | None = Field(None, gt=0, allow_inf_nan=False)  # a negative value would flip the gradient
     nan_policy: Literal["stop", "skip"] = "stop"
     sync_bn: bool = False
     bf16: bool = False
-    max_steps: int | None = None  # stop after this many optimiser steps (smoke tests)
+    max_steps: int | None = Field(None, ge=1)  # stop after this many optimiser steps (smoke tests)
     deterministic: bool = False
 
 
@@ -126,6 +133,15 @@ class Config(Strict):
             if name not in TASKS:
                 raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}")
         return {name: (opts or {}) for name, opts in v.items()}
+
+    @model_validator(mode="after")
+    def _best_metric_of_a_task(self) -> "Config":
+        # The full list (loss terms, evaluation metrics) is known at the first validation, which
+        # checks it again; a metric of a task the config does not train can never appear.
+        name = self.train.best_metric.removeprefix("val.")
+        if name != "loss" and name.split(".")[0] not in self.tasks:
+            raise ValueError(f"train.best_metric {self.train.best_metric!r}: must be 'loss' or a metric of a configured task ({', '.join(self.tasks)}), e.g. {next(iter(self.tasks))}.<metric>")
+        return self
 
 
 class ConfigError(ValueError):
@@ -155,7 +171,14 @@ def apply_overrides(tree: dict, overrides: list[str]) -> dict:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. train.lr=3e-4")
-        _set_dotted(tree, key.strip(), yaml.safe_load(raw))
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML ({str(err).splitlines()[0]})") from None
+        try:
+            _set_dotted(tree, key.strip(), value)
+        except (IndexError, ValueError, TypeError, AttributeError):
+            raise ConfigError(f"--set {item!r}: {key.strip()} names no place in the config (a list index out of range, or a key below a plain value)") from None
     return tree
 
 
@@ -189,9 +212,11 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Config:
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     try:
-        tree = yaml.safe_load(path.read_text()) or {}
+        tree = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}); a config is a YAML text file") from None
     if not isinstance(tree, dict):
         raise ConfigError(f"{path}: the top level must be a mapping")
     tree = apply_overrides(tree, overrides or [])
