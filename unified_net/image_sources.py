@@ -18,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from unified_net.image_limits import decode
 from unified_net.mcap_io import ImageMessage, McapImageReader
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
@@ -86,9 +87,7 @@ def media_type_of(data: bytes, format_hint: str = "") -> str | None:
 
 def decode_encoded(data: bytes) -> np.ndarray | None:
     """JPEG/PNG/... bytes -> (h, w, 3) uint8 BGR, or None when OpenCV cannot decode them."""
-    if not data:
-        return None
-    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    return decode(data)  # ImageTooLarge (a ValueError) above the pixel limit, before decoding
 
 
 @dataclass
@@ -116,8 +115,11 @@ def decode_message(msg: ImageMessage, index: int) -> SourceFrame:
     if msg.compressed:
         frame.encoded = msg.data
         frame.media_type = media_type_of(msg.data, msg.format)
-        frame.image = decode_encoded(msg.data)
-        if frame.image is None:
+        try:
+            frame.image = decode_encoded(msg.data)
+        except ValueError as e:
+            frame.error = str(e)
+        if frame.image is None and frame.error is None:
             frame.error = f"corrupt {msg.format or 'compressed'} image"
     else:
         try:
@@ -155,7 +157,7 @@ class ImageSource:
             raise FileNotFoundError(f"{self.path}: no such file or folder")
         if self.path.is_dir():
             self.kind = "folder"
-            self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
             if not self._files:
                 raise ImageSourceError(f"{self.path}: no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in this folder")
             if start_s is not None or end_s is not None:
@@ -214,11 +216,15 @@ class ImageSource:
                 continue
             t0 = time.perf_counter()
             data = file.read_bytes()
-            image = decode_encoded(data)
+            error = None
+            try:
+                image = decode_encoded(data)
+            except ValueError as e:
+                image, error = None, f"{file.name}: {e}"
             media_type = media_type_of(data)
             frame = SourceFrame(index, DEFAULT_TOPIC, file.name, None, None, image, data if media_type else None, media_type)
             if image is None:
-                frame.error = f"corrupt image file {file.suffix.lower()}"
+                frame.error = error or f"corrupt image file {file.suffix.lower()}"
             frame.decode_ms = (time.perf_counter() - t0) * 1e3
             yield frame
 

@@ -42,11 +42,17 @@ class Letterbox:
         return (min(self.net_h, round(self.orig_h * self.scale)), min(self.net_w, round(self.orig_w * self.scale)))
 
 
+MAX_ASPECT = 8  # long side / short side of an image the network is run on
+
+
 def fit_size(orig_h: int, orig_w: int, short_side: int = 384, multiple: int = 64) -> tuple[int, int]:
     """Test-time input size (net_h, net_w) as in the paper: short side `short_side`, the long
     side rounded up to `multiple` (640x480 -> 512x384)."""
     if orig_h <= 0 or orig_w <= 0:
         raise ValueError(f"image size must be positive, got {orig_w}x{orig_h}")
+    if max(orig_h, orig_w) > MAX_ASPECT * min(orig_h, orig_w):
+        # Scaled to the short side, a 10x1000 strip would become a 384x38400 input (gigabytes).
+        raise ValueError(f"image of {orig_w}x{orig_h}: sides more than {MAX_ASPECT}:1 apart; not a camera frame")
     scale = short_side / min(orig_h, orig_w)
     net_h = int(math.ceil(orig_h * scale / multiple - 1e-6) * multiple)
     net_w = int(math.ceil(orig_w * scale / multiple - 1e-6) * multiple)

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from unified_net.config import SourceConfig
 from unified_net.data.sample import Sample
+from unified_net.image_limits import ImageTooLarge, read_image
 from unified_net.data.sampling import split_by_group
 from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
 
@@ -135,7 +136,11 @@ def _materialise(records: list[_Record], cfg: SourceConfig, progress: bool, max_
         if not rec.image_path.is_file():
             bad.append(f"{rec.image_path}: image file not found")
             continue
-        image = cv2.imread(str(rec.image_path), cv2.IMREAD_COLOR)
+        try:
+            image = read_image(rec.image_path)
+        except ImageTooLarge as err:
+            bad.append(f"{rec.image_path}: {err}")
+            continue
         if image is None:
             bad.append(f"{rec.image_path}: not a decodable image")
             continue
@@ -163,6 +168,20 @@ def _check_class(name: str, where: str) -> str:
 
 def _boxes_array(boxes: list[list[float]]) -> np.ndarray:
     return np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+
+
+def _check_box(box: list[float], h: int, w: int, where: str) -> list[float]:
+    """xyxy box -> the box clipped to the image; DataError (a bad record, not a negative) when
+    it is not finite, inverted or empty, or lies wholly outside the image."""
+    if not np.isfinite(box).all():
+        raise DataError(f"{where}: box {box} is not finite")
+    x1, y1, x2, y2 = box
+    if not (x2 > x1 and y2 > y1):
+        raise DataError(f"{where}: box {box} is inverted or empty (needs xmax > xmin, ymax > ymin)")
+    clipped = [max(0.0, x1), max(0.0, y1), min(float(w), x2), min(float(h), y2)]
+    if not (clipped[2] > clipped[0] and clipped[3] > clipped[1]):
+        raise DataError(f"{where}: box {box} lies outside the {w}x{h} image")
+    return clipped
 
 
 # ---------------------------------------------------------------------------------------
@@ -264,6 +283,8 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                 if kps.size != 3 * len(file_names):
                     raise DataError(f"{where}: annotation {ann.get('id')} has {kps.size // 3} keypoints, expected {len(file_names)}")
                 kps = kps.reshape(-1, 3)[order]
+                if not np.isfinite(kps).all():
+                    raise DataError(f"{where}: annotation {ann.get('id')} has non-finite keypoint values")
                 outside = (kps[:, 2] > 0) & ((kps[:, 0] < 0) | (kps[:, 1] < 0) | (kps[:, 0] > w) | (kps[:, 1] > h))
                 if outside.any():
                     log.warning("%s: annotation %s has keypoints outside the image; marked unlabelled", where, ann.get("id"))
@@ -377,7 +398,7 @@ def _read_yolo_boxes(path: Path, names: list[str], h: int, w: int) -> tuple[list
         if not 0 <= cls_id < len(names):
             raise DataError(f"{path}:{n}: class id {cls_id} outside the {len(names)} names")
         x1, y1 = (cx - bw / 2) * w, (cy - bh / 2) * h
-        boxes.append([max(0.0, x1), max(0.0, y1), min(float(w), x1 + bw * w), min(float(h), y1 + bh * h)])
+        boxes.append(_check_box([x1, y1, x1 + bw * w, y1 + bh * h], h, w, f"{path}:{n}"))
         classes.append(names[cls_id])
     return boxes, classes
 
@@ -390,9 +411,29 @@ def _lut(mapping: dict[int, str | None]) -> np.ndarray:
     return lut
 
 
-def _fit_mask(mask: np.ndarray, image: np.ndarray) -> np.ndarray:
+def _read_mask(path: Path) -> np.ndarray:
+    """Mask file -> array as stored; DataError when it is undecodable or above the pixel limit."""
+    try:
+        mask = read_image(path, cv2.IMREAD_UNCHANGED)
+    except ImageTooLarge as err:
+        raise DataError(f"{path}: {err}") from None
+    if mask is None:
+        raise DataError(f"{path}: not a decodable mask")
+    return mask
+
+
+MASK_ASPECT_TOLERANCE = 0.1  # a mask may be stored at another resolution, not at another shape
+
+
+def _fit_mask(mask: np.ndarray, image: np.ndarray, where: Path) -> np.ndarray:
+    """Mask -> the image's size (nearest neighbour); DataError when its aspect ratio differs by
+    more than MASK_ASPECT_TOLERANCE or it is under 1/8 of the image on a side: stretched, such
+    a mask would label the wrong pixels."""
     h, w = image.shape[:2]
-    if mask.shape[:2] != (h, w):
+    mh, mw = mask.shape[:2]
+    if (mh, mw) != (h, w):
+        if abs((mw / mh) / (w / h) - 1) > MASK_ASPECT_TOLERANCE or mh * 8 < h or mw * 8 < w:
+            raise DataError(f"{where}: mask is {mw}x{mh}, the image {w}x{h}: not the same picture")
         mask = cv2.resize(mask, (w, h), interpolation=cv2.INTER_NEAREST)
     return mask
 
@@ -443,11 +484,9 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
             }
             mask_path = seg_dir / (image_path.stem + ".png") if seg_dir else None
             if mask_path is not None and mask_path.is_file():
-                mask = cv2.imread(str(mask_path), cv2.IMREAD_UNCHANGED)
-                if mask is None:
-                    raise DataError(f"{mask_path}: not a decodable mask")
+                mask = _read_mask(mask_path)
                 # YOEO masks carry the class id in every channel.
-                fields["seg"] = lut[_fit_mask(mask if mask.ndim == 2 else mask[..., 0], image)]
+                fields["seg"] = lut[_fit_mask(mask if mask.ndim == 2 else mask[..., 0], image, mask_path)]
             return fields
 
         return labels
@@ -551,7 +590,7 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
             return found.group(0)
         return image.stem if opts.group_by == "file" else blocks[image.stem]
 
-    def labels_for(entry) -> Callable[[np.ndarray], dict]:
+    def labels_for(entry, xml: Path) -> Callable[[np.ndarray], dict]:
         def labels(image: np.ndarray) -> dict:
             if isinstance(entry, DataError):
                 raise entry
@@ -560,12 +599,14 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
                 return {"boxes": _boxes_array([]), "box_classes": [], "det_labelled": classes}
             boxes, classes, _ = entry
             keep = [i for i, c in enumerate(classes) if c in labelled]
+            h, w = image.shape[:2]
+            boxes = [_check_box(b, h, w, str(xml)) for b in boxes]
             return {"boxes": _boxes_array([boxes[i] for i in keep]), "box_classes": [classes[i] for i in keep], "det_labelled": labelled}
 
         return labels
 
     records = [
-        _Record(image, image.name, group_of(image), labels_for(entry))
+        _Record(image, image.name, group_of(image), labels_for(entry, image.with_suffix(".xml")))
         for image, entry in parsed.items()
         if entry is not None or opts.missing_xml != "skip"
     ]
@@ -649,10 +690,8 @@ def load_seg_masks(cfg: SourceConfig, progress: bool = True, max_bad_fraction: f
             image_path = by_stem.get(mask_path.stem, image_dir / (mask_path.stem + ".jpg"))
 
             def labels(image: np.ndarray, mask_path: Path = mask_path) -> dict:
-                mask = cv2.imread(str(mask_path), cv2.IMREAD_UNCHANGED)
-                if mask is None:
-                    raise DataError(f"{mask_path}: not a decodable mask")
-                return {"seg": _fit_mask(_decode_mask(mask, opts, mask_path), image)}
+                mask = _read_mask(mask_path)
+                return {"seg": _fit_mask(_decode_mask(mask, opts, mask_path), image, mask_path)}
 
             records.append(_Record(image_path, image_path.relative_to(root).as_posix(), mask_path.stem, labels))
     if not records:
