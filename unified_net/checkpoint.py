@@ -9,6 +9,7 @@ epoch, step, sampler and RNG states. A shipped model (.safetensors) holds the we
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,9 @@ def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float3
             f"{path}: weights do not match the architecture in its config "
             f"({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} of another shape, e.g. {(missing + unexpected + shapes)[:3]})"
         ) from None
+    bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:  # it runs, but every output is meaningless: say so instead of exiting 0 in silence
+        print(f"warning: {path}: {len(bad)} weight tensors hold NaN or inf (e.g. {bad[0]}); the network's outputs are meaningless", file=sys.stderr)
     return model.eval(), cfg
 
 

@@ -183,12 +183,15 @@ def apply_overrides(tree: dict, overrides: list[str]) -> dict:
 
 
 def _format_errors(err: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid config"]
+    """One line for one problem ("FILE: invalid config: KEY: problem"), else one line per key."""
+    lines = []
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"])
-        msg = "unknown key (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"]
-        lines.append(f"  {loc}: {msg}")
-    return "\n".join(lines)
+        msg = "unknown key (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
+        lines.append(f"{loc}: {msg}" if loc else msg)
+    if len(lines) == 1:
+        return f"{source}: invalid config: {lines[0]}"
+    return "\n  ".join([f"{source}: invalid config"] + lines)
 
 
 def validate_tree(tree: dict, source: str = "<config>") -> Config:
