@@ -50,6 +50,8 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
+    if path.suffix.lower() == ".onnx":
+        raise CheckpointError(f"{path}: an ONNX model, not a checkpoint; this command needs the .pt or .safetensors it was exported from (infer runs .onnx files with --model)")
     if path.suffix == ".safetensors":
         from safetensors import safe_open
         from safetensors.torch import load_file
@@ -62,7 +64,10 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
             raise CheckpointError(f"{path}: not a readable safetensors file ({err})") from None
         if "config" not in meta:
             raise CheckpointError(f"{path}: safetensors file has no unified-net config in its metadata")
-        return {"format": meta.get("format", FORMAT), "config": json.loads(meta["config"]), "metadata": json.loads(meta.get("metadata", "{}")), "model": tensors}
+        try:
+            return {"format": meta.get("format", FORMAT), "config": json.loads(meta["config"]), "metadata": json.loads(meta.get("metadata", "{}")), "model": tensors}
+        except json.JSONDecodeError as err:
+            raise CheckpointError(f"{path}: the unified-net metadata (config/metadata) is not valid JSON ({err})") from None
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:

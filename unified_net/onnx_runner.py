@@ -58,7 +58,10 @@ class OnnxRunner:
         from unified_net.export import METADATA_PREFIX
 
         props = self.session.get_modelmeta().custom_metadata_map
-        return {k[len(METADATA_PREFIX):]: json.loads(v) for k, v in props.items() if k.startswith(METADATA_PREFIX)}
+        try:
+            return {k[len(METADATA_PREFIX):]: json.loads(v) for k, v in props.items() if k.startswith(METADATA_PREFIX)}
+        except json.JSONDecodeError as err:
+            raise CheckpointError(f"{self.path}: the unified-net metadata is not valid JSON ({err})") from None
 
     @property
     def config(self) -> Config:

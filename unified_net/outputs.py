@@ -58,6 +58,8 @@ def staged(path: str | Path) -> Iterator[Path]:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"{path}: cannot create its folder {path.parent}: {err.strerror or err}") from None
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: cannot write into {path.parent}")
     tmp = temp_beside(path)
     try:
         yield tmp

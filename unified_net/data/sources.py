@@ -212,10 +212,10 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
         with warnings.catch_warnings():  # pycocotools' numpy-2 copy= deprecation, not ours
             warnings.simplefilter("ignore", DeprecationWarning)
             return mask_utils.decode(rle).astype(np.uint8)
-    except (KeyError, TypeError, ValueError) as err:
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
         if isinstance(err, DataError):
             raise
-        raise DataError(f"{where}: unreadable crowd segmentation ({err})") from None
+        raise DataError(f"{where}: unreadable or missing crowd segmentation ({type(err).__name__}: {err})") from None
 
 
 def _keypoint_order(file_names: list[str], rename: dict[str, str], where: str) -> list[int]:
@@ -249,6 +249,12 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
         raise DataError(f"{ann_path}: a COCO file needs 'images' and 'annotations' lists") from None
     if not images:
         raise DataError(f"{ann_path}: the annotation file lists no images")
+    for i, im in enumerate(images):
+        if not isinstance(im, dict) or "id" not in im or not isinstance(im.get("file_name"), str):
+            raise DataError(f"{ann_path}: images[{i}] needs an 'id' and a 'file_name' (a COCO image entry)")
+    for i, ann in enumerate(annotations):
+        if not isinstance(ann, dict):
+            raise DataError(f"{ann_path}: annotations[{i}] is not an object")
 
     cats = [c for c in categories if opts.category is None or c.get("name") == opts.category]
     if opts.category is not None and not cats:
@@ -279,7 +285,10 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                 if ann.get("iscrowd"):
                     crowd |= _crowd_mask(ann.get("segmentation"), h, w, where)
                     continue
-                kps = np.asarray(ann.get("keypoints", []), dtype=np.float32)
+                try:
+                    kps = np.asarray(ann.get("keypoints", []), dtype=np.float32)
+                except (ValueError, TypeError):
+                    raise DataError(f"{where}: annotation {ann.get('id')}: keypoints are not a flat list of numbers") from None
                 if kps.size != 3 * len(file_names):
                     raise DataError(f"{where}: annotation {ann.get('id')} has {kps.size // 3} keypoints, expected {len(file_names)}")
                 kps = kps.reshape(-1, 3)[order]

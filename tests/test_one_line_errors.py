@@ -1,0 +1,89 @@
+"""Inputs that used to end in a stack trace, or in a message naming neither file nor key, are
+one line naming the file and the problem, with exit code 2 (real files: an ONNX model exported
+by torch, a safetensors file, COCO JSON with real PNGs, the real CLI)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from unified_net.checkpoint import save_checkpoint
+from unified_net.cli import main
+from unified_net.config import SourceConfig, load_config
+from unified_net.data.sources import load_source
+from unified_net.model import UnifiedNet
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory, repo_root):
+    cfg = load_config(repo_root / "configs" / "tiny.yaml")
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_checkpoint(path, UnifiedNet(cfg).eval(), cfg)
+    return path
+
+
+def one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    return err
+
+
+def test_eval_and_export_given_an_onnx_model_say_what_it_is(tmp_path, capsys):
+    onnx_path = tmp_path / "model.onnx"
+    torch.onnx.export(torch.nn.Conv2d(3, 4, 3).eval(), (torch.zeros(1, 3, 32, 32),), str(onnx_path), dynamo=False)
+    expected = f"error: {onnx_path}: an ONNX model, not a checkpoint; this command needs the .pt or .safetensors it was exported from (infer runs .onnx files with --model)"
+    assert main(["eval", "--checkpoint", str(onnx_path), "--data", f"images:{tmp_path}", "--no-progress"]) == 2
+    assert one_line(capsys) == expected
+    assert main(["export", "--checkpoint", str(onnx_path), "--out", str(tmp_path / "again.onnx")]) == 2
+    assert one_line(capsys) == expected
+
+
+def test_safetensors_with_broken_metadata_names_the_file(tmp_path, capsys):
+    path = tmp_path / "model.safetensors"
+    save_file({"w": torch.zeros(2)}, str(path), metadata={"config": "{broken", "metadata": "{}"})
+    assert main(["export", "--checkpoint", str(path), "--out", str(tmp_path / "m.onnx")]) == 2
+    err = one_line(capsys)
+    assert err.startswith(f"error: {path}: the unified-net metadata (config/metadata) is not valid JSON (")
+
+
+def _coco(tmp_path, images, annotations) -> str:
+    (tmp_path / "images").mkdir(exist_ok=True)
+    for name in ("a.png", "b.png"):
+        cv2.imwrite(str(tmp_path / "images" / name), np.full((120, 160, 3), 90, np.uint8))
+    cat = {"id": 1, "name": "robot", "keypoints": ["head", "trunk", "right_hand", "left_hand", "right_foot", "left_foot"]}
+    path = tmp_path / "ann.json"
+    path.write_text(json.dumps({"images": images, "annotations": annotations, "categories": [cat]}))
+    return str(path)
+
+
+def test_coco_image_without_file_name_is_one_line(tmp_path, tiny_ckpt, capsys):
+    ann = _coco(tmp_path, [{"id": 1, "file_name": "a.png"}, {"id": 2}], [])
+    assert main(["eval", "--checkpoint", str(tiny_ckpt), "--data", f"coco_keypoints:{ann}", "--no-progress"]) == 2
+    assert one_line(capsys) == f"error: {ann}: images[1] needs an 'id' and a 'file_name' (a COCO image entry)"
+
+
+def test_coco_crowd_without_segmentation_and_ragged_keypoints_are_bad_records(tmp_path):
+    images = [{"id": 1, "file_name": "a.png"}, {"id": 2, "file_name": "b.png"}]
+    anns = [{"id": 7, "image_id": 1, "category_id": 1, "iscrowd": 1},
+            {"id": 8, "image_id": 2, "category_id": 1, "keypoints": [[1, 2], [3]]}]
+    ann = _coco(tmp_path, images, anns)
+    samples = load_source(SourceConfig(kind="coco_keypoints", path=ann), progress=False, max_bad_fraction=1.0)
+    assert len(samples) == 0
+    assert samples.skipped[0].startswith(f"{ann} image a.png: unreadable or missing crowd segmentation (")
+    assert samples.skipped[1] == f"{ann} image b.png: annotation 8: keypoints are not a flat list of numbers"
+
+
+def test_outputs_that_cannot_be_written_are_one_line(tmp_path, tiny_ckpt, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("in the way")
+    assert main(["synth", "--out", str(blocker / "ds"), "--count", "1", "--width", "64", "--height", "48", "--no-progress"]) == 2
+    assert one_line(capsys).startswith(f"error: {blocker / 'ds'}: cannot create its folder {blocker}: ")
+    assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(blocker / "m.onnx")]) == 2
+    assert one_line(capsys) == f"error: --out {blocker / 'm.onnx'}: cannot write into {blocker}"
+    assert blocker.read_text() == "in the way"
