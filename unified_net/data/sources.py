@@ -193,6 +193,10 @@ class CocoKeypointsOptions(_Options):
     rename: dict[str, str] = {}  # file keypoint name -> vocab.KEYPOINT_NAMES name
     category: str | None = None  # None: every category that has keypoints
     ungrouped_block: int = 25  # images without youtube_url: groups of this many sorted names
+    # Also label robot detections: each pose's keypoint span as a "robot" box (anchor = bottom
+    # centre, between the feet), in images where every pose shows its head and a foot (elsewhere
+    # the span would put the anchor at a knee or a shoulder, so such images stay unlabelled).
+    robot_boxes: bool = False
 
 
 def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
@@ -234,7 +238,8 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
     """COCO keypoint JSON (HumanoidRobotPose quirks handled) -> pose samples.
 
     boxes: the keypoint span of each pose (the stored bbox is [x, y, h, w] in HRP and is
-    ignored) with class "robot"; det_labelled stays None, so they are no detection labels.
+    ignored) with class "robot"; det_labelled stays None, so they are no detection labels,
+    unless options.robot_boxes labels the class robot.
     Crowd regions (iscrowd RLE: robots nobody labelled) become valid=0 pixels.
     """
     opts = _options(CocoKeypointsOptions, cfg)
@@ -302,7 +307,10 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                     poses.append(kps)
             keypoints = np.stack(poses).astype(np.float32) if poses else np.zeros((0, len(KEYPOINT_NAMES), 3), np.float32)
             spans = [[*p[p[:, 2] > 0, :2].min(axis=0), *p[p[:, 2] > 0, :2].max(axis=0)] for p in keypoints]
+            head, feet = KEYPOINT_NAMES.index("head"), [KEYPOINT_NAMES.index("left_foot"), KEYPOINT_NAMES.index("right_foot")]
+            whole = all(p[head, 2] > 0 and (p[feet, 2] > 0).any() for p in keypoints)
             return {
+                "det_labelled": frozenset({"robot"}) if opts.robot_boxes and whole else None,
                 "keypoints": keypoints,
                 "boxes": _boxes_array(spans),
                 "box_classes": ["robot"] * len(spans),
@@ -848,6 +856,24 @@ def load_synthetic_source(cfg: SourceConfig, progress: bool = True, max_bad_frac
     return SampleList(_select(list(scenes), cfg), [])
 
 
+class PackedOptions(_Options):
+    source: str | None = None  # the pack's source of this name; None: all of it
+
+
+def load_packed(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
+    """A data pack written by `unified_net.gpu_recipe pack` (unified_net.data.pack) -> its samples."""
+    from unified_net.data.pack import read_pack
+
+    opts = _options(PackedOptions, cfg)
+    path = _existing(cfg.path, "data pack", want_dir=False)
+    try:
+        samples = read_pack(path, opts.source)
+    except ValueError as err:
+        raise DataError(str(err)) from None
+    name = source_name(cfg)
+    return SampleList(_select([s.copy_with(source=name) for s in samples], cfg), [])
+
+
 LOADERS: dict[str, Callable[..., SampleList]] = {
     "coco_keypoints": load_coco_keypoints,
     "yolo": load_yolo,
@@ -856,6 +882,7 @@ LOADERS: dict[str, Callable[..., SampleList]] = {
     "seg_masks": load_seg_masks,
     "images": load_images,
     "synthetic": load_synthetic_source,
+    "packed": load_packed,
 }
 
 
