@@ -316,6 +316,16 @@ def _load(config: str, checkpoint: str | None, seed: int = 0):
     return build_model(cfg, log=lambda *_: None).eval(), cfg
 
 
+def write_rows(path: str | None, rows: list) -> None:
+    """The rows as a JSON list to `path` (None: nothing), atomically: a report of a run that was
+    cut short never replaces the previous one. Replacing it is what `make bench` is for."""
+    if path:
+        from unified_net.outputs import atomic_write
+
+        atomic_write(Path(path), lambda f: f.write(json.dumps([asdict(r) for r in rows], indent=1).encode()))
+        print(f"wrote {path}")
+
+
 def run_training_bench(args: argparse.Namespace) -> int:
     from unified_net.config import load_config
     from unified_net.train_bench import bench_training, report
@@ -323,10 +333,7 @@ def run_training_bench(args: argparse.Namespace) -> int:
     config = (args.config or [str(TRAIN_CONFIG)])[0]
     rows = bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
     print("\n".join(report(rows)))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=1))
-        print(f"wrote {args.json}")
+    write_rows(args.json, rows)
     return 0
 
 
@@ -335,6 +342,10 @@ def run(args: argparse.Namespace) -> int:
 
     from unified_net.memory import reuse_freed_memory
 
+    if args.json:  # a folder or an unwritable place is refused before the minutes of measuring
+        from unified_net.outputs import check_outputs
+
+        check_outputs({"--json": args.json}, [], overwrite=True)
     if args.train:
         return run_training_bench(args)
     if not args.config:
@@ -376,8 +387,5 @@ def run(args: argparse.Namespace) -> int:
         rate = bench_synth(args.synth)
         verdict = "PASS" if rate >= 50 else "MISS"
         print(f"synthetic renderer: {rate:.1f} images/s at 640x480 on one core (target >= 50) {verdict}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=1))
-        print(f"wrote {args.json}")
+    write_rows(args.json, rows)
     return 0

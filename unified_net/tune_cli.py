@@ -9,15 +9,17 @@ Out: the chosen per-class blob thresholds and pose grouping thresholds, with the
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from unified_net.cli import positive_int
+
     p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
     p.add_argument("--data", action="append", default=None, metavar="KIND:PATH", help="labelled data, as for eval (repeatable; default: the config's data.val)")
     p.add_argument("--source", action="append", default=None, metavar="NAME", help="only the config's data.val source(s) of this name (repeatable)")
     p.add_argument("--out", required=True, help="where to write the checkpoint with the chosen operating points (.pt or .safetensors)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -29,8 +31,9 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.evaluation.run import load_samples
     from unified_net.runners import TorchRunner
 
-    if Path(args.out).resolve() == Path(args.checkpoint).resolve():
-        raise ValueError(f"--out {args.out} is the checkpoint itself: write the tuned copy elsewhere")
+    from unified_net.outputs import check_outputs
+
+    check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it
     model, cfg = load_model(args.checkpoint)
     sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
     if args.source:
