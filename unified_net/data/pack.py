@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from unified_net.data.sample import Sample
+from unified_net.outputs import staged
 from unified_net.vocab import KEYPOINT_NAMES
 
 FORMAT = "unified-net-pack-1"
@@ -55,9 +56,9 @@ def write_pack(out: str | Path, sources: Iterable[tuple[str, Sequence[Sample]]],
     """(name, samples) pairs -> one zip at `out` (written beside it, then renamed).
     -> {"samples": N, "bytes": size, "per_source": {name: N}}."""
     out = Path(out)
-    tmp = out.with_name(f".{out.name}.tmp")
     entries, per_source = [], {}
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as z:  # JPEG/PNG do not compress further
+    # The zip closes first, then the temporary is renamed over `out` (removed on any failure).
+    with staged(out) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as z:  # JPEG/PNG do not compress further
         for name, samples in sources:
             per_source[name] = len(samples)
             for sample in samples:
@@ -81,7 +82,6 @@ def write_pack(out: str | Path, sources: Iterable[tuple[str, Sequence[Sample]]],
                         entry[mask] = True
                 entries.append(entry)
         z.writestr("index.json", json.dumps({"format": FORMAT, "short_side": short_side, "samples": entries}))
-    tmp.replace(out)
     return {"samples": len(entries), "bytes": out.stat().st_size, "per_source": per_source}
 
 
