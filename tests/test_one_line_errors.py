@@ -87,3 +87,17 @@ def test_outputs_that_cannot_be_written_are_one_line(tmp_path, tiny_ckpt, capsys
     assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(blocker / "m.onnx")]) == 2
     assert one_line(capsys) == f"error: --out {blocker / 'm.onnx'}: cannot write into {blocker}"
     assert blocker.read_text() == "in the way"
+
+
+def test_nan_weights_are_named_in_a_warning(tmp_path, repo_root, capsys):
+    cfg = load_config(repo_root / "configs" / "tiny.yaml")
+    model = UnifiedNet(cfg)
+    name, param = next(iter(model.named_parameters()))
+    with torch.no_grad():
+        param.fill_(float("nan"))  # as a diverged training run leaves it
+    path = tmp_path / "diverged.pt"
+    save_checkpoint(path, model, cfg)
+    log = repo_root / "logs" / "sample_match.mcap"
+    assert main(["infer", str(log), "--model", str(path), "--end", "0.2", "--jsonl", str(tmp_path / "out.jsonl"), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {path}: 1 weight tensors hold NaN or inf (e.g. {name}); the network's outputs are meaningless" in err
