@@ -9,14 +9,14 @@ epoch, step, sampler and RNG states. A shipped model (.safetensors) holds the we
 from __future__ import annotations
 
 import json
-import os
-import secrets
+import sys
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from unified_net.config import Config, validate_tree
+from unified_net.outputs import atomic_write
 
 FORMAT = "unified-net/1"
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
@@ -25,38 +25,6 @@ DEFAULT_MODEL = WEIGHTS_DIR / "unified.safetensors"
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be read or does not fit; the message names the file."""
-
-
-def atomic_write(path: Path, write) -> None:
-    """Write through `write(file_object)` into a temporary file beside `path`, flush, fsync and
-    rename, so a crash never leaves a half-written file and the old one stays until then."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, unlike mkstemp's 0600
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)  # makes the rename itself survive a power cut
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _fsync_dir(folder: Path) -> None:
-    if os.name != "posix":
-        return  # directories cannot be opened for fsync on Windows
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def task_metadata(cfg: Config) -> dict[str, Any]:
@@ -82,6 +50,8 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
+    if path.suffix.lower() == ".onnx":
+        raise CheckpointError(f"{path}: an ONNX model, not a checkpoint; this command needs the .pt or .safetensors it was exported from (infer runs .onnx files with --model)")
     if path.suffix == ".safetensors":
         from safetensors import safe_open
         from safetensors.torch import load_file
@@ -94,7 +64,10 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
             raise CheckpointError(f"{path}: not a readable safetensors file ({err})") from None
         if "config" not in meta:
             raise CheckpointError(f"{path}: safetensors file has no unified-net config in its metadata")
-        return {"format": meta.get("format", FORMAT), "config": json.loads(meta["config"]), "metadata": json.loads(meta.get("metadata", "{}")), "model": tensors}
+        try:
+            return {"format": meta.get("format", FORMAT), "config": json.loads(meta["config"]), "metadata": json.loads(meta.get("metadata", "{}")), "model": tensors}
+        except json.JSONDecodeError as err:
+            raise CheckpointError(f"{path}: the unified-net metadata (config/metadata) is not valid JSON ({err})") from None
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:
@@ -129,6 +102,9 @@ def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float3
             f"{path}: weights do not match the architecture in its config "
             f"({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} of another shape, e.g. {(missing + unexpected + shapes)[:3]})"
         ) from None
+    bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:  # it runs, but every output is meaningless: say so instead of exiting 0 in silence
+        print(f"warning: {path}: {len(bad)} weight tensors hold NaN or inf (e.g. {bad[0]}); the network's outputs are meaningless", file=sys.stderr)
     return model.eval(), cfg
 
 

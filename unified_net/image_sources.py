@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from unified_net.image_limits import decode
 from unified_net.log_reader import ImageMessage, LogReader, is_log, open_log
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
@@ -86,9 +87,7 @@ def media_type_of(data: bytes, format_hint: str = "") -> str | None:
 
 def decode_encoded(data: bytes) -> np.ndarray | None:
     """JPEG/PNG/... bytes -> (h, w, 3) uint8 BGR, or None when OpenCV cannot decode them."""
-    if not data:
-        return None
-    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    return decode(data)  # ImageTooLarge (a ValueError) above the pixel limit, before decoding
 
 
 @dataclass
@@ -117,8 +116,11 @@ def decode_message(msg: ImageMessage, index: int) -> SourceFrame:
     if msg.compressed:
         frame.encoded = msg.data
         frame.media_type = media_type_of(msg.data, msg.format)
-        frame.image = decode_encoded(msg.data)
-        if frame.image is None:
+        try:
+            frame.image = decode_encoded(msg.data)
+        except ValueError as e:
+            frame.error = str(e)
+        if frame.image is None and frame.error is None:
             frame.error = f"corrupt {msg.format or 'compressed'} image"
     else:
         try:
@@ -159,7 +161,7 @@ class ImageSource:
             self.log = open_log(self.path, topics)
         elif self.path.is_dir():
             self.kind = "folder"
-            self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
             if not self._files:
                 bags = sorted(p.name for p in self.path.iterdir() if p.suffix.lower() in (".mcap", ".db3"))
                 hint = f"; it holds {', '.join(bags)} but no metadata.yaml (not a rosbag2 folder): pass the file instead" if bags else ""
@@ -215,11 +217,15 @@ class ImageSource:
                 continue
             t0 = time.perf_counter()
             data = file.read_bytes()
-            image = decode_encoded(data)
+            error = None
+            try:
+                image = decode_encoded(data)
+            except ValueError as e:
+                image, error = None, f"{file.name}: {e}"
             media_type = media_type_of(data)
             frame = SourceFrame(index, DEFAULT_TOPIC, file.name, None, None, image, data if media_type else None, media_type)
             if image is None:
-                frame.error = f"corrupt image file {file.suffix.lower()}"
+                frame.error = error or f"corrupt image file {file.suffix.lower()}"
             frame.decode_ms = (time.perf_counter() - t0) * 1e3
             yield frame
 
