@@ -20,9 +20,9 @@ from unified_net.data.sample import Sample
 from unified_net.evaluation.run import evaluate_samples
 
 BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05))
-PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
-LIMB_MIN_SHARES = (0.3, 0.5, 0.65, 0.8)
-LIMB_MIN_VALUES = (0.02, 0.05, 0.1, 0.2)
+PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
+LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
+LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
 
 
 def _fmt(value: float | None) -> str:
@@ -70,7 +70,8 @@ def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequ
     baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache)
 
     def evaluate(options: dict) -> dict:
-        return evaluate_samples(runner, options, samples, test_short_side, where, cache=cache)
+        """Options of one task -> the metrics of that task alone (the others not decoded)."""
+        return evaluate_samples(runner, {**task_options, **options}, samples, test_short_side, where, cache=cache, only=list(options))
 
     chosen: dict[str, dict] = {}
     report: list[str] = []

@@ -61,14 +61,15 @@ def evaluate_samples(
     where: str = "evaluation",
     progress: bool = False,
     cache: dict[int, dict[str, np.ndarray]] | None = None,
+    only: Sequence[str] | None = None,
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
     Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
     index -> raw maps) keeps the network's outputs, so that decoding options can be swept
-    without running the network again."""
+    without running the network again; `only` restricts the evaluation to some tasks."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
-    tasks = tasks_to_evaluate(list(task_options), samples, where)
+    tasks = [t for t in tasks_to_evaluate(list(task_options), samples, where) if only is None or t in only]
     parser = FrameParser({t: task_options[t] for t in tasks})
     pose = PoseEvaluator() if "robot_pose" in tasks else None
     det_opts = task_options.get("ball_goal", {})
