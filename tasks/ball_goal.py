@@ -22,13 +22,28 @@ class BallGoalOptions(TaskOptions):
     classes: list[str] = Field(default_factory=lambda: list(DETECTION_CLASSES))
     sigma: dict[str, float] = Field(default_factory=lambda: {"ball": 2.0, "goalpost": 2.0, "robot": 3.0})  # output cells
     box_size: bool = True
-    size_weight: float = 0.1
+    size_weight: float = Field(0.1, ge=0, allow_inf_nan=False)
     # "mse": linear maps, the paper's loss; "focal": sigmoid maps, CenterNet's penalty-reduced
     # focal loss, which learns sparse blobs much faster.
     heatmap_loss: Literal["mse", "focal"] = "mse"
     threshold: float | dict[str, float] = 0.3  # one for all classes, or per class (operating points)
-    nms_distance: float = 12.0  # input pixels
-    match_distance: float = 10.0  # input pixels, evaluation
+    nms_distance: float = Field(12.0, ge=0, allow_inf_nan=False)  # input pixels
+    match_distance: float = Field(10.0, gt=0, allow_inf_nan=False)  # input pixels, evaluation
+
+    @field_validator("threshold")
+    @classmethod
+    def _probability(cls, v):
+        values = v.values() if isinstance(v, dict) else [v]
+        if not all(0.0 <= t <= 1.0 for t in values):
+            raise ValueError(f"blob thresholds must lie in [0, 1], got {v}")
+        return v
+
+    @field_validator("sigma")
+    @classmethod
+    def _positive_sigma(cls, v):
+        if not all(s > 0 and s < float("inf") for s in v.values()):
+            raise ValueError(f"sigmas must be positive, got {v}")
+        return v
 
     @field_validator("classes")
     @classmethod

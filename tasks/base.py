@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from unified_net.data.sample import Sample
@@ -19,7 +19,7 @@ from unified_net.data.sample import Sample
 
 class TaskOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    weight: float = 1.0  # the task's weight in the total loss
+    weight: float = Field(1.0, ge=0, allow_inf_nan=False)  # the task's weight in the total loss
 
 
 class Task:

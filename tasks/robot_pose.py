@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from pydantic import Field
+
 import numpy as np
 
 from heads.common import focal_loss, masked_mean, weighted_mse
@@ -19,22 +21,22 @@ from unified_net.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 class RobotPoseOptions(TaskOptions):
     multi_scale: bool = True  # False: the single-scale ablation (no stride-2 branch)
     limb_encoding: Literal["heatmap", "paf"] = "heatmap"
-    sigma: float = 2.0  # keypoint Gaussian sigma in output cells (both scales)
-    limb_sigma: float = 8.0  # limb Gaussian sigma in input pixels
-    s2_planes: int | None = None  # channels of the stride-2 branch; None = decoder planes
+    sigma: float = Field(2.0, gt=0, allow_inf_nan=False)  # keypoint Gaussian sigma in output cells (both scales)
+    limb_sigma: float = Field(8.0, gt=0, allow_inf_nan=False)  # limb Gaussian sigma in input pixels
+    s2_planes: int | None = Field(None, gt=0)  # channels of the stride-2 branch; None = decoder planes
     # Keypoint maps: "mse" the paper's masked MSE (mean over cells); "weighted_mse" the same with
     # foreground cells weighted 1 + keypoint_foreground_weight * target; "focal" sigmoid maps and
     # CenterNet's penalty-reduced focal loss (per keypoint, normalised by the number of robots).
     keypoint_loss: Literal["mse", "weighted_mse", "focal"] = "mse"
-    keypoint_foreground_weight: float = 10.0
+    keypoint_foreground_weight: float = Field(10.0, ge=0, allow_inf_nan=False)
     # Limb maps: "mse" the mean over cells (the paper); "mse_per_mass" the sum over cells divided
     # by the target's mass (about one per robot limb), on the scale of the focal loss.
     limb_loss: Literal["mse", "mse_per_mass"] = "mse"
-    peak_threshold: float = 0.1
-    top_k: int = 10
-    max_robots: int = 10
-    limb_min_share: float = 0.8
-    limb_min_value: float = 0.05
+    peak_threshold: float = Field(0.1, ge=0, le=1)
+    top_k: int = Field(10, ge=1)
+    max_robots: int = Field(10, ge=1)
+    limb_min_share: float = Field(0.8, ge=0, le=1)
+    limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
 
 
 class RobotPoseTask(Task):

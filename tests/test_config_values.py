@@ -64,3 +64,24 @@ def test_a_config_that_is_not_utf8_is_named(tmp_path, capsys):
     cfg.write_bytes("tasks: {robot_pose: {}}\n# Größe\n".encode("latin-1"))
     assert main(["train", "--config", str(cfg)]) == 2
     assert capsys.readouterr().err.strip() == f"error: {cfg}: not UTF-8 text (byte 28); a config is a YAML text file"
+
+
+@pytest.mark.parametrize(
+    "task, key, value",
+    [
+        ("ball_goal", "weight", -1.0),
+        ("ball_goal", "threshold", 1.5),
+        ("ball_goal", "threshold", {"ball": -0.1}),
+        ("ball_goal", "sigma", {"ball": 0.0}),
+        ("robot_pose", "peak_threshold", 2.0),
+        ("robot_pose", "sigma", 0.0),
+        ("robot_pose", "top_k", 0),
+        ("robot_pose", "s2_planes", 0),
+        ("field_lines", "weight", float("nan")),
+    ],
+)
+def test_task_option_values_are_checked_naming_the_key(task, key, value):
+    from unified_net.config import ConfigError, validate_tree
+
+    with pytest.raises(ConfigError, match=rf"^cfg\.yaml: invalid config: tasks\.{task}\.{key}: "):
+        validate_tree({"tasks": {task: {key: value}}}, "cfg.yaml")

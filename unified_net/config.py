@@ -194,11 +194,12 @@ def apply_overrides(tree: dict, overrides: list[str]) -> dict:
     return tree
 
 
-def _format_errors(err: ValidationError, source: str) -> str:
-    """One line for one problem ("FILE: invalid config: KEY: problem"), else one line per key."""
+def _format_errors(err: ValidationError, source: str, prefix: str = "") -> str:
+    """One line for one problem ("FILE: invalid config: KEY: problem"), else one line per key;
+    `prefix` is the dotted path of the validated part (e.g. "tasks.ball_goal.")."""
     lines = []
     for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"])
+        loc = prefix + ".".join(str(p) for p in e["loc"])
         msg = "unknown key (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
         lines.append(f"{loc}: {msg}" if loc else msg)
     if len(lines) == 1:
@@ -212,10 +213,13 @@ def validate_tree(tree: dict, source: str = "<config>") -> Config:
 
     try:
         cfg = Config.model_validate(tree)
-        for name, opts in cfg.tasks.items():
-            TASKS[name].Options.model_validate(opts)
     except ValidationError as err:
         raise ConfigError(_format_errors(err, source)) from None
+    for name, opts in cfg.tasks.items():
+        try:
+            TASKS[name].Options.model_validate(opts)
+        except ValidationError as err:
+            raise ConfigError(_format_errors(err, source, f"tasks.{name}.")) from None
     # Store the task options fully resolved (defaults filled in).
     cfg.tasks = {name: TASKS[name].Options.model_validate(opts).model_dump() for name, opts in cfg.tasks.items()}
     return cfg
