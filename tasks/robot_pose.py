@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
-
 import numpy as np
+from pydantic import Field
 
 from heads.common import focal_loss, masked_mean, weighted_mse
 from heads.pose import PoseCodec, PoseHead, limb_channels

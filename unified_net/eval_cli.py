@@ -39,7 +39,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from unified_net.checkpoint import default_model_path
-    from unified_net.config import SourceConfig
     from unified_net.evaluation import EvaluationError
     from unified_net.evaluation.run import evaluate, format_report
     from unified_net.outputs import atomic_write, check_outputs
@@ -47,9 +46,7 @@ def run(args: argparse.Namespace) -> int:
     args.checkpoint = args.checkpoint or str(default_model_path())
     if args.json_out:  # refused before the evaluation, not after it
         check_outputs({"--json": args.json_out}, [args.checkpoint], overwrite=args.overwrite)
-    sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
-    if args.source:
-        sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
+    sources = sources_from_args(args)
     try:
         result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side)
     except EvaluationError as err:
@@ -61,6 +58,16 @@ def run(args: argparse.Namespace) -> int:
         atomic_write(out, lambda f: f.write((json.dumps(result, indent=2) + "\n").encode()))
         print(f"metrics written to {out}")
     return 0
+
+
+def sources_from_args(args: argparse.Namespace):
+    """--data specs and --source names -> SourceConfigs, or None (the config's data.val)."""
+    from unified_net.config import SourceConfig
+
+    sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
+    if args.source:
+        sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
+    return sources
 
 
 def named_val_sources(checkpoint: str, names: list[str]):

@@ -25,22 +25,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from unified_net.checkpoint import load_model, save_with_task_options
-    from unified_net.config import SourceConfig
-    from unified_net.eval_cli import named_val_sources
+    from unified_net.eval_cli import sources_from_args
     from unified_net.evaluation.operating_points import choose_operating_points
-    from unified_net.evaluation.run import load_samples
-    from unified_net.runners import TorchRunner
-
+    from unified_net.evaluation.run import load_samples, validation_sources
     from unified_net.outputs import check_outputs
+    from unified_net.runners import TorchRunner
 
     check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it
     model, cfg = load_model(args.checkpoint)
-    sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
-    if args.source:
-        sources = (sources or []) + named_val_sources(args.checkpoint, args.source)
-    sources = sources if sources is not None else list(cfg.data.val)
-    if not sources:
-        raise ValueError(f"{args.checkpoint}: its config names no validation sources (data.val); pass --data KIND:PATH")
+    sources = sources_from_args(args)
+    sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
     samples = load_samples(sources, progress=not args.no_progress)
     where = ", ".join(s.path for s in sources)
     chosen, report = choose_operating_points(TorchRunner(model, threads=args.threads), cfg.tasks, samples, cfg.model.input.test_short_side, where)

@@ -23,7 +23,7 @@ from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
 from unified_net.evaluation.detection import DetectionEvaluator
 from unified_net.evaluation.segmentation import ConfusionMatrix
 from unified_net.parser import FrameParser
-from unified_net.preprocess import prepare
+from unified_net.preprocess import Letterbox, prepare
 from unified_net.vocab import SEGMENTATION_CLASSES
 
 log = logging.getLogger(__name__)
@@ -60,12 +60,12 @@ def evaluate_samples(
     test_short_side: int = 384,
     where: str = "evaluation",
     progress: bool = False,
-    cache: dict[int, dict[str, np.ndarray]] | None = None,
+    cache: dict[int, tuple[dict[str, np.ndarray], Letterbox]] | None = None,
     only: Sequence[str] | None = None,
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
     Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
-    index -> raw maps) keeps the network's outputs, so that decoding options can be swept
+    index -> raw maps and letterbox) keeps the network's outputs, so that decoding options can be swept
     without running the network again; `only` restricts the evaluation to some tasks."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
@@ -81,13 +81,13 @@ def evaluate_samples(
         wanted = [t for t in tasks if LABEL_CHECKS[t](sample)]
         if not wanted:
             continue
-        batch, lb = prepare(sample.image, short_side=test_short_side)
-        if cache is None:
-            outputs = runner(batch)
-        elif index in cache:
-            outputs = cache[index]
+        if cache is not None and index in cache:
+            outputs, lb = cache[index]  # a sweep over decoding options: no network, no resize
         else:
-            outputs = cache[index] = runner(batch)
+            batch, lb = prepare(sample.image, short_side=test_short_side)
+            outputs = runner(batch)
+            if cache is not None:
+                cache[index] = (outputs, lb)
         (frame,) = parser.parse(outputs, [lb], image_ids=[sample.image_id])
         counted += 1
         if pose is not None and "robot_pose" in wanted:
@@ -132,6 +132,13 @@ def load_samples(sources: Sequence[SourceConfig], images_dir: str | None = None,
     return samples
 
 
+def validation_sources(cfg, checkpoint_path: str) -> list[SourceConfig]:
+    """The checkpoint config's data.val sources (the default data of eval and tune)."""
+    if not cfg.data.val:
+        raise EvaluationError(f"{checkpoint_path}: its config names no validation sources (data.val); pass --data KIND:PATH")
+    return list(cfg.data.val)
+
+
 def evaluate(
     checkpoint_path: str,
     sources: list[SourceConfig] | None = None,
@@ -147,10 +154,7 @@ def evaluate(
     from unified_net.runners import TorchRunner
 
     model, cfg = load_model(checkpoint_path)
-    if sources is None:
-        sources = list(cfg.data.val)
-        if not sources:
-            raise EvaluationError(f"{checkpoint_path}: its config names no validation sources (data.val); pass --data KIND:PATH")
+    sources = sources if sources is not None else validation_sources(cfg, checkpoint_path)
     samples = load_samples(sources, images_dir, progress, limit)
     where = ", ".join(s.path for s in sources)
     if short_side is not None and short_side <= 0:
