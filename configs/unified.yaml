@@ -7,20 +7,22 @@
 #   and posts keep the size the model sees live, and a third of the samples letterboxed whole
 #   (from step 1100 of the shipped run on: before, large robots were almost always cut);
 # - focal loss on the blob and keypoint heatmaps (sigmoid maps), limb MSE per target mass;
-# - started from the weights of the previous shipped model (train.init), whose heatmap readouts
-#   were trained with another loss and so start fresh (train.init_fresh).
+# - started from the weights of the previous shipped model (train.init). Shipped model history:
+#   run 1 (MSE, 1248 steps from scratch), run 2 (this recipe with limb_weight 1, HRP weight 0.36,
+#   2186 steps from run 1, heatmap readouts fresh), run 3 (this file: limb_weight 3 and more HRP
+#   samples, since pose is the weakest task and its limb maps stayed faint; 2300 steps from run 2).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
   planes: 128
   input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 at inference
 tasks:
-  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, peak_threshold: 0.2}
+  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2}
   ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.36,
+    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.45,
        options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.13,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
@@ -31,9 +33,8 @@ data:
     - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.05,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
     - {kind: yolo, path: ../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.01}
-    # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100
-    # steps, so validation runs about every 40 minutes on 2 cores.
-    - {kind: synthetic, path: generate, name: synthetic, weight: 0.28, options: {count: 16000, seed: 1, width: 640, height: 480}}
+    # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100 steps.
+    - {kind: synthetic, path: generate, name: synthetic, weight: 0.20, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:
     - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
@@ -50,18 +51,17 @@ data:
     rotation: 15
     translation: 0.1
 train:
-  epochs: 100               # the schedule is max_steps long: 2 epochs of 1093 steps
-  max_steps: 2186
+  epochs: 100               # the schedule is max_steps long: about 2 epochs of 1093 steps
+  max_steps: 2300
   batch_size: 16
-  lr: 1.0e-3
+  lr: 8.0e-4
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
   seed: 0
-  val_every: 1
+  val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
   grad_clip: 5.0
   init: unified_net/weights/unified.safetensors
-  init_fresh: [heads.ball_goal.heatmap.2, heads.robot_pose.s4.2, heads.robot_pose.s2.2]

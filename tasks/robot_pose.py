@@ -31,6 +31,7 @@ class RobotPoseOptions(TaskOptions):
     # Limb maps: "mse" the mean over cells (the paper); "mse_per_mass" the sum over cells divided
     # by the target's mass (about one per robot limb), on the scale of the focal loss.
     limb_loss: Literal["mse", "mse_per_mass"] = "mse"
+    limb_weight: float = Field(1.0, ge=0, allow_inf_nan=False)  # the limb term's weight inside the task loss
     peak_threshold: float = Field(0.1, ge=0, le=1)
     top_k: int = Field(10, ge=1)
     max_robots: int = Field(10, ge=1)
@@ -76,7 +77,7 @@ class RobotPoseTask(Task):
         s4 = outputs["s4"]
         losses = {
             "keypoints_s4": masked_mean(self.keypoint_terms(s4[:, nl:], targets["keypoints_s4"], targets["mask_s4"]), w),
-            "limbs": masked_mean(self.limb_terms(s4[:, :nl], targets["limbs"], targets["mask_s4"]), w),
+            "limbs": self.opts.limb_weight * masked_mean(self.limb_terms(s4[:, :nl], targets["limbs"], targets["mask_s4"]), w),
         }
         if self.opts.multi_scale:
             losses["keypoints_s2"] = masked_mean(self.keypoint_terms(outputs["s2"], targets["keypoints_s2"], targets["mask_s2"]), w)

@@ -107,6 +107,25 @@ def test_training_with_the_new_losses_halves_every_task_loss(tmp_path, keypoint_
     overfit_halves_every_task_loss(validate_tree(tiny_tree(tasks, max_steps=60)), tmp_path)
 
 
+def test_limb_weight_scales_only_the_limb_term():
+    from tasks import TASKS
+
+    cfg = validate_tree(tiny_tree())
+    model = build_model(cfg).eval()
+    sample = make_toy_samples(1)[0]
+    assert sample.keypoints is not None and len(sample.keypoints)
+    terms = {}
+    for weight in (1.0, 3.0):
+        task = TASKS["robot_pose"]("robot_pose", {**FOCAL_TASKS["robot_pose"], "limb_weight": weight})
+        targets = {k: torch.as_tensor(v)[None] for k, v in task.encode(sample, (128, 128)).items()}
+        with torch.no_grad():
+            out = model(torch.randn(1, 3, 128, 128, generator=torch.Generator().manual_seed(0)))
+        terms[weight] = task.loss({k.split(".", 1)[1]: v for k, v in out.items() if k.startswith("robot_pose.")}, targets)
+    assert terms[1.0]["limbs"] > 0
+    assert torch.isclose(terms[3.0]["limbs"], 3 * terms[1.0]["limbs"])
+    assert torch.equal(terms[3.0]["keypoints_s4"], terms[1.0]["keypoints_s4"])
+
+
 def test_per_class_thresholds_are_operating_points_of_the_parser():
     heat = np.zeros((1, 3, 16, 16), np.float32)
     heat[0, 0, 4, 4] = 0.45  # ball
