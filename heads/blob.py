@@ -5,6 +5,7 @@ Module: stride-4 features (B, C_in, H/4, W/4) -> {"heatmap": (B, C, H/4, W/4),
 or a sigmoid probability (focal-loss training); both are read alike. One Gaussian blob per object,
 anchored at the box centre (ball) or the bottom centre (goal post, robot). "size" holds
 the box width and height in input pixels / SIZE_SCALE, read at the anchor cell.
+Codec: boxes -> targets (`encode`), and one image's maps -> `results.Detection`s (`decode`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,10 @@ import torch
 from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.decoding import cell_to_input, find_peaks_per_map
+from heads.meta import OUTPUT_STRIDE
+from unified_net.preprocess import Letterbox
+from unified_net.results import Detection
 
 SIZE_SCALE = 64.0
 CENTRE_ANCHORED = frozenset({"ball"})  # every other class is anchored at its bottom centre
@@ -51,14 +56,20 @@ class BlobHead(nn.Module):
 
 
 class BlobCodec:
-    """Encode boxes into blob/size targets (decoding lives in unified_net.parser)."""
+    """Boxes <-> blob/size maps. `thresholds` (one per class, the operating points) and
+    `nms_distance` (input pixels) are used by decoding only."""
 
-    stride = 4
+    stride = OUTPUT_STRIDE
+    nms_kernel = 3
 
-    def __init__(self, classes: list[str], sigmas: dict[str, float], box_size: bool):
+    def __init__(self, classes: list[str], sigmas: dict[str, float], box_size: bool, thresholds: tuple[float, ...] | None = None, nms_distance: float = 12.0):
         self.classes = list(classes)
         self.sigmas = np.array([float(sigmas.get(c, 2.0)) for c in self.classes], np.float32)
         self.box_size = box_size
+        self.thresholds = tuple(thresholds) if thresholds is not None else (0.3,) * len(self.classes)
+        if len(self.thresholds) != len(self.classes):
+            raise ValueError(f"{len(self.thresholds)} thresholds for the classes {self.classes}")
+        self.nms_distance = float(nms_distance)
 
     def encode(self, boxes, box_classes, labelled, valid, hw: tuple[int, int]) -> dict[str, np.ndarray]:
         """Labels on an (H, W) canvas -> targets at stride 4:
@@ -85,3 +96,33 @@ class BlobCodec:
                         size[1, v, u] = (boxes[i, 3] - boxes[i, 1]) / SIZE_SCALE
                         size_mask[0, v, u] = 1.0
         return {"heatmap": heat, "class_weight": class_weight, "mask": pool_mask(valid, hw, s), "size": size, "size_mask": size_mask}
+
+    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict:
+        """{"heatmap": (C, h, w)[, "size": (2, h, w)]} of one image -> {"detections": tuple of
+        Detection in original pixels, best first}."""
+        heat, size = maps["heatmap"], maps.get("size")
+        s = self.stride
+        out = []
+        per_class = find_peaks_per_map(heat, min(self.thresholds), kernel=self.nms_kernel, min_distance=self.nms_distance / s)
+        limit = np.array([lb.orig_w, lb.orig_h], np.float32)
+        for cls, threshold, peaks in zip(self.classes, self.thresholds, per_class):
+            peaks = peaks[peaks[:, 2] > threshold]
+            if not len(peaks):
+                continue
+            anchors = cell_to_input(peaks[:, :2], s)
+            keep = lb.inside_content(anchors, slack=s / 2)
+            peaks, anchors = peaks[keep], anchors[keep]
+            points = np.clip(lb.to_original(anchors), 0, limit).tolist()
+            boxes: list = [None] * len(peaks)
+            if size is not None:
+                iu = np.clip(np.rint(peaks[:, 0]).astype(np.int64), 0, size.shape[2] - 1)
+                iv = np.clip(np.rint(peaks[:, 1]).astype(np.int64), 0, size.shape[1] - 1)
+                wh = size[:, iv, iu].T.astype(np.float64)  # (n, 2) box width, height in size units
+                wh = np.where(np.isfinite(wh), np.maximum(wh, 0.0), 0.0) * SIZE_SCALE
+                corners = [box_from_anchor(cls, x, y, bw, bh) for (x, y), (bw, bh) in zip(anchors.tolist(), wh.tolist())]
+                corners = np.clip(lb.to_original(np.array(corners).reshape(-1, 2, 2)), 0, limit)
+                boxes = [tuple(c) for c in corners.reshape(-1, 4).tolist()]
+            for score, (ox, oy), box in zip(peaks[:, 2].tolist(), points, boxes):
+                out.append(Detection(cls, min(1.0, score), ox, oy, box))
+        out.sort(key=lambda d: -d.score)
+        return {"detections": tuple(out)}

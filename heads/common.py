@@ -12,7 +12,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from unified_net.postprocess import input_to_cell as pixel_to_cell  # noqa: F401  (one convention, one place)
+from heads.decoding import input_to_cell as pixel_to_cell  # noqa: F401  (one convention, one place)
+from unified_net.vocab import SKELETON
+
+
+def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:
+    """Channels of the limb maps: one heatmap per limb, or an (x, y) PAF pair."""
+    return num_limbs * (2 if encoding == "paf" else 1)
 
 
 def output_conv(in_ch: int, out_ch: int) -> nn.Sequential:

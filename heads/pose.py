@@ -14,13 +14,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.common import FOCAL_PRIOR_BIAS, cell_centres, limb_channels, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
+from heads.pose_grouping import group_robots
 from unified_net.decoder import init_decoder_weights, lateral, step, up2
+from unified_net.preprocess import Letterbox
+from unified_net.results import RobotPose
 from unified_net.vocab import SKELETON
-
-
-def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:
-    return num_limbs * (2 if encoding == "paf" else 1)
 
 
 def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
@@ -75,14 +74,27 @@ def _segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarr
 
 
 class PoseCodec:
-    """Keypoints (R, K, 3) on an (H, W) canvas -> heatmap targets at strides 4 and 2."""
+    """Keypoints (R, K, 3) on an (H, W) canvas <-> heatmap maps at strides 4 and 2. Decoding
+    groups robots with `grouping`, the task's options (thresholds, top-k, limb rules)."""
 
-    def __init__(self, num_keypoints: int, sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool):
+    def __init__(self, num_keypoints: int, sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool, grouping=None):
         self.k = num_keypoints
         self.sigma = sigma
         self.limb_sigma = limb_sigma
         self.limb_encoding = limb_encoding
         self.multi_scale = multi_scale
+        self.grouping = grouping
+
+    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict:
+        """{"s4": (L + K + 1, h, w)[, "s2": (K + 1, 2h, 2w)]} of one image -> {"robots": tuple
+        of RobotPose in original pixels, best first}. Maps of the wrong shape: ValueError."""
+        grouped = group_robots(maps["s4"], maps.get("s2"), self.grouping)
+        if not grouped:
+            return {"robots": ()}
+        kps = np.stack([r.keypoints for r in grouped])  # (R, K, 3), one mapping for all robots
+        present = kps[..., 2] > 0
+        kps[..., :2] = np.where(present[..., None], np.clip(lb.to_original(kps[..., :2]), 0, [lb.orig_w, lb.orig_h]), kps[..., :2])
+        return {"robots": tuple(RobotPose(k, r.score) for k, r in zip(kps, grouped))}
 
     def keypoint_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int) -> np.ndarray:
         """(K + 1, H/s, W/s): Gaussians (max over robots) + background = 1 - max."""

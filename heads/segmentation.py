@@ -2,7 +2,8 @@
 
 Module: stride-4 features (B, C_in, H/4, W/4) -> {"logits": (B, K, H/4, W/4)}.
 Targets stay at input resolution (thin lines vanish at stride 4); the loss upsamples the
-logits instead.
+logits instead. Decoding: logits -> label map at the original image size (vocab ids) and the
+field boundary polyline.
 """
 
 from __future__ import annotations
@@ -13,7 +14,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from heads.common import output_conv
+from heads.decoding import argmax_over_zero, field_boundary, finite_or, sample_grid
+from heads.meta import OUTPUT_STRIDE
+from unified_net.preprocess import Letterbox
 from unified_net.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
+
+FIELD_BOUNDARY_STEP = 4  # original-image pixels between the boundary's sampled columns
 
 
 class SegmentationHead(nn.Module):
@@ -26,7 +32,7 @@ class SegmentationHead(nn.Module):
 
 
 class SegmentationCodec:
-    stride = 4
+    stride = OUTPUT_STRIDE
 
     def __init__(self, classes: list[str]):
         unknown = [c for c in classes if c not in SEGMENTATION_CLASSES]
@@ -37,6 +43,10 @@ class SegmentationCodec:
         self.lut = np.full(256, SEG_IGNORE, np.uint8)
         for i, c in enumerate(self.classes):
             self.lut[SEGMENTATION_CLASSES.index(c)] = i
+        # And back: task class index -> vocab id, so decoded maps always hold vocab ids.
+        self.vocab_ids = np.array([SEGMENTATION_CLASSES.index(c) for c in self.classes], dtype=np.uint8)
+        self.vocab_identity = bool(np.array_equal(self.vocab_ids, np.arange(len(self.vocab_ids))))  # skip a full-image lookup
+        self.field_ids = tuple(SEGMENTATION_CLASSES.index(c) for c in ("field", "lines"))
 
     def encode(self, seg: np.ndarray | None, valid: np.ndarray | None, hw: tuple[int, int]) -> dict[str, np.ndarray]:
         """(H, W) canonical label map or None -> {"labels": (H, W) int64 with 255 = ignore}."""
@@ -54,3 +64,17 @@ class SegmentationCodec:
         ce = F.cross_entropy(up, labels, weight=class_weights, ignore_index=SEG_IGNORE, reduction="none")
         counted = (labels != SEG_IGNORE).float()
         return (ce * counted).sum((1, 2)) / counted.sum((1, 2)).clamp(min=1.0)
+
+    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict:
+        """{"logits": (C, h, w)} of one image -> {"segmentation": (orig_h, orig_w) uint8 vocab
+        class ids, "field_boundary": (N, 2) float32 polyline}. Logits are interpolated
+        bilinearly at every original pixel (so the padded canvas is never read), then argmax;
+        non-finite logits count as 0 (ties go to the first class, background)."""
+        origin, step = lb.original_pixel_grid()
+        logits = finite_or(maps["logits"], 0.0)
+        # Bilinear sampling is linear: sampling the margins over class 0 gives the same argmax
+        # with one full-size plane less to interpolate and compare.
+        margins = sample_grid(logits[1:] - logits[:1], self.stride, origin, step, (lb.orig_h, lb.orig_w))
+        labels = argmax_over_zero(margins)
+        seg = labels if self.vocab_identity else self.vocab_ids[labels]
+        return {"segmentation": seg, "field_boundary": field_boundary(seg, self.field_ids, FIELD_BOUNDARY_STEP)}

@@ -9,13 +9,19 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 import torch
 from pydantic import Field, field_validator
 
 from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
+from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
+from unified_net.evaluation import pct
+from unified_net.evaluation.detection import DetectionEvaluator
 from unified_net.vocab import DETECTION_CLASSES
+
+DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
 
 
 class BallGoalOptions(TaskOptions):
@@ -59,7 +65,13 @@ class BallGoalTask(Task):
 
     def __init__(self, name, options):
         super().__init__(name, options)
-        self.codec = BlobCodec(self.opts.classes, self.opts.sigma, self.opts.box_size)
+        o = self.opts
+        self.codec = BlobCodec(o.classes, o.sigma, o.box_size, self.thresholds(), o.nms_distance)
+
+    def thresholds(self) -> tuple[float, ...]:
+        """The blob threshold of each class, in the order of `classes`."""
+        t = self.opts.threshold
+        return tuple(float(t.get(c, DEFAULT_THRESHOLD)) if isinstance(t, dict) else float(t) for c in self.opts.classes)
 
     def build_head(self, in_channels, feature_channels, planes):
         return BlobHead(in_channels, len(self.opts.classes), self.opts.box_size, sigmoid=self.opts.heatmap_loss == "focal")
@@ -82,5 +94,46 @@ class BallGoalTask(Task):
             losses["size"] = self.opts.size_weight * masked_mean(l1, has)
         return losses
 
-    def metadata(self):
-        return {"classes": list(self.opts.classes)}
+    def head_meta(self):
+        o = self.opts
+        maps = [MapSpec("heatmap", len(o.classes))] + ([MapSpec("size", 2, optional=True)] if o.box_size else [])
+        return HeadMeta(self.name, tuple(maps), classes=tuple(o.classes), operating_points=(("threshold", self.thresholds()),))
+
+    def decode(self, maps, lb):
+        return self.codec.decode(maps, lb)
+
+    def is_labelled(self, sample):
+        return bool(sample.det_labelled) and any(c in sample.det_labelled for c in self.opts.classes)
+
+    def evaluator(self):
+        return BlobEvaluator(self.opts.classes, self.opts.match_distance)
+
+    def report_lines(self, result):
+        return detection_report(result)
+
+    def headline(self, result):
+        return {} if result.get("F1") is None else {"detection F1": result["F1"]}
+
+
+class BlobEvaluator:
+    """Point-distance matches of one detection task's classes; the match distance is set in
+    network-input pixels, so it is compared at the image's own scale."""
+
+    def __init__(self, classes, match_distance: float):
+        self.metrics = DetectionEvaluator(classes)
+        self.match_distance = match_distance
+
+    def add(self, sample, frame, lb):
+        boxes = np.zeros((0, 4), np.float32) if sample.boxes is None else sample.boxes
+        self.metrics.add(frame.detections, boxes, sample.box_classes or [], sample.det_labelled, self.match_distance / lb.scale)
+
+    def result(self):
+        return self.metrics.result()
+
+
+def detection_report(det: dict) -> list[str]:
+    """A detection result -> the overall line and one line per class (percent)."""
+    lines = [f"detection: precision {pct(det['precision'])}  recall {pct(det['recall'])}  F1 {pct(det['F1'])}  box AP50 {pct(det['box_AP50'])}"]
+    for cls, m in det["per_class"].items():
+        lines.append(f"  {cls:<9} precision {pct(m['precision'])}  recall {pct(m['recall'])}  F1 {pct(m['F1'])}  box AP50 {pct(m['box_AP50'])}  (tp {m['tp']}, fp {m['fp']}, fn {m['fn']})")
+    return lines

@@ -1,25 +1,40 @@
-"""What every task provides: options, a head, target encoding, a masked loss, metadata.
+"""What every task provides: options, a head, target encoding, a masked loss, its output
+contract (`HeadMeta`), decoding, and the hooks that evaluation needs.
 
 A task binds a name, its classes, a head (heads/), the head's codec and a loss weight.
 Targets are numpy arrays per sample (collated to tensors); losses are dicts of named
 scalars, each normalised by the task's own weight sum so unlabelled samples count zero.
+Decoding turns one image's maps into `results.Frame` fields ("detections", "robots",
+"segmentation", "field_boundary"), so the parser, evaluation and the writers loop over tasks
+and a new task touches tasks/ and heads/ only.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from heads.meta import HeadMeta
 from unified_net.data.sample import Sample
+from unified_net.preprocess import Letterbox
+from unified_net.results import Frame
 
 
 class TaskOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     weight: float = Field(1.0, ge=0, allow_inf_nan=False)  # the task's weight in the total loss
+
+
+class TaskEvaluator(Protocol):
+    """Accumulates one task's metrics over a data set."""
+
+    def add(self, sample: Sample, frame: Frame, lb: Letterbox) -> None: ...
+
+    def result(self) -> dict: ...
 
 
 class Task:
@@ -41,6 +56,32 @@ class Task:
         named loss terms; their sum is the task loss."""
         raise NotImplementedError
 
+    def head_meta(self) -> HeadMeta:
+        """The head's output contract: maps, vocabulary, operating points."""
+        raise NotImplementedError
+
     def metadata(self) -> dict[str, Any]:
-        """Names the parser, export metadata and viewers need (classes, keypoints, skeleton)."""
+        """Names that export metadata and viewers need (classes, keypoints, skeleton)."""
+        return self.head_meta().to_json()
+
+    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict[str, Any]:
+        """One image's maps of this task (keys without the task prefix, no batch axis) ->
+        `Frame` fields in original pixels, e.g. {"detections": (...)}. Detections of several
+        tasks are merged; a ValueError means maps that do not fit the task."""
+        raise NotImplementedError
+
+    def is_labelled(self, sample: Sample) -> bool:
+        """Whether the sample carries this task's labels (evaluation counts it)."""
+        raise NotImplementedError
+
+    def evaluator(self) -> TaskEvaluator:
+        raise NotImplementedError
+
+    def report_lines(self, result: dict) -> list[str]:
+        """This task's metrics (`evaluator().result()`) as lines of text for `eval`."""
+        return [f"{self.name}: {result}"]
+
+    def headline(self, result: dict) -> dict[str, float]:
+        """The few numbers that stand for the task (e.g. {"pose AP": 0.36}), for comparisons
+        such as FP32 against INT8; None values are left out."""
         return {}

@@ -10,8 +10,11 @@ import torch
 from pydantic import Field
 
 from heads.common import masked_mean
+from heads.meta import HeadMeta, MapSpec
 from heads.segmentation import SegmentationCodec, SegmentationHead
 from tasks.base import Task, TaskOptions
+from unified_net.evaluation import pct
+from unified_net.evaluation.segmentation import ConfusionMatrix
 from unified_net.vocab import SEGMENTATION_CLASSES
 
 
@@ -43,5 +46,37 @@ class FieldLinesTask(Task):
         per_sample = self.codec.per_sample_loss(outputs["logits"], targets["labels"], cw)
         return {"ce": masked_mean(per_sample, targets["weight"])}
 
-    def metadata(self):
-        return {"classes": list(self.opts.classes)}
+    def head_meta(self):
+        return HeadMeta(self.name, (MapSpec("logits", len(self.opts.classes)),), classes=tuple(self.opts.classes))
+
+    def decode(self, maps, lb):
+        return self.codec.decode(maps, lb)
+
+    def is_labelled(self, sample):
+        return sample.seg is not None
+
+    def evaluator(self):
+        return SegmentationEvaluator(self.opts.classes)
+
+    def report_lines(self, result):
+        ious = "  ".join(f"{c} {pct(v)}" for c, v in result["IoU"].items())
+        return [f"segmentation IoU: {ious}  mIoU {pct(result['mIoU'])}  pixel accuracy {pct(result['pixel_accuracy'])}"]
+
+    def headline(self, result):
+        return {f"IoU {c}": v for c, v in result.get("IoU", {}).items() if v is not None}
+
+
+class SegmentationEvaluator:
+    """Confusion over vocab ids (decoded maps hold vocab ids); reports the task's classes."""
+
+    def __init__(self, classes):
+        self.classes = list(classes)
+        self.confusion = ConfusionMatrix(len(SEGMENTATION_CLASSES))
+
+    def add(self, sample, frame, lb):
+        self.confusion.add(frame.segmentation, sample.seg)
+
+    def result(self):
+        full = self.confusion.result(list(SEGMENTATION_CLASSES))
+        full["IoU"] = {c: full["IoU"][c] for c in self.classes}
+        return full

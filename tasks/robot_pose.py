@@ -11,9 +11,12 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from heads.common import focal_loss, masked_mean, weighted_mse
-from heads.pose import PoseCodec, PoseHead, limb_channels
+from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
+from heads.meta import HeadMeta, MapSpec
+from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
+from unified_net.evaluation import pct
+from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
 from unified_net.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 
 
@@ -45,7 +48,7 @@ class RobotPoseTask(Task):
     def __init__(self, name, options):
         super().__init__(name, options)
         o = self.opts
-        self.codec = PoseCodec(len(KEYPOINT_NAMES), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale)
+        self.codec = PoseCodec(len(KEYPOINT_NAMES), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale, grouping=o)
 
     def build_head(self, in_channels, feature_channels, planes):
         o = self.opts
@@ -83,5 +86,43 @@ class RobotPoseTask(Task):
             losses["keypoints_s2"] = masked_mean(self.keypoint_terms(outputs["s2"], targets["keypoints_s2"], targets["mask_s2"]), w)
         return losses
 
-    def metadata(self):
-        return {"keypoints": list(KEYPOINT_NAMES), "skeleton": [list(l) for l in SKELETON], "flip_order": list(FLIP_ORDER)}
+    def head_meta(self):
+        o, k = self.opts, len(KEYPOINT_NAMES)
+        maps = [MapSpec("s4", limb_channels(o.limb_encoding) + k + 1)]
+        if o.multi_scale:
+            maps.append(MapSpec("s2", k + 1, stride=2, optional=True))
+        points = tuple((name, getattr(o, name)) for name in ("peak_threshold", "limb_min_share", "limb_min_value"))
+        return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=FLIP_ORDER, operating_points=points)
+
+    def decode(self, maps, lb):
+        return self.codec.decode(maps, lb)
+
+    def is_labelled(self, sample):
+        return sample.keypoints is not None
+
+    def evaluator(self):
+        return KeypointEvaluator()
+
+    def report_lines(self, result):
+        return [
+            "robot pose (COCO keypoint AP, OKS sigma 0.4, maxDets 20):",
+            "  " + " ".join(f"{m:>5}" for m in METRICS),
+            "  " + " ".join(pct(result[m]) for m in METRICS),
+        ]
+
+    def headline(self, result):
+        return {} if result.get("AP") is None else {"pose AP": result["AP"]}
+
+
+class KeypointEvaluator:
+    """COCO keypoint AP; crowd regions (valid == 0) are ignored regions of the ground truth."""
+
+    def __init__(self):
+        self.metrics = PoseEvaluator()
+
+    def add(self, sample, frame, lb):
+        crowd = None if sample.valid is None else (sample.valid == 0)
+        self.metrics.add(sample.width, sample.height, sample.keypoints, frame.robots, crowd)
+
+    def result(self):
+        return self.metrics.result()

@@ -11,7 +11,7 @@ import numpy as np
 
 from tasks import TASKS
 from unified_net.data.sample import Sample
-from unified_net.postprocess import cell_to_input, input_to_cell
+from heads.decoding import cell_to_input, input_to_cell
 from unified_net.vocab import SKELETON
 
 

@@ -8,7 +8,7 @@ import pytest
 from heads.blob import BlobCodec, anchor_points
 from heads.common import pixel_to_cell, pool_mask
 from unified_net.parser import FrameParser
-from unified_net.postprocess import cell_to_input, find_peaks
+from heads.decoding import cell_to_input, find_peaks
 from unified_net.preprocess import Letterbox
 from heads.pose import PoseCodec
 from heads.segmentation import SegmentationCodec

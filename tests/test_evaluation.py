@@ -257,7 +257,7 @@ def test_eval_cli_bad_input_gives_one_clear_line(tiny_checkpoint, shared_data, t
     empty.write_text(json.dumps({"images": [], "annotations": [], "categories": []}))
     (tmp_path / "images").mkdir()
     cases = [
-        (["--checkpoint", str(tiny_checkpoint[1]), "--data", f"coco_keypoints:{hrp}", "--limit", "2"], "no robot_pose task"),
+        (["--checkpoint", str(tiny_checkpoint[1]), "--data", f"coco_keypoints:{hrp}", "--limit", "2"], "the data labels pose, which none of the checkpoint's tasks predicts"),
         (["--checkpoint", str(tiny_checkpoint[0]), "--data", f"coco_keypoints:{empty}"], "no images"),
         (["--checkpoint", str(tiny_checkpoint[0])], "no validation sources"),
         (["--checkpoint", str(tmp_path / "missing.pt"), "--data", f"coco_keypoints:{hrp}"], "not found"),

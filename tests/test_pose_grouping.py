@@ -4,14 +4,16 @@ import numpy as np
 import pytest
 from synthetic_outputs import pose_outputs, robot
 
-from unified_net.pose_grouping import Connection, GroupingOptions, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb, score_limbs
+from heads.common import limb_channels
+from tasks.robot_pose import RobotPoseOptions
+from heads.pose_grouping import Connection, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb, score_limbs
 from unified_net.vocab import SKELETON
 
 INPUT_HW = (384, 512)
 
 
 def decode(outputs, **options):
-    opts = GroupingOptions(**options)
+    opts = RobotPoseOptions(**options)
     s2 = outputs.get("robot_pose.s2")
     return group_robots(outputs["robot_pose.s4"][0], None if s2 is None else s2[0], opts)
 
@@ -64,7 +66,7 @@ def test_sub_threshold_peaks_never_become_candidates_at_the_origin():
     outputs = pose_outputs(truth[None], INPUT_HW)
     outputs["robot_pose.s4"][0, 5] *= 0.05  # head channel at s4
     outputs["robot_pose.s2"][0, 0] *= 0.05
-    opts = GroupingOptions()
+    opts = RobotPoseOptions()
     keypoints, stride, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts)
     candidates = keypoint_candidates(keypoints, stride, opts)
     assert len(candidates[0]) == 0
@@ -107,7 +109,7 @@ def test_assembly_merges_two_robots_that_share_no_keypoint_type():
 
 
 def test_long_limb_penalty_and_the_80_percent_rule():
-    opts = GroupingOptions()
+    opts = RobotPoseOptions()
     limb = np.zeros((1, 32, 100), np.float32)  # stride 4: a 128 x 400 input
     src = np.array([[100.0, 64.0, 1.0]], np.float32)
     dst = np.array([[200.0, 64.0, 1.0]], np.float32)
@@ -122,7 +124,7 @@ def test_long_limb_penalty_and_the_80_percent_rule():
 
 
 def test_paf_scores_the_direction():
-    opts = GroupingOptions(limb_encoding="paf")
+    opts = RobotPoseOptions(limb_encoding="paf")
     paf = np.zeros((2, 16, 16), np.float32)  # stride 4: a 64 x 64 input
     paf[0] = 1.0  # field points to +x
     a = np.array([[10.0, 30.0, 1.0]], np.float32)
@@ -142,11 +144,11 @@ def test_all_limbs_at_once_score_as_each_limb_alone(encoding):
     """Batched scoring pads the candidate lists of the limbs to one size: the padding must
     never be matched, and every limb must see only its own map."""
     rng = np.random.default_rng(3)
-    opts = GroupingOptions(limb_encoding=encoding, limb_min_share=0.3)
+    opts = RobotPoseOptions(limb_encoding=encoding, limb_min_share=0.3)
     per_limb = 2 if encoding == "paf" else 1
     found = 0
     for _ in range(30):
-        maps = rng.random((opts.limb_channels, 24, 32)).astype(np.float32)
+        maps = rng.random((limb_channels(opts.limb_encoding), 24, 32)).astype(np.float32)
         if encoding == "paf":
             maps = maps * 2 - 1
         candidates = [np.concatenate([rng.random((k, 2)) * [128, 96], rng.random((k, 1))], 1).astype(np.float32) for k in rng.integers(0, 6, 6)]

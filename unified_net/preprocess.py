@@ -41,6 +41,18 @@ class Letterbox:
         """Size of the image content on the canvas (the rest is padding)."""
         return (min(self.net_h, round(self.orig_h * self.scale)), min(self.net_w, round(self.orig_w * self.scale)))
 
+    def inside_content(self, xy: np.ndarray, slack: float) -> np.ndarray:
+        """(N, 2) network-input pixels -> (N,) bool: on the image part of the canvas, with
+        `slack` pixels to spare on the bottom and right edge (anchors on the image's edge)."""
+        h, w = self.content_hw
+        return (xy[:, 0] >= 0) & (xy[:, 1] >= 0) & (xy[:, 0] < w + slack) & (xy[:, 1] < h + slack)
+
+    def original_pixel_grid(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The network-input coordinates of the original image's pixel centres as a regular
+        grid: (origin (x, y) of pixel (0, 0), step (x, y) per pixel)."""
+        (x0, y0), (x1, y1) = self.to_network(np.array([[0.5, 0.5], [1.5, 1.5]]))
+        return (float(x0), float(y0)), (float(x1 - x0), float(y1 - y0))
+
 
 MAX_ASPECT = 8  # long side / short side of an image the network is run on
 

@@ -160,19 +160,6 @@ class Agreement:
         return out
 
 
-def labelled_metrics(result: dict) -> dict[str, float]:
-    """unified_net.evaluation result -> the headline numbers: pose AP, detection F1, IoU per class."""
-    out = {}
-    if "robot_pose" in result and result["robot_pose"].get("AP") is not None:
-        out["pose AP"] = result["robot_pose"]["AP"]
-    if "ball_goal" in result and result["ball_goal"].get("F1") is not None:
-        out["detection F1"] = result["ball_goal"]["F1"]
-    for c, v in result.get("field_lines", {}).get("IoU", {}).items():
-        if v is not None:
-            out[f"IoU {c}"] = v
-    return out
-
-
 def _match_points(ref: list[tuple[float, float]], got: list[tuple[float, float]], radius: float) -> int:
     """Greedy one-to-one matches of points within `radius` (closest pairs first)."""
     if not ref or not got:
@@ -249,10 +236,10 @@ def compare_int8(fp32_runner, int8_runner, frames: list[CalibrationFrame], cfg: 
     samples = [f.sample for f in frames if f.sample is not None]
     if samples:
         from unified_net.evaluation import EvaluationError
-        from unified_net.evaluation.run import evaluate_samples
+        from unified_net.evaluation.run import evaluate_samples, headline_numbers
 
         try:
-            a, b = (labelled_metrics(evaluate_samples(r, cfg.tasks, samples, min(frames[0].batch.shape[2:]), "calibration hold-out")) for r in (fp32_runner, int8_runner))
+            a, b = (headline_numbers(evaluate_samples(r, cfg.tasks, samples, min(frames[0].batch.shape[2:]), "calibration hold-out"), cfg.tasks) for r in (fp32_runner, int8_runner))
         except EvaluationError:  # held-out samples without labels of the model's tasks
             a, b = {}, {}
         result.labelled = {k: (a[k], b[k]) for k in a if k in b}

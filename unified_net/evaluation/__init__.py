@@ -7,3 +7,8 @@ All metrics are fractions in [0, 1]; None where a metric is undefined (no ground
 class EvaluationError(ValueError):
     """Input that cannot be evaluated (empty annotation file, predictions for unknown images,
     a checkpoint without the task); the message says what and where."""
+
+
+def pct(value: float | None) -> str:
+    """A fraction as a 5-character percentage for reports; "  -  " where undefined."""
+    return "  -  " if value is None else f"{100 * value:5.1f}"

@@ -10,7 +10,6 @@ per_class}, "field_lines": {IoU, mIoU, pixel_accuracy}, "num_images": N} with fr
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -19,38 +18,21 @@ from tqdm import tqdm
 from unified_net.config import SourceConfig
 from unified_net.data.sample import Sample
 from unified_net.evaluation import EvaluationError
-from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
-from unified_net.evaluation.detection import DetectionEvaluator
-from unified_net.evaluation.segmentation import ConfusionMatrix
+from tasks import TASKS
+from tasks.base import Task
 from unified_net.parser import FrameParser
 from unified_net.preprocess import Letterbox, prepare
-from unified_net.vocab import SEGMENTATION_CLASSES
 
-log = logging.getLogger(__name__)
-
-LABEL_CHECKS: dict[str, Callable[[Sample], bool]] = {
-    "robot_pose": Sample.has_pose,
-    "ball_goal": Sample.has_detection,
-    "field_lines": Sample.has_segmentation,
-}
-
-
-def tasks_to_evaluate(checkpoint_tasks: Sequence[str], samples: Sequence[Sample], where: str) -> list[str]:
-    """Tasks that the checkpoint predicts and at least one sample labels. A labelled task the
-    checkpoint lacks is reported; none left is an EvaluationError."""
-    labelled = [t for t, has in LABEL_CHECKS.items() if any(has(s) for s in samples)]
-    if not labelled:
+def tasks_to_evaluate(parser: FrameParser, samples: Sequence[Sample], where: str, only: Sequence[str] | None = None) -> list[Task]:
+    """The parser's tasks that at least one sample labels (restricted to `only`). None left is
+    an EvaluationError that says what the data labels."""
+    chosen = [t for t in parser.tasks if (only is None or t.name in only) and any(t.is_labelled(s) for s in samples)]
+    if chosen:
+        return chosen
+    labels = [name for name, has in (("pose", Sample.has_pose), ("detection", Sample.has_detection), ("segmentation", Sample.has_segmentation)) if any(has(s) for s in samples)]
+    if not labels:
         raise EvaluationError(f"{where}: the data carries no pose, detection or segmentation labels")
-    chosen = [t for t in labelled if t in checkpoint_tasks]
-    missing = [t for t in labelled if t not in checkpoint_tasks]
-    if not chosen:
-        raise EvaluationError(
-            f"{where}: the checkpoint has no {' or '.join(missing)} task, the only task(s) the data labels "
-            f"(checkpoint tasks: {', '.join(checkpoint_tasks)})"
-        )
-    for t in missing:
-        log.warning("%s: the data labels %s but the checkpoint has no such task; not evaluated", where, t)
-    return chosen
+    raise EvaluationError(f"{where}: the data labels {' and '.join(labels)}, which none of the checkpoint's tasks predicts (checkpoint tasks: {', '.join(t.name for t in parser.tasks)})")
 
 
 def evaluate_samples(
@@ -69,16 +51,12 @@ def evaluate_samples(
     without running the network again; `only` restricts the evaluation to some tasks."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
-    tasks = [t for t in tasks_to_evaluate(list(task_options), samples, where) if only is None or t in only]
-    parser = FrameParser({t: task_options[t] for t in tasks})
-    pose = PoseEvaluator() if "robot_pose" in tasks else None
-    det_opts = task_options.get("ball_goal", {})
-    det = DetectionEvaluator(det_opts.get("classes", [])) if "ball_goal" in tasks else None
-    seg_classes = list(task_options.get("field_lines", {}).get("classes", SEGMENTATION_CLASSES))
-    seg = ConfusionMatrix(len(SEGMENTATION_CLASSES)) if "field_lines" in tasks else None
+    tasks = tasks_to_evaluate(FrameParser(task_options), samples, where, only)
+    parser = FrameParser({t.name: task_options[t.name] for t in tasks})
+    evaluators = {t.name: t.evaluator() for t in parser.tasks}
     counted = 0
     for index, sample in enumerate(tqdm(samples, desc="eval", disable=not progress, dynamic_ncols=True)):
-        wanted = [t for t in tasks if LABEL_CHECKS[t](sample)]
+        wanted = [t.name for t in parser.tasks if t.is_labelled(sample)]
         if not wanted:
             continue
         if cache is not None and index in cache:
@@ -90,27 +68,26 @@ def evaluate_samples(
                 cache[index] = (outputs, lb)
         (frame,) = parser.parse(outputs, [lb], image_ids=[sample.image_id])
         counted += 1
-        if pose is not None and "robot_pose" in wanted:
-            crowd = None if sample.valid is None else (sample.valid == 0)
-            pose.add(sample.width, sample.height, sample.keypoints, frame.robots, crowd)
-        if det is not None and "ball_goal" in wanted:
-            boxes = np.zeros((0, 4), np.float32) if sample.boxes is None else sample.boxes
-            # The match distance is set in network-input pixels: compare at the same scale.
-            det.add(frame.detections, boxes, sample.box_classes or [], sample.det_labelled, det_opts.get("match_distance", 10.0) / lb.scale)
-        if seg is not None and "field_lines" in wanted:
-            seg.add(frame.segmentation, sample.seg)
-    result: dict = {}
-    if pose is not None:
-        result["robot_pose"] = pose.result()
-    if det is not None:
-        result["ball_goal"] = det.result()
-    if seg is not None:
-        # Frame.segmentation holds vocab ids; report the task's classes in vocab order.
-        full = seg.result(list(SEGMENTATION_CLASSES))
-        full["IoU"] = {c: full["IoU"][c] for c in seg_classes}
-        result["field_lines"] = full
+        for name in wanted:
+            evaluators[name].add(sample, frame, lb)
+    result: dict = {name: e.result() for name, e in evaluators.items()}
     result["num_images"] = counted
     return result
+
+
+def _result_tasks(result: dict, task_options: dict[str, dict] | None) -> list[Task]:
+    """The tasks of a result's entries (default options where none are given)."""
+    options = task_options or {}
+    return FrameParser({name: options.get(name, {}) for name in result if name in TASKS}).tasks
+
+
+def headline_numbers(result: dict, task_options: dict[str, dict] | None = None) -> dict[str, float]:
+    """An evaluation result -> each task's headline numbers (e.g. pose AP, detection F1, IoU
+    per class), for comparisons such as INT8 against FP32."""
+    out: dict[str, float] = {}
+    for task in _result_tasks(result, task_options):
+        out.update(task.headline(result[task.name]))
+    return out
 
 
 def load_samples(sources: Sequence[SourceConfig], images_dir: str | None = None, progress: bool = True, limit: int | None = None) -> list[Sample]:
@@ -162,26 +139,10 @@ def evaluate(
     return evaluate_samples(TorchRunner(model, threads=threads), cfg.tasks, samples, short_side or cfg.model.input.test_short_side, where, progress)
 
 
-def _pct(value: float | None) -> str:
-    return "  -  " if value is None else f"{100 * value:5.1f}"
-
-
-def format_report(result: dict) -> str:
-    """The metrics as text: pose as the paper's Table 2 row (percent), then detection and
-    segmentation lines."""
+def format_report(result: dict, task_options: dict[str, dict] | None = None) -> str:
+    """The metrics as text: the number of images, then each task's lines (pose as the paper's
+    Table 2 row, percent)."""
     lines = [f"images evaluated: {result.get('num_images', 0)}"]
-    if "robot_pose" in result:
-        pose = result["robot_pose"]
-        lines.append("robot pose (COCO keypoint AP, OKS sigma 0.4, maxDets 20):")
-        lines.append("  " + " ".join(f"{m:>5}" for m in METRICS))
-        lines.append("  " + " ".join(_pct(pose[m]) for m in METRICS))
-    if "ball_goal" in result:
-        det = result["ball_goal"]
-        lines.append(f"detection: precision {_pct(det['precision'])}  recall {_pct(det['recall'])}  F1 {_pct(det['F1'])}  box AP50 {_pct(det['box_AP50'])}")
-        for cls, m in det["per_class"].items():
-            lines.append(f"  {cls:<9} precision {_pct(m['precision'])}  recall {_pct(m['recall'])}  F1 {_pct(m['F1'])}  box AP50 {_pct(m['box_AP50'])}  (tp {m['tp']}, fp {m['fp']}, fn {m['fn']})")
-    if "field_lines" in result:
-        seg = result["field_lines"]
-        ious = "  ".join(f"{c} {_pct(v)}" for c, v in seg["IoU"].items())
-        lines.append(f"segmentation IoU: {ious}  mIoU {_pct(seg['mIoU'])}  pixel accuracy {_pct(seg['pixel_accuracy'])}")
+    for task in _result_tasks(result, task_options):
+        lines += task.report_lines(result[task.name])
     return "\n".join(lines)

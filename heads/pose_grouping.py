@@ -27,41 +27,21 @@ Robot score = mean over the 6 keypoint scores, missing = 0.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from unified_net.postprocess import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
+from heads.common import limb_channels
+from heads.decoding import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
 from unified_net.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 MAX_LINE_SAMPLES = 20
+NMS_KERNEL = 3
 
-
-@dataclass(frozen=True)
-class GroupingOptions:
-    """The decoding subset of the robot_pose task options (see the output contract)."""
-
-    limb_encoding: str = "heatmap"
-    multi_scale: bool = True
-    peak_threshold: float = 0.1
-    top_k: int = 10
-    max_robots: int = 10
-    limb_min_share: float = 0.8
-    limb_min_value: float = 0.05
-    nms_kernel: int = 3
-
-    @classmethod
-    def from_task_options(cls, options: dict) -> "GroupingOptions":
-        known = {k: options[k] for k in cls.__dataclass_fields__ if k in options}
-        opts = cls(**known)
-        if opts.limb_encoding not in ("heatmap", "paf"):
-            raise ValueError(f"robot_pose limb_encoding must be 'heatmap' or 'paf', got {opts.limb_encoding!r}")
-        return opts
-
-    @property
-    def limb_channels(self) -> int:
-        return len(SKELETON) * (2 if self.limb_encoding == "paf" else 1)
+if TYPE_CHECKING:  # the options are the task's own (no runtime import: tasks import heads)
+    from tasks.robot_pose import RobotPoseOptions
 
 
 @dataclass(frozen=True)
@@ -82,15 +62,16 @@ class Connection:
     match: float  # 0.5 conn + 0.25 peak(src) + 0.25 peak(dst): the greedy order
 
 
-def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> tuple[np.ndarray, int, np.ndarray]:
+def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: "RobotPoseOptions") -> tuple[np.ndarray, int, np.ndarray]:
     """Raw maps of one image -> (keypoints (6, h', w') fused on the finest grid, its stride,
     limbs (L, h, w) at stride 4 as they are)."""
-    expected = opts.limb_channels + NUM_KEYPOINTS + 1
+    nl = limb_channels(opts.limb_encoding)
+    expected = nl + NUM_KEYPOINTS + 1
     if s4.ndim != 3 or s4.shape[0] != expected:
         raise ValueError(f"robot_pose.s4 must have shape ({expected}, h, w) for limb_encoding {opts.limb_encoding!r}, got {s4.shape}")
     s4 = finite_or(s4, 0.0)
-    limbs = s4[: opts.limb_channels]
-    keypoints = s4[opts.limb_channels : opts.limb_channels + NUM_KEYPOINTS]
+    limbs = s4[:nl]
+    keypoints = s4[nl : nl + NUM_KEYPOINTS]
     if s2 is None:
         return keypoints, 4, limbs
     grid_hw = (s4.shape[1] * 2, s4.shape[2] * 2)
@@ -106,10 +87,10 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> t
     return fused, 2, limbs
 
 
-def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingOptions) -> list[np.ndarray]:
+def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: "RobotPoseOptions") -> list[np.ndarray]:
     """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
     (input coordinates), peak value (n <= top_k)."""
-    out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=opts.nms_kernel)
+    out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=NMS_KERNEL)
     for peaks in out:
         peaks[:, :2] = cell_to_input(peaks[:, :2], stride)
     return out
@@ -129,7 +110,7 @@ def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarr
     return top * (1 - fv) + bottom * fv
 
 
-def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: GroupingOptions, skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
+def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: "RobotPoseOptions", skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
     """Per limb of `skeleton`, the line-integral scores of all (src, dst) candidate pairs,
     greedily matched one-to-one by match score. limb_maps: (L, h, w) heatmaps or (2L, h, w)
     PAF (x, y per limb) at stride 4; candidates: per keypoint type (n, 3) x, y, peak value.
@@ -194,7 +175,7 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: Group
     return out
 
 
-def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingOptions) -> list[Connection]:
+def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: "RobotPoseOptions") -> list[Connection]:
     """One limb: limb (1, h, w) heatmap or (2, h, w) PAF (x, y) at stride 4, candidates
     src (na, 3) and dst (nb, 3) -> its accepted connections (see score_limbs)."""
     return score_limbs(limb, [np.asarray(src, np.float32), np.asarray(dst, np.float32)], opts, skeleton=((0, 1),))[0]
@@ -253,7 +234,7 @@ def assemble(
     return robots
 
 
-def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingOptions) -> list[GroupedRobot]:
+def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: "RobotPoseOptions") -> list[GroupedRobot]:
     """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
     keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
     candidates = keypoint_candidates(keypoint_maps, stride, opts)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from unified_net import postprocess
-from unified_net.postprocess import argmax_over_zero, cell_to_input, finite_or, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
+from heads import decoding
+from heads.decoding import argmax_over_zero, cell_to_input, finite_or, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):
@@ -75,7 +75,7 @@ def reference_peaks(values, threshold, kernel):
 @pytest.mark.parametrize("prefilter_above", [0, 10**9])  # with and without the dilation prefilter
 @pytest.mark.parametrize("kernel", [3, 5])
 def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(kernel, prefilter_above, monkeypatch):
-    monkeypatch.setattr(postprocess, "PREFILTER_ABOVE", prefilter_above)
+    monkeypatch.setattr(decoding, "PREFILTER_ABOVE", prefilter_above)
     rng = np.random.default_rng(kernel)
     for _ in range(40):
         h, w = rng.integers(1, 14, 2)
@@ -88,7 +88,7 @@ def test_peak_rule_matches_a_pixel_by_pixel_reference_on_plateaus_nan_and_edges(
 
 @pytest.mark.parametrize("prefilter_above", [0, 10**9])
 def test_peaks_of_several_maps_at_once_are_each_maps_own(prefilter_above, monkeypatch):
-    monkeypatch.setattr(postprocess, "PREFILTER_ABOVE", prefilter_above)
+    monkeypatch.setattr(decoding, "PREFILTER_ABOVE", prefilter_above)
     maps = np.stack([blob((30, 40), 5, 6) + blob((30, 40), 9, 6, peak=0.6), np.zeros((30, 40)), blob((30, 40), 39, 29, peak=0.4)]).astype(np.float32)
     maps[1, 0, 0] = 0.9  # a corner peak next to map 0's edge must not see map 0 (or map 2)
     together = find_peaks_per_map(maps, 0.1, top_k=1, min_distance=2)
