@@ -191,6 +191,18 @@ def test_unknown_kind_and_option_are_clear_errors(shared_data):
     assert "synthetic" in LOADERS
 
 
+def test_invalid_options_list_one_line_each(shared_data):
+    # The pydantic error lines come from config.validation_lines; this source message keeps
+    # its own header, "unknown option" and pydantic's "Value error, " text.
+    with pytest.raises(DataError) as err:
+        load("yolo", shared_data / "msl", options={"class_mapp": {}, "class_map": {"ball": "football"}})
+    assert str(err.value).split("\n")[1:] == [
+        "  options.class_map: Value error, class_map['ball']: 'football' is not a detection class (ball, goalpost, robot)",
+        "  options.class_mapp: unknown option (check the spelling)",
+    ]
+    assert str(err.value).split("\n")[0].endswith("msl: invalid options")
+
+
 def test_bad_images_are_skipped_counted_and_stop_above_the_share(shared_data, tmp_path):
     frames = sorted((shared_data / "frames").glob("*.jpg"))
     for p in frames:

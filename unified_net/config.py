@@ -194,14 +194,21 @@ def apply_overrides(tree: dict, overrides: list[str]) -> dict:
     return tree
 
 
-def _format_errors(err: ValidationError, source: str, prefix: str = "") -> str:
-    """One line for one problem ("FILE: invalid config: KEY: problem"), else one line per key;
-    `prefix` is the dotted path of the validated part (e.g. "tasks.ball_goal.")."""
+def validation_lines(err: ValidationError, prefix: str = "", unknown: str = "unknown key", strip_value_error: bool = True) -> list[str]:
+    """A pydantic ValidationError -> one "PREFIX.LOC: problem" line per error (extra keys: "`unknown` (check the spelling)")."""
     lines = []
     for e in err.errors():
         loc = prefix + ".".join(str(p) for p in e["loc"])
-        msg = "unknown key (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
+        msg = e["msg"].removeprefix("Value error, ") if strip_value_error else e["msg"]
+        msg = f"{unknown} (check the spelling)" if e["type"] == "extra_forbidden" else msg
         lines.append(f"{loc}: {msg}" if loc else msg)
+    return lines
+
+
+def _format_errors(err: ValidationError, source: str, prefix: str = "") -> str:
+    """One line for one problem ("FILE: invalid config: KEY: problem"), else one line per key;
+    `prefix` is the dotted path of the validated part (e.g. "tasks.ball_goal.")."""
+    lines = validation_lines(err, prefix)
     if len(lines) == 1:
         return f"{source}: invalid config: {lines[0]}"
     return "\n  ".join([f"{source}: invalid config"] + lines)

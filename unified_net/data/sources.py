@@ -30,7 +30,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 from tqdm import tqdm
 
-from unified_net.config import SourceConfig
+from unified_net.config import SourceConfig, validation_lines
 from unified_net.data.sample import Sample
 from unified_net.image_limits import ImageTooLarge, read_image
 from unified_net.data.sampling import split_by_group
@@ -76,12 +76,8 @@ def _options(model: type[_Options], cfg: SourceConfig) -> _Options:
     try:
         return model.model_validate(cfg.options)
     except ValidationError as err:
-        lines = [f"source {cfg.kind}:{cfg.path}: invalid options"]
-        for e in err.errors():
-            loc = ".".join(str(p) for p in e["loc"])
-            msg = "unknown option (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"]
-            lines.append(f"  options.{loc}: {msg}")
-        raise DataError("\n".join(lines)) from None
+        lines = validation_lines(err, "options.", unknown="unknown option", strip_value_error=False)
+        raise DataError("\n  ".join([f"source {cfg.kind}:{cfg.path}: invalid options"] + lines)) from None
 
 
 def source_name(cfg: SourceConfig) -> str:
