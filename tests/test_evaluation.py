@@ -15,7 +15,7 @@ from unified_net.cli import main
 from unified_net.config import SourceConfig, load_config
 from unified_net.evaluation import EvaluationError
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
-from unified_net.evaluation.detection import DetectionEvaluator, average_precision, greedy_match
+from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
 from unified_net.model import build_model
@@ -104,8 +104,79 @@ def test_bad_pose_input_gives_clear_errors():
 def test_greedy_point_matching_is_one_to_one_by_score():
     gt = np.array([[0.0, 0.0], [20.0, 0.0]])
     pred = np.array([[1.0, 0.0], [2.0, 0.0], [19.0, 0.0], [100.0, 0.0]])
-    match = greedy_match(pred, np.array([0.5, 0.9, 0.8, 0.95]), gt, max_distance=5)
+    match = greedy_match(point_distances(pred, gt), 5, np.array([0.5, 0.9, 0.8, 0.95]))
     assert match.tolist() == [-1, 0, 1, -1]
+    assert greedy_match(point_distances(pred, gt), 5).tolist() == [0, -1, 1, -1]  # closest pairs first
+
+
+# The three matchers greedy_match replaced, as they were: points by score (evaluation), boxes
+# by score at IoU 0.5 (box AP), points closest pairs first (INT8 agreement).
+def _old_points_by_score(pred_xy, scores, gt_xy, max_distance):
+    pred_xy = np.asarray(pred_xy, dtype=np.float64).reshape(-1, 2)
+    gt_xy = np.asarray(gt_xy, dtype=np.float64).reshape(-1, 2)
+    match = np.full(len(pred_xy), -1, dtype=np.int64)
+    if len(pred_xy) == 0 or len(gt_xy) == 0:
+        return match
+    dist = np.linalg.norm(pred_xy[:, None] - gt_xy[None], axis=-1)
+    free = np.ones(len(gt_xy), dtype=bool)
+    for i in np.argsort(-np.asarray(scores), kind="stable"):
+        d = np.where(free, dist[i], np.inf)
+        j = int(np.argmin(d))
+        if d[j] <= max_distance:
+            match[i] = j
+            free[j] = False
+    return match
+
+
+def _old_boxes_by_score(boxes, scores, gt):
+    iou = box_iou(np.asarray(boxes).reshape(-1, 4), gt)
+    free, out = np.ones(len(gt), dtype=bool), []
+    for i in np.argsort([-s for s in scores], kind="stable"):
+        cand = np.where(free, iou[i], -1.0) if len(gt) else np.zeros(0)
+        j = int(np.argmax(cand)) if len(cand) else -1
+        hit = j >= 0 and cand[j] >= 0.5
+        if hit:
+            free[j] = False
+        out.append((int(i), bool(hit)))
+    return out
+
+
+def _old_points_closest_first(ref, got, radius):
+    if not ref or not got:
+        return 0
+    d = np.hypot(np.subtract.outer([p[0] for p in ref], [p[0] for p in got]), np.subtract.outer([p[1] for p in ref], [p[1] for p in got]))
+    used_r, used_g, n = set(), set(), 0
+    for i, j in zip(*np.unravel_index(np.argsort(d, axis=None), d.shape)):
+        if d[i, j] > radius:
+            break
+        if i in used_r or j in used_g:
+            continue
+        used_r.add(i)
+        used_g.add(j)
+        n += 1
+    return n
+
+
+def test_greedy_match_gives_what_the_three_old_matchers_gave():
+    from unified_net.quantize import _match_points
+
+    rng = np.random.default_rng(0)
+    for trial in range(400):
+        n, m = rng.integers(0, 7, size=2)
+        # Integer coordinates and repeated scores: many ties, where the visiting order decides.
+        pred = rng.integers(0, 12, size=(n, 2)).astype(np.float64)
+        gt = rng.integers(0, 12, size=(m, 2)).astype(np.float64)
+        scores = rng.integers(0, 3, size=n) / 2.0
+        radius = float(rng.choice([0.0, 1.0, 3.0, 5.5, np.inf]))
+        want = _old_points_by_score(pred, scores, gt, radius)
+        assert greedy_match(point_distances(pred, gt), radius, scores).tolist() == want.tolist()
+        boxes = np.concatenate([pred, pred + rng.integers(1, 6, size=(n, 2))], axis=1)
+        gt_boxes = np.concatenate([gt, gt + rng.integers(1, 6, size=(m, 2))], axis=1)
+        match = greedy_match(-box_iou(boxes, gt_boxes), -0.5, scores)
+        assert [(int(i), bool(match[i] >= 0)) for i in np.argsort(-scores, kind="stable")] == _old_boxes_by_score(boxes, list(scores), gt_boxes)
+        ref = [tuple(p) for p in pred.astype(np.float32)]  # keypoints arrive as float32
+        got = [tuple(p) for p in gt.astype(np.float32)]
+        assert _match_points(ref, got, radius) == _old_points_closest_first(ref, got, radius)
 
 
 def test_detection_counts_and_unlabelled_classes():

@@ -161,20 +161,13 @@ class Agreement:
 
 
 def _match_points(ref: list[tuple[float, float]], got: list[tuple[float, float]], radius: float) -> int:
-    """Greedy one-to-one matches of points within `radius` (closest pairs first)."""
+    """Reference and candidate points, radius -> the number of one-to-one matches within it (closest pairs first)."""
+    from unified_net.evaluation.detection import greedy_match
+
     if not ref or not got:
         return 0
     d = np.hypot(np.subtract.outer([p[0] for p in ref], [p[0] for p in got]), np.subtract.outer([p[1] for p in ref], [p[1] for p in got]))
-    used_r, used_g, n = set(), set(), 0
-    for i, j in zip(*np.unravel_index(np.argsort(d, axis=None), d.shape)):
-        if d[i, j] > radius:
-            break
-        if i in used_r or j in used_g:
-            continue
-        used_r.add(i)
-        used_g.add(j)
-        n += 1
-    return n
+    return int((greedy_match(d, radius) >= 0).sum())
 
 
 def frame_agreement(ref_frames: list, got_frames: list, match_distance: float = 10.0) -> dict[str, float]:

@@ -18,20 +18,32 @@ from heads.blob import anchor_points
 from unified_net.results import Detection
 
 
-def greedy_match(pred_xy: np.ndarray, scores: np.ndarray, gt_xy: np.ndarray, max_distance: float) -> np.ndarray:
-    """One-to-one matching, best score first, each prediction to the nearest free GT point
-    within max_distance. -> (N,) index of the matched GT per prediction, -1 = unmatched."""
-    pred_xy = np.asarray(pred_xy, dtype=np.float64).reshape(-1, 2)
-    gt_xy = np.asarray(gt_xy, dtype=np.float64).reshape(-1, 2)
-    match = np.full(len(pred_xy), -1, dtype=np.int64)
-    if len(pred_xy) == 0 or len(gt_xy) == 0:
+def point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 2), (M, 2) points -> (N, M) float64 Euclidean distances."""
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 2)
+    return np.linalg.norm(a[:, None] - b[None], axis=-1)
+
+
+def greedy_match(cost: np.ndarray, max_cost: float, scores: np.ndarray | None = None) -> np.ndarray:
+    """(N, M) cost (distance, -IoU), max_cost, (N,) scores or None -> (N,) matched column per row, -1 = none: one-to-one, rows best score first each to its cheapest free column, or without scores the cheapest pairs first."""
+    cost = np.asarray(cost)
+    match = np.full(cost.shape[0], -1, dtype=np.int64)
+    if cost.size == 0:
         return match
-    dist = np.linalg.norm(pred_xy[:, None] - gt_xy[None], axis=-1)
-    free = np.ones(len(gt_xy), dtype=bool)
+    free = np.ones(cost.shape[1], dtype=bool)
+    if scores is None:
+        for i, j in zip(*np.unravel_index(np.argsort(cost, axis=None), cost.shape)):
+            if cost[i, j] > max_cost:
+                break
+            if match[i] < 0 and free[j]:
+                match[i] = j
+                free[j] = False
+        return match
     for i in np.argsort(-np.asarray(scores), kind="stable"):
-        d = np.where(free, dist[i], np.inf)
-        j = int(np.argmin(d))
-        if d[j] <= max_distance:
+        c = np.where(free, cost[i], np.inf)
+        j = int(np.argmin(c))
+        if c[j] <= max_cost:
             match[i] = j
             free[j] = False
     return match
@@ -93,7 +105,7 @@ class DetectionEvaluator:
                 continue
             preds = [d for d in detections if d.cls == cls]
             gsel = [i for i, c in enumerate(gt_classes) if c == cls]
-            match = greedy_match(np.array([(d.x, d.y) for d in preds]), np.array([d.score for d in preds]), anchors[gsel], match_distance)
+            match = greedy_match(point_distances([(d.x, d.y) for d in preds], anchors[gsel]), match_distance, np.array([d.score for d in preds]))
             hits = int((match >= 0).sum())
             self.tp[cls] += hits
             self.fp[cls] += len(preds) - hits
@@ -105,16 +117,11 @@ class DetectionEvaluator:
             self._add_boxes(cls, preds, gt_boxes[gsel])
 
     def _add_boxes(self, cls: str, preds: list[Detection], gt: np.ndarray) -> None:
-        iou = box_iou(np.array([d.box for d in preds]).reshape(-1, 4), gt)
-        free = np.ones(len(gt), dtype=bool)
-        for i in np.argsort([-d.score for d in preds], kind="stable"):
-            cand = np.where(free, iou[i], -1.0) if len(gt) else np.zeros(0)
-            j = int(np.argmax(cand)) if len(cand) else -1
-            hit = j >= 0 and cand[j] >= 0.5
-            if hit:
-                free[j] = False
+        scores = np.array([d.score for d in preds])
+        match = greedy_match(-box_iou(np.array([d.box for d in preds]).reshape(-1, 4), gt), -0.5, scores)
+        for i in np.argsort(-scores, kind="stable"):
             self.box_scores[cls].append(preds[i].score)
-            self.box_tp[cls].append(bool(hit))
+            self.box_tp[cls].append(bool(match[i] >= 0))
 
     def result(self) -> dict:
         per_class = {}
