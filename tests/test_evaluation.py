@@ -77,6 +77,38 @@ def test_ground_truth_as_predictions_scores_one(backend):
     assert result["AP"] == 1.0 and result["AR"] == 1.0 and result["AP50"] == 1.0
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # pycocotools on numpy 2
+def test_coco_rle_reads_every_crowd_form_for_both_callers():
+    # One decoder (coco_pose.coco_rle) for evaluation's crowd boxes and the loader's crowd masks.
+    from pycocotools import mask as mask_utils
+
+    from unified_net.data.sources import DataError, _crowd_mask
+    from unified_net.evaluation.coco_pose import coco_rle
+
+    h, w = 12, 10
+    mask = np.zeros((h, w), np.uint8)
+    mask[3:7, 2:5] = 1
+    compressed = mask_utils.encode(np.asfortranarray(mask))
+    runs = [int(n) for n in np.diff(np.flatnonzero(np.diff(np.concatenate([[-1], mask.ravel(order="F"), [-1]])) != 0))]
+    forms = {
+        "compressed bytes": compressed,
+        "compressed str": {"size": [h, w], "counts": compressed["counts"].decode()},
+        "uncompressed": {"size": [h, w], "counts": [0] + runs if mask.ravel(order="F")[0] else runs},
+        "polygon": [[2.0, 3.0, 5.0, 3.0, 5.0, 7.0, 2.0, 7.0]],
+    }
+    for name, seg in forms.items():
+        got = mask_utils.decode(coco_rle(seg, h, w))
+        assert _crowd_mask(seg, h, w, name).tolist() == got.tolist(), name
+        if name != "polygon":  # a polygon's rasterisation is pycocotools' own
+            assert got.tolist() == mask.tolist(), name
+        gt = normalise_coco_ground_truth({"images": [{"id": 1, "height": h, "width": w}], "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "segmentation": seg}]})
+        crowd = gt["annotations"][0]
+        assert crowd["area"] == float(got.sum()) and crowd["bbox"] == [float(v) for v in mask_utils.toBbox(coco_rle(seg, h, w))], name
+    assert normalise_coco_ground_truth({"images": [{"id": 1, "height": h, "width": w}], "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "segmentation": compressed}]})["annotations"][0]["bbox"] == [2.0, 3.0, 3.0, 4.0]
+    with pytest.raises(DataError, match="crowd RLE size"):
+        _crowd_mask({"size": [h + 1, w], "counts": compressed["counts"]}, h, w, "x")
+
+
 def test_predictions_on_crowd_regions_are_ignored():
     gt = robot((200, 200))[None]
     fake = robot((450, 200))

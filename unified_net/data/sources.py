@@ -199,16 +199,13 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
     """COCO crowd segmentation (compressed/uncompressed RLE or polygons) -> (h, w) uint8 0/1."""
     from pycocotools import mask as mask_utils
 
+    from unified_net.evaluation.coco_pose import coco_rle
+
     try:
-        if isinstance(segmentation, list):
-            rle = mask_utils.merge(mask_utils.frPyObjects(segmentation, h, w))
-        elif isinstance(segmentation.get("counts"), list):
-            rle = mask_utils.frPyObjects(segmentation, h, w)
-        else:
-            if list(segmentation["size"]) != [h, w]:
-                raise DataError(f"{where}: crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
-            counts = segmentation["counts"]
-            rle = {"size": [h, w], "counts": counts.encode() if isinstance(counts, str) else counts}
+        compressed = not isinstance(segmentation, list) and not isinstance(segmentation.get("counts"), list)
+        if compressed and list(segmentation["size"]) != [h, w]:
+            raise DataError(f"{where}: crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
+        rle = coco_rle(segmentation, h, w)
         with warnings.catch_warnings():  # pycocotools' numpy-2 copy= deprecation, not ours
             warnings.simplefilter("ignore", DeprecationWarning)
             return mask_utils.decode(rle).astype(np.uint8)

@@ -52,6 +52,18 @@ def keypoint_annotation(keypoints: np.ndarray, image_id: int, ann_id: int) -> di
     }
 
 
+def coco_rle(segmentation: dict | list, h: int, w: int) -> dict:
+    """COCO segmentation (polygons, uncompressed or compressed RLE) of an h x w image -> one pycocotools RLE dict."""
+    from pycocotools import mask as mask_utils
+
+    if isinstance(segmentation, list):
+        return mask_utils.merge(mask_utils.frPyObjects(segmentation, h, w))
+    if isinstance(segmentation.get("counts"), list):
+        return mask_utils.frPyObjects(segmentation, h, w)
+    counts = segmentation["counts"]
+    return {"size": segmentation["size"], "counts": counts.encode() if isinstance(counts, str) else counts}
+
+
 def crowd_annotations(crowd: np.ndarray, image_id: int, first_id: int) -> list[dict]:
     """(H, W) mask, nonzero = unlabelled robots -> one COCO crowd annotation per connected
     region (RLE segmentation, its pixel area and bounding box)."""
@@ -105,11 +117,7 @@ def normalise_coco_ground_truth(data: dict, source: str = "<annotations>") -> di
         if ann.get("iscrowd"):
             from pycocotools import mask as mask_utils
 
-            seg = ann["segmentation"]
-            h, w = sizes[ann["image_id"]]
-            rle = mask_utils.frPyObjects(seg, h, w) if isinstance(seg, list) or isinstance(seg.get("counts"), list) else seg
-            if isinstance(rle, list):
-                rle = mask_utils.merge(rle)
+            rle = coco_rle(ann["segmentation"], *sizes[ann["image_id"]])
             crowd = dict(ann, bbox=[float(v) for v in mask_utils.toBbox(rle)], area=float(mask_utils.area(rle)), num_keypoints=0)
             anns.append(crowd)
         else:
