@@ -102,6 +102,16 @@ def test_ros2_raw_image_encodings_with_padded_rows(tmp_path, small_bgr, encoding
                 assert np.abs(wrong.astype(int) - small_bgr.astype(int)).mean() > error
 
 
+def test_ns_split_and_join_round_trip():
+    from unified_net.log_reader import join_ns, split_ns
+
+    for t in (0, 1, 999_999_999, 1_000_000_000, T0, T0 + 123_456_789, 2**63 - 1, -1, -1_500_000_000):
+        sec, nsec = split_ns(t)
+        assert (sec, nsec) == (t // 10**9, t % 10**9) and 0 <= nsec < 10**9 and type(sec) is type(nsec) is int
+        assert join_ns(sec, nsec) == t
+    assert split_ns(np.int64(T0 + 5)) == (T0 // 10**9, 5) and join_ns(np.int64(3), np.uint32(7)) == 3_000_000_007
+
+
 def test_raw_image_errors_name_the_problem():
     with pytest.raises(ValueError, match="unsupported raw encoding '32FC1'"):
         raw_to_bgr(b"\0" * 16, 2, 2, "32FC1")

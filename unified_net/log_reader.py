@@ -29,6 +29,17 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 GEOMETRY_SCHEMAS = (CAMERA_INFO, TF_MESSAGE)
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
+NS_PER_S = 1_000_000_000
+
+
+def split_ns(stamp_ns: int) -> tuple[int, int]:
+    """Integer ns -> (sec, nsec): whole seconds (rounded down) and the ns after them (0 <= nsec < 1e9)."""
+    return int(stamp_ns // NS_PER_S), int(stamp_ns % NS_PER_S)
+
+
+def join_ns(sec: Any, nsec: Any) -> int:
+    """(sec, nsec) -> integer ns (the inverse of split_ns)."""
+    return int(sec) * NS_PER_S + int(nsec)
 
 
 class LogReadError(ValueError):
@@ -104,7 +115,7 @@ def field(msg: Any, name: str) -> Any:
 def header_stamp_ns(msg: Any) -> int:
     """A ROS message's header.stamp in integer ns."""
     t = field(field(msg, "header"), "stamp")
-    return int(field(t, "sec")) * 1_000_000_000 + int(field(t, "nanosec"))
+    return join_ns(field(t, "sec"), field(t, "nanosec"))
 
 
 def _stamp_ns(msg: Any, schema_name: str) -> int:
@@ -112,8 +123,8 @@ def _stamp_ns(msg: Any, schema_name: str) -> int:
         return header_stamp_ns(msg)
     t = field(msg, "timestamp")
     if isinstance(t, dict):  # Foxglove JSON: {"sec", "nsec"}
-        return int(t.get("sec", 0)) * 1_000_000_000 + int(t.get("nsec", 0))
-    return int(t.seconds) * 1_000_000_000 + int(t.nanos)
+        return join_ns(t.get("sec", 0), t.get("nsec", 0))
+    return join_ns(t.seconds, t.nanos)
 
 
 def _frame_id(msg: Any, schema_name: str) -> str:

@@ -36,6 +36,7 @@ from unified_net.log_reader import (  # noqa: F401  (re-exported: the names call
     FOXGLOVE_COMPRESSED_IMAGE, FOXGLOVE_RAW_IMAGE, IMAGE_SCHEMAS, MCAP_MAGIC, ROS2_COMPRESSED_IMAGE, ROS2_IMAGE,
     ImageMessage, LogReadError, LogReader, LogRecord, NoDecoderError, NoImageTopicError, image_message,
 )
+from unified_net.log_reader import split_ns
 
 log = logging.getLogger(__name__)
 
@@ -97,11 +98,18 @@ ROS2_SCHEMAS = {
 
 
 def _ros_time(stamp_ns: int) -> dict:
-    return {"sec": int(stamp_ns // 1_000_000_000), "nanosec": int(stamp_ns % 1_000_000_000)}
+    sec, nsec = split_ns(stamp_ns)
+    return {"sec": sec, "nanosec": nsec}
+
+
+def _foxglove_json_time(stamp_ns: int) -> dict:
+    sec, nsec = split_ns(stamp_ns)
+    return {"sec": sec, "nsec": nsec}
 
 
 def _pb_time(stamp_ns: int) -> Timestamp:
-    return Timestamp(seconds=int(stamp_ns // 1_000_000_000), nanos=int(stamp_ns % 1_000_000_000))
+    sec, nsec = split_ns(stamp_ns)
+    return Timestamp(seconds=sec, nanos=nsec)
 
 
 def _rows_with_step(image: np.ndarray, step: int | None) -> tuple[bytes, int]:
@@ -236,7 +244,7 @@ class Ros2ImageWriter:
     def write_foxglove_compressed(self, topic: str, stamp_ns: int, data: bytes, format: str = "jpeg", frame_id: str = "camera", log_time_ns: int | None = None, encoding: str = "protobuf") -> None:
         """foxglove.CompressedImage in the "protobuf" or "json" message encoding."""
         if encoding == "json":
-            obj = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, "frame_id": frame_id, "data": base64.b64encode(bytes(data)).decode(), "format": format}
+            obj = {"timestamp": _foxglove_json_time(stamp_ns), "frame_id": frame_id, "data": base64.b64encode(bytes(data)).decode(), "format": format}
             self.write_json(topic, stamp_ns, obj, "foxglove.CompressedImage", log_time_ns)
         else:
             message = PbCompressedImage(timestamp=_pb_time(stamp_ns), frame_id=frame_id, data=bytes(data), format=format)
@@ -247,7 +255,7 @@ class Ros2ImageWriter:
         data, step = _rows_with_step(image, step)
         h, w = int(image.shape[0]), int(image.shape[1])
         if message_encoding == "json":
-            obj = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, "frame_id": frame_id, "width": w, "height": h, "encoding": encoding, "step": step, "data": base64.b64encode(data).decode()}
+            obj = {"timestamp": _foxglove_json_time(stamp_ns), "frame_id": frame_id, "width": w, "height": h, "encoding": encoding, "step": step, "data": base64.b64encode(data).decode()}
             self.write_json(topic, stamp_ns, obj, "foxglove.RawImage", log_time_ns)
         else:
             message = PbRawImage(timestamp=_pb_time(stamp_ns), frame_id=frame_id, width=w, height=h, encoding=encoding, step=step, data=data)

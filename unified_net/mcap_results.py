@@ -24,6 +24,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 
 from unified_net.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
 from unified_net.image_sources import SourceFrame
+from unified_net.log_reader import split_ns
 from unified_net.mcap_io import Ros2ImageWriter
 from unified_net.results import Frame
 from unified_net.vocab import SKELETON
@@ -45,7 +46,8 @@ def annotations_topic(topic: str) -> str:
 
 def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
     """One Frame -> foxglove.ImageAnnotations stamped like its image."""
-    ts = Timestamp(seconds=stamp_ns // 1_000_000_000, nanos=stamp_ns % 1_000_000_000)
+    sec, nsec = split_ns(stamp_ns)
+    ts = Timestamp(seconds=sec, nanos=nsec)
     ann = ImageAnnotations()
     for d in frame.detections:
         color = detection_color(d.cls)

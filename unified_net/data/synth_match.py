@@ -32,6 +32,7 @@ from unified_net.data.synth import (
     sample_robot_look, sample_world, walking_pose,
 )
 from unified_net.geometry import matrix_quaternion
+from unified_net.log_reader import split_ns
 from unified_net.mcap_io import Ros2ImageWriter
 from unified_net.outputs import staged
 from unified_net.vocab import KEYPOINT_NAMES
@@ -266,7 +267,7 @@ def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, incl
             detections.append(entry)
     msg = {
         "frame": index,
-        "stamp": {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000},
+        "stamp": dict(zip(("sec", "nanosec"), split_ns(stamp_ns))),
         "width": frame.camera.width, "height": frame.camera.height,
         "camera": frame.camera.to_dict(),
         "detections": detections,
