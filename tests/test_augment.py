@@ -150,6 +150,13 @@ def test_real_sample_augmentation_is_seeded(shared_data):
     assert not np.array_equal(a.image, c.image)
     assert a.image.dtype == np.uint8 and a.seg.shape == OUT and a.valid.shape == OUT
     assert len(a.boxes) == len(a.box_classes) and a.det_labelled == s.det_labelled
+    # The training dataset draws item i of an epoch from Augmenter.rng: seeded by (seed, epoch, i).
+    from unified_net.data.dataset import TaskDataset
+
+    ds = TaskDataset([s], {}, OUT, AugmentConfig(), seed=7)
+    ds.set_epoch(2)
+    np.testing.assert_array_equal(ds.prepare(s, 5).image, a.image)
+    np.testing.assert_array_equal(aug(s, np.random.default_rng([7, 2, 5])).image, a.image)
 
 
 @pytest.mark.parametrize("field", ["brightness", "contrast", "saturation", "hue", "noise"])

@@ -133,7 +133,7 @@ class Augmenter:
         self.test_short_side = test_short_side
 
     def rng(self, epoch: int, index: int) -> np.random.Generator:
-        """The generator for one sample in one epoch: reproducible whatever worker runs it."""
+        """(epoch, sample index) -> that sample's generator, seeded by (seed, epoch, index): the same whatever worker runs it."""
         return np.random.default_rng([self.seed, epoch, index])
 
     def random_affine(self, image_hw: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, bool]:

@@ -59,7 +59,7 @@ class TaskDataset(torch.utils.data.Dataset):
 
         if self.augmenter is None:
             return fit_sample(sample, self.hw)
-        return self.augmenter(sample, np.random.default_rng([self.seed, self.epoch, index]))
+        return self.augmenter(sample, self.augmenter.rng(self.epoch, index))
 
     def __getitem__(self, index: int):
         s = self.prepare(self.samples[index], index)
