@@ -42,6 +42,21 @@ def test_folder_source(tmp_path, shared_data):
         ImageSource(empty)
 
 
+def test_training_and_inference_list_the_same_image_files(tmp_path, shared_data):
+    # One suffix list (image_limits.IMAGE_SUFFIXES) for an `images` training source and an
+    # inference image folder: WebP and TIFF count for both, other files for neither.
+    from unified_net.config import SourceConfig
+    from unified_net.data.sources import load_source
+
+    image = cv2.imread(str(shared_data / "frames" / "frame0256.jpg"))
+    for name in ("a.jpg", "b.PNG", "c.webp", "d.tif", "e.tiff", "f.bmp"):
+        assert cv2.imwrite(str(tmp_path / name), image)
+    (tmp_path / "notes.txt").write_text("not an image")
+    names = ["a.jpg", "b.PNG", "c.webp", "d.tif", "e.tiff", "f.bmp"]
+    assert [f.image_id for f in ImageSource(tmp_path)] == names
+    assert [s.image_id for s in load_source(SourceConfig(kind="images", path=str(tmp_path)), progress=False)] == names
+
+
 def test_video_source_with_window_and_every(tmp_path, shared_data):
     path = tmp_path / "clip.avi"
     base = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame0256.jpg")), (160, 96))

@@ -17,6 +17,9 @@ import cv2
 import numpy as np
 
 MAX_PIXELS = int(float(os.environ.get("UNIFIED_NET_MAX_PIXELS", 50_000_000)))
+# The file suffixes (lower case) that count as images wherever a folder is listed: training
+# sources (data.sources) and inference image folders (image_sources).
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 
 _SOF = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}  # JPEG start-of-frame markers (not DHT/JPG/DAC)
 

@@ -19,10 +19,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from unified_net.image_limits import decode
+from unified_net.image_limits import IMAGE_SUFFIXES, decode
 from unified_net.log_reader import ImageMessage, LogReader, is_log, open_log
 
-IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg"}
 DEFAULT_TOPIC = "camera"  # topic name of frames from a folder or a video
 

@@ -32,13 +32,11 @@ from tqdm import tqdm
 
 from unified_net.config import SourceConfig, validation_lines
 from unified_net.data.sample import Sample
-from unified_net.image_limits import ImageTooLarge, read_image
+from unified_net.image_limits import IMAGE_SUFFIXES, ImageTooLarge, read_image
 from unified_net.data.sampling import split_by_group
 from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
 
 log = logging.getLogger(__name__)
-
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 
 
 class DataError(ValueError):
@@ -97,7 +95,7 @@ def _existing(path: str | Path, what: str, want_dir: bool | None = None) -> Path
 
 def _images_in(folder: Path, recursive: bool = False) -> list[Path]:
     pattern = folder.rglob("*") if recursive else folder.iterdir()
-    return sorted(p for p in pattern if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
+    return sorted(p for p in pattern if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
 
 
 def _select(items: list, cfg: SourceConfig) -> list:
@@ -465,7 +463,7 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
         folder = Path(cfg.images) if cfg.images else (path / "images" if (path / "images").is_dir() else path)
         images = _images_in(_existing(folder, "image folder", want_dir=True), recursive=folder == path)
         if not images:
-            raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+            raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
 
     names_path = _existing(data_dir / opts.names, "names file") if opts.names else _find_names(data_dir)
     names = _read_names(names_path)
@@ -570,7 +568,7 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
     folder = _existing(cfg.images or cfg.path, "VOC image folder", want_dir=True)
     images = _images_in(folder)
     if not images:
-        raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+        raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
 
     parsed: dict[Path, tuple | DataError | None] = {}
     for image in images:
@@ -833,7 +831,7 @@ def load_images(cfg: SourceConfig, progress: bool = True, max_bad_fraction: floa
     folder = _existing(cfg.images or cfg.path, "image folder", want_dir=True)
     paths = _images_in(folder, opts.recursive)
     if not paths:
-        raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+        raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
     records = [_Record(p, p.relative_to(folder).as_posix(), p.stem, lambda image: {}) for p in paths]
     return _materialise(records, cfg, progress, max_bad_fraction)
 
