@@ -1,9 +1,11 @@
 """Pieces shared by the heads: the output conv block, grid coordinates, mask pooling.
 
-Grid convention (codecs, augmentation, parser): coordinates are continuous, pixel (i, j) covers
-[j, j + 1) x [i, i + 1), so scaling an image scales coordinates. Output cell (row i, col j) of a
-map at stride s covers input pixels [j s, (j + 1) s) and is centred on ((j + 0.5) s, (i + 0.5) s),
-which is also what bilinear upsampling with align_corners=False assumes.
+Grid convention (stated here only; codecs, augmentation, parser and the synthetic renderer
+follow it): coordinates (x, y) are continuous, pixel (i, j) (row i, column j) covers
+[j, j + 1) x [i, i + 1) and is centred on (j + 0.5, i + 0.5), so scaling an image scales
+coordinates. Output cell (row i, col j) of a map at stride s covers input pixels
+[j s, (j + 1) s) x [i s, (i + 1) s) and is centred on ((j + 0.5) s, (i + 0.5) s), which is also
+what bilinear upsampling with align_corners=False assumes.
 """
 
 from __future__ import annotations

@@ -4,10 +4,8 @@
   float32 rows (x, y, score) in map pixels (per map), local maxima by k x k max-pool NMS,
   threshold, sub-pixel refinement, distance suppression and top-k. Non-finite values (NaN,
   inf) never become peaks; a flat map has no peaks.
-- `cell_to_input` / `input_to_cell`: the convention tying output-map cells to network-input
-  coordinates, the same as heads.common: coordinates are continuous, pixel j covers [j, j + 1),
-  and cell u of a stride-s map covers [u s, (u + 1) s), centred on (u + 0.5) s (what bilinear
-  resizing with align_corners=False assumes).
+- `cell_to_input` / `input_to_cell`: output-map cells <-> network-input coordinates, by the grid
+  convention stated in heads.common.
 - `sample_grid` / `resize_maps`: (C, h, w) maps of stride s -> (C, H, W) maps sampled
   bilinearly on a regular grid of input coordinates / at the centre of every input pixel.
 - `field_boundary`: (H, W) label map -> (N, 2) float32 polyline (x, y) of the topmost field

@@ -5,9 +5,9 @@ on the (out_h, out_w) canvas with boxes, keypoints, seg and `valid` (always set:
 content warped out of view are 0) moved by the same affine as the image; meta["affine"] is
 the 2x3 matrix (original pixels -> canvas) and meta["box_attrs"] lists follow kept boxes.
 
-Coordinates follow preprocess.Letterbox: a point (x, y) is continuous, pixel (i, j) covers
-[i, i+1) x [j, j+1), so the letterbox fit is a plain scale xy * s. OpenCV samples at integer
-pixel centres, so the matrix handed to cv2.warpAffine is shifted by half a pixel each side.
+Coordinates follow the grid convention (see heads.common), as preprocess.Letterbox does, so the
+letterbox fit is a plain scale xy * s. OpenCV samples at integer pixel centres, so the matrix
+handed to cv2.warpAffine is shifted by half a pixel each side.
 """
 
 from __future__ import annotations

@@ -7,8 +7,7 @@ goal post / robot, keypoints (R, 6, 3) float32 (x, y, v) in vocab.KEYPOINT_NAMES
 aligned with the robot boxes, seg (H, W) uint8 (0 background, 1 field, 2 lines).
 
 World frame: metres, origin at the centre mark, x along the field towards a goal, y to the
-left, z up. Pixels follow the project convention: pixel (i, j) covers [i, i+1) x [j, j+1),
-so its centre is (i + 0.5, j + 0.5).
+left, z up. Pixels follow the project's grid convention (see heads.common).
 
 How an image is made: the ground and the hall walls are ray-cast on a half-resolution grid
 of rays (undistorted once per lens; the floor hit of a ray is a homography of its undistorted
