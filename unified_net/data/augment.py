@@ -5,9 +5,9 @@ on the (out_h, out_w) canvas with boxes, keypoints, seg and `valid` (always set:
 content warped out of view are 0) moved by the same affine as the image; meta["affine"] is
 the 2x3 matrix (original pixels -> canvas) and meta["box_attrs"] lists follow kept boxes.
 
-Coordinates follow preprocess.Letterbox: a point (x, y) is continuous, pixel (i, j) covers
-[i, i+1) x [j, j+1), so the letterbox fit is a plain scale xy * s. OpenCV samples at integer
-pixel centres, so the matrix handed to cv2.warpAffine is shifted by half a pixel each side.
+Coordinates follow the grid convention (see heads.common), as preprocess.Letterbox does, so the
+letterbox fit is a plain scale xy * s. OpenCV samples at integer pixel centres, so the matrix
+handed to cv2.warpAffine is shifted by half a pixel each side.
 """
 
 from __future__ import annotations
@@ -133,7 +133,7 @@ class Augmenter:
         self.test_short_side = test_short_side
 
     def rng(self, epoch: int, index: int) -> np.random.Generator:
-        """The generator for one sample in one epoch: reproducible whatever worker runs it."""
+        """(epoch, sample index) -> that sample's generator, seeded by (seed, epoch, index): the same whatever worker runs it."""
         return np.random.default_rng([self.seed, epoch, index])
 
     def random_affine(self, image_hw: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, bool]:

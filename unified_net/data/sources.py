@@ -30,15 +30,13 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 from tqdm import tqdm
 
-from unified_net.config import SourceConfig
+from unified_net.config import SourceConfig, validation_lines
 from unified_net.data.sample import Sample
-from unified_net.image_limits import ImageTooLarge, read_image
+from unified_net.image_limits import IMAGE_SUFFIXES, ImageTooLarge, read_image
 from unified_net.data.sampling import split_by_group
 from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
 
 log = logging.getLogger(__name__)
-
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 
 
 class DataError(ValueError):
@@ -76,12 +74,8 @@ def _options(model: type[_Options], cfg: SourceConfig) -> _Options:
     try:
         return model.model_validate(cfg.options)
     except ValidationError as err:
-        lines = [f"source {cfg.kind}:{cfg.path}: invalid options"]
-        for e in err.errors():
-            loc = ".".join(str(p) for p in e["loc"])
-            msg = "unknown option (check the spelling)" if e["type"] == "extra_forbidden" else e["msg"]
-            lines.append(f"  options.{loc}: {msg}")
-        raise DataError("\n".join(lines)) from None
+        lines = validation_lines(err, "options.", unknown="unknown option", strip_value_error=False)
+        raise DataError("\n  ".join([f"source {cfg.kind}:{cfg.path}: invalid options"] + lines)) from None
 
 
 def source_name(cfg: SourceConfig) -> str:
@@ -101,7 +95,7 @@ def _existing(path: str | Path, what: str, want_dir: bool | None = None) -> Path
 
 def _images_in(folder: Path, recursive: bool = False) -> list[Path]:
     pattern = folder.rglob("*") if recursive else folder.iterdir()
-    return sorted(p for p in pattern if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
+    return sorted(p for p in pattern if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
 
 
 def _select(items: list, cfg: SourceConfig) -> list:
@@ -203,16 +197,13 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
     """COCO crowd segmentation (compressed/uncompressed RLE or polygons) -> (h, w) uint8 0/1."""
     from pycocotools import mask as mask_utils
 
+    from unified_net.evaluation.coco_pose import coco_rle
+
     try:
-        if isinstance(segmentation, list):
-            rle = mask_utils.merge(mask_utils.frPyObjects(segmentation, h, w))
-        elif isinstance(segmentation.get("counts"), list):
-            rle = mask_utils.frPyObjects(segmentation, h, w)
-        else:
-            if list(segmentation["size"]) != [h, w]:
-                raise DataError(f"{where}: crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
-            counts = segmentation["counts"]
-            rle = {"size": [h, w], "counts": counts.encode() if isinstance(counts, str) else counts}
+        compressed = not isinstance(segmentation, list) and not isinstance(segmentation.get("counts"), list)
+        if compressed and list(segmentation["size"]) != [h, w]:
+            raise DataError(f"{where}: crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
+        rle = coco_rle(segmentation, h, w)
         with warnings.catch_warnings():  # pycocotools' numpy-2 copy= deprecation, not ours
             warnings.simplefilter("ignore", DeprecationWarning)
             return mask_utils.decode(rle).astype(np.uint8)
@@ -472,7 +463,7 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
         folder = Path(cfg.images) if cfg.images else (path / "images" if (path / "images").is_dir() else path)
         images = _images_in(_existing(folder, "image folder", want_dir=True), recursive=folder == path)
         if not images:
-            raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+            raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
 
     names_path = _existing(data_dir / opts.names, "names file") if opts.names else _find_names(data_dir)
     names = _read_names(names_path)
@@ -577,7 +568,7 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
     folder = _existing(cfg.images or cfg.path, "VOC image folder", want_dir=True)
     images = _images_in(folder)
     if not images:
-        raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+        raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
 
     parsed: dict[Path, tuple | DataError | None] = {}
     for image in images:
@@ -840,7 +831,7 @@ def load_images(cfg: SourceConfig, progress: bool = True, max_bad_fraction: floa
     folder = _existing(cfg.images or cfg.path, "image folder", want_dir=True)
     paths = _images_in(folder, opts.recursive)
     if not paths:
-        raise DataError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+        raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
     records = [_Record(p, p.relative_to(folder).as_posix(), p.stem, lambda image: {}) for p in paths]
     return _materialise(records, cfg, progress, max_bad_fraction)
 
