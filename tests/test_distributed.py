@@ -70,7 +70,7 @@ def free_port() -> int:
 
 def rank_main(rank: int, world: int, port: int, out: str) -> None:
     """What torchrun starts per rank, with torchrun's environment variables."""
-    from unified_net.distributed import train_maybe_distributed
+    from unified_net.train import train_maybe_distributed
 
     os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
     lines = []

@@ -1,14 +1,10 @@
-"""torchrun / DistributedDataParallel glue: one process per rank, gloo on CPU, NCCL on CUDA.
-
-`train_maybe_distributed(cfg, out, ...)` reads torchrun's environment (RANK, WORLD_SIZE,
-LOCAL_RANK, MASTER_ADDR/PORT); without it (WORLD_SIZE unset or 1) training runs in this process.
-Also: collective helpers that are no-ops in a single process, and synchronised BatchNorm
-(PyTorch's SyncBatchNorm on CUDA, `GlobalBatchNorm2d` on CPU, where PyTorch has none).
+"""torch.distributed helpers for training: collectives that are no-ops in a single process,
+and synchronised BatchNorm (PyTorch's SyncBatchNorm on CUDA, `GlobalBatchNorm2d` on CPU, where
+PyTorch has none). Starting a run as one rank of a torchrun job (one process per rank, gloo on
+CPU, NCCL on CUDA) is train.train_maybe_distributed.
 """
 
 from __future__ import annotations
-
-import os
 
 import torch
 import torch.distributed as dist
@@ -92,30 +88,3 @@ def sync_batchnorm(model: nn.Module, device: torch.device) -> nn.Module:
         else:
             sync_batchnorm(child, device)
     return model
-
-
-def train_maybe_distributed(cfg, out, resume=None, progress=True, **kwargs):
-    """Train in this process, or as one rank of a torchrun job. -> the summary on rank 0, None elsewhere."""
-    from unified_net.train import TrainingError, train
-
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return train(cfg, out, resume=resume, progress=progress, **kwargs)
-    rank = int(os.environ["RANK"])
-    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    cuda = cfg.train.device.startswith("cuda")
-    if cuda:
-        if torch.cuda.device_count() <= local_rank:
-            raise TrainingError(f"rank {rank}: local rank {local_rank} needs a GPU, but {torch.cuda.device_count()} are visible")
-        torch.cuda.set_device(local_rank)
-        cfg.train.device = f"cuda:{local_rank}"
-    dist.init_process_group("nccl" if cuda else "gloo")
-    try:
-        log = kwargs.pop("log", print)
-        if rank != 0:
-            log = lambda *a, **k: None  # noqa: E731 - only rank 0 reports
-        summary = train(cfg, out, resume=resume, progress=progress and rank == 0, rank=rank, world_size=world, log=log, **kwargs)
-        dist.barrier()
-        return summary if rank == 0 else None
-    finally:
-        dist.destroy_process_group()

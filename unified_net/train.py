@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import random
 import time
 from pathlib import Path
@@ -17,12 +18,14 @@ from typing import Sequence
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from tqdm import tqdm
 
 from unified_net.checkpoint import CheckpointError, atomic_write, load_init_weights, read_checkpoint, save_checkpoint
 from unified_net.config import Config, dump_config
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
+from unified_net.distributed import all_reduce_sum, sync_batchnorm
 from unified_net.model import build_model, build_tasks, split_outputs
 from unified_net.outputs import stale_temps
 
@@ -167,8 +170,6 @@ class Trainer:
         self.param_dtype = next(self.model.parameters()).dtype
         self.net = self.model
         if world_size > 1:
-            from unified_net.distributed import sync_batchnorm
-
             if t.sync_bn:
                 self.model = sync_batchnorm(self.model, self.device)
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
@@ -305,8 +306,6 @@ class Trainer:
     def train_step(self, images, targets) -> dict[str, float] | None:
         """One optimiser step on this rank's part of the global batch -> logged values (averaged
         over ranks), or None when the batch was skipped (non-finite, nan_policy=skip)."""
-        from unified_net.distributed import all_reduce_sum
-
         t = self.cfg.train
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=t.bf16):
             outputs = self.net(images)
@@ -351,8 +350,6 @@ class Trainer:
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
         """Validation losses over the whole val set, each rank taking every world-th sample."""
-        from unified_net.distributed import all_reduce_sum
-
         self.model.eval()
         sums: dict[str, float] = {}
         n = 0
@@ -429,7 +426,7 @@ class Trainer:
 
     def _loop(self) -> dict:
         t = self.cfg.train
-        backend = f", {torch.distributed.get_backend()}" if self.world > 1 else ""
+        backend = f", {dist.get_backend()}" if self.world > 1 else ""
         self.log(f"{self.world} process(es){backend} on {t.device}: effective batch size {t.batch_size} ({self.local_batch} per process), {self.steps_per_epoch} steps per epoch")
         self.model.train()
         started = time.time()
@@ -470,3 +467,31 @@ class Trainer:
 
 def train(cfg: Config, out_dir: str | Path, resume: str | Path | None = None, **kwargs) -> dict:
     return Trainer(cfg, out_dir, **kwargs).run(resume)
+
+
+def train_maybe_distributed(cfg, out, resume=None, progress=True, **kwargs):
+    """Train in this process, or as one rank of a torchrun job (one process per rank, gloo on
+    CPU, NCCL on CUDA): reads torchrun's environment (RANK, WORLD_SIZE, LOCAL_RANK,
+    MASTER_ADDR/PORT); without it (WORLD_SIZE unset or 1) training runs in this process.
+    -> the summary on rank 0, None elsewhere."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return train(cfg, out, resume=resume, progress=progress, **kwargs)
+    rank = int(os.environ["RANK"])
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    cuda = cfg.train.device.startswith("cuda")
+    if cuda:
+        if torch.cuda.device_count() <= local_rank:
+            raise TrainingError(f"rank {rank}: local rank {local_rank} needs a GPU, but {torch.cuda.device_count()} are visible")
+        torch.cuda.set_device(local_rank)
+        cfg.train.device = f"cuda:{local_rank}"
+    dist.init_process_group("nccl" if cuda else "gloo")
+    try:
+        log = kwargs.pop("log", print)
+        if rank != 0:
+            log = lambda *a, **k: None  # noqa: E731 - only rank 0 reports
+        summary = train(cfg, out, resume=resume, progress=progress and rank == 0, rank=rank, world_size=world, log=log, **kwargs)
+        dist.barrier()
+        return summary if rank == 0 else None
+    finally:
+        dist.destroy_process_group()

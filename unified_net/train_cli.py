@@ -39,8 +39,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         resume = Path(args.resume) if args.resume else None
         out = Path(args.out) if args.out else resume.parent if resume else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-    from unified_net.distributed import train_maybe_distributed
-    from unified_net.train import check_run_folder
+    from unified_net.train import check_run_folder, train_maybe_distributed
 
     # Every rank checks here, before any of them can write (rank 0 writes after DDP's start-up).
     check_run_folder(out, resume is not None, args.overwrite)
