@@ -32,11 +32,11 @@ from unified_net.checkpoint import task_metadata
 from unified_net.config import Config
 from unified_net.decoder import PyramidDecoder, up2
 from unified_net.model import UnifiedNet
+from unified_net.onnx_runner import METADATA_PREFIX, OnnxRunner
 from unified_net.outputs import staged
 from unified_net.preprocess import MEAN_RGB, STD_RGB
 
 INPUT_NAME = "image"
-METADATA_PREFIX = "unified_net."
 CHANNEL_MULTIPLE = 16  # ONNX Runtime's blocked (AVX-512) conv kernels want multiples of 16
 
 
@@ -370,8 +370,6 @@ def export_onnx(
         exporter = _export_graph(graph_model, graph, hw, names, log)
         write_metadata(graph, onnx_metadata(cfg, "cpu-friendly" if fast else "published", hw) | {METADATA_PREFIX + "exporter": json.dumps(exporter)}, dest=tmp)
         if check:
-            from unified_net.onnx_runner import OnnxRunner
-
             runner = OnnxRunner(tmp, threads=1)
             rng = np.random.default_rng(1)
             for batch in (1, 2):

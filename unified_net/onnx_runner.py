@@ -7,6 +7,7 @@ model (ONNX Runtime) behind the same runner interface.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import numpy as np
 from unified_net.checkpoint import CheckpointError
 from unified_net.config import Config, validate_tree
 
-
+METADATA_PREFIX = "unified_net."  # the keys of the ONNX metadata_props that unified_net.export writes
 SPINNING = ("always", "in-run", "never")
 
 
@@ -53,10 +54,6 @@ class OnnxRunner:
         self.metadata = self._read_metadata()
 
     def _read_metadata(self) -> dict:
-        import json
-
-        from unified_net.export import METADATA_PREFIX
-
         props = self.session.get_modelmeta().custom_metadata_map
         try:
             return {k[len(METADATA_PREFIX):]: json.loads(v) for k, v in props.items() if k.startswith(METADATA_PREFIX)}
