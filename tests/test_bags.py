@@ -19,7 +19,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from unified_net import cli
 from unified_net.image_sources import ImageSource
-from unified_net.log_reader import LogReadError, NoImageTopicError, open_log
+from unified_net.log_files import open_log
+from unified_net.log_reader import LogReadError, NoImageTopicError
 from unified_net.mcap_io import Ros2ImageWriter
 
 T0 = 1_700_000_000_000_000_000

@@ -16,7 +16,7 @@ from unified_net import cli
 from unified_net.data.synth import Camera
 from unified_net.data.synth_match import CAMERA_FRAME, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
 from unified_net.geometry import CameraModel, GroundProjector, TfBuffer, matrix_quaternion, quaternion_matrix
-from unified_net.log_reader import open_log
+from unified_net.log_files import open_log
 from unified_net.mcap_io import Ros2ImageWriter
 from unified_net.rerun_log import topic_root
 

@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 
 from unified_net.image_limits import decode
-from unified_net.log_reader import ImageMessage, LogReader, is_log, open_log
+from unified_net.log_files import is_log, open_log
+from unified_net.log_reader import ImageMessage, LogReader
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg"}

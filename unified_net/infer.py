@@ -364,7 +364,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
 def run(args: argparse.Namespace) -> int:
     from unified_net import signals
-    from unified_net.log_reader import NoImageTopicError, open_log
+    from unified_net.log_files import open_log
+    from unified_net.log_reader import NoImageTopicError
 
     try:
         summary = infer(args)

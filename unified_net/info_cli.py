@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from unified_net.log_reader import CAMERA_INFO, IMAGE_SCHEMAS, TF_MESSAGE, LogReader, camera_info_topic, open_log
+from unified_net.log_files import open_log
+from unified_net.log_reader import CAMERA_INFO, IMAGE_SCHEMAS, TF_MESSAGE, LogReader, camera_info_topic
 
 
 def _time(ns: int) -> str:

@@ -7,7 +7,7 @@ payload) in log-time order, the CameraInfo / TF messages (`geometry()`), per-top
 times (`topic_stats()`), and after iteration `skipped` (messages left out, by reason) and
 `lost` (what a cut-off file lost, None when complete). MCAP storage is read with the mcap
 library (mcap_io: it salvages cut-off files and reads Foxglove schemas too), sqlite3 storage
-with the rosbags library (rosbag_io).
+with the rosbags library (rosbag_io); log_files.open_log picks the reader for a path.
 """
 
 from __future__ import annotations
@@ -249,43 +249,3 @@ class LogReader:
         for t, s in self.channels.items():  # a stream reader learns channels while reading
             stats.setdefault(t, TopicStats(s)).msgtype = s
         return stats
-
-
-def _magic(path: Path, n: int) -> bytes:
-    with open(path, "rb") as f:
-        return f.read(n)
-
-
-def is_log(path: str | Path) -> bool:
-    """Whether `path` looks like a log this module reads (by name, magic bytes or metadata.yaml)."""
-    p = Path(path)
-    if p.is_dir():
-        return (p / "metadata.yaml").is_file()
-    if p.suffix.lower() in (".mcap", ".db3"):
-        return True
-    head = _magic(p, 16) if p.is_file() else b""
-    return head.startswith(MCAP_MAGIC) or head == SQLITE_MAGIC
-
-
-def open_log(path: str | Path, topics: Sequence[str] | None = None, check: bool = True) -> LogReader:
-    """The reader for a .mcap file, a rosbag2 folder or a .db3 file (see the module docstring).
-    Raises FileNotFoundError, LogReadError (one line naming the file and the problem) or, with
-    `check`, NoImageTopicError (when the topics are known up front)."""
-    p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: no such file or folder")
-    if p.is_dir():
-        from unified_net.rosbag_io import open_rosbag2_folder
-
-        reader = open_rosbag2_folder(p, topics)
-    elif p.suffix.lower() == ".db3" or _magic(p, len(SQLITE_MAGIC)) == SQLITE_MAGIC:
-        from unified_net.rosbag_io import RosbagsReader
-
-        reader = RosbagsReader(p, topics)
-    else:
-        from unified_net.mcap_io import McapImageReader
-
-        reader = McapImageReader(p, topics, check=False)
-    if check and reader.complete:
-        reader.check_topics()
-    return reader
