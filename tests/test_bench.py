@@ -12,6 +12,7 @@ import pytest
 from toy_data import make_toy_samples
 from unified_net import bench
 from unified_net.mcap_io import Ros2ImageWriter
+from unified_net.model import count_gmacs
 
 JSON_KEYS = {"model", "input", "backend", "threads", "params", "gmacs", "latency_ms", "fps"}
 COLUMNS = ["Method", "Input", "Backbone", "Params", "GFLOPs", "Backend", "Threads", "Latency (ms)", "FPS", "GFLOP/s", "vs paper PoseNet"]
@@ -61,7 +62,7 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
 def test_gmacs_of_the_paper_posenet_match_the_paper():
     # The paper's 28.0 GFLOPs at 512x384 are 2 x MACs of the multi-scale ResNet-18 PoseNet.
     model, _ = bench._load(str(bench.BASELINE_CONFIG), None)
-    assert 2 * bench.count_gmacs(model, (384, 512)) == pytest.approx(28.0, abs=0.6)
+    assert 2 * count_gmacs(model, (384, 512)) == pytest.approx(28.0, abs=0.6)
 
 
 def test_bench_arguments_are_checked():

@@ -23,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from unified_net import train_bench
+from unified_net.train_bench import FP32_CEILING_GFLOPS
+
 BASELINE_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_pose.yaml"
 TRAIN_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "unified.yaml"
 DEFAULT_LOG = Path("logs/sample_match.mcap")
-FP32_CEILING_GFLOPS = 370.0  # practical ONNX Runtime FP32 ceiling on the 2-core dev machine
 TARGET_SIZE, TARGET_THREADS = "512x384", 2
 BACKEND_LABELS = {
     "torch": "torch eager FP32",
@@ -70,17 +72,6 @@ def parse_threads(text: str) -> list[int]:
     if any(t < 1 for t in threads):
         raise ValueError(f"--threads {text!r}: thread counts must be >= 1")
     return threads
-
-
-def count_gmacs(model, hw: tuple[int, int]) -> float:
-    """Multiply-accumulates of one (1, 3, H, W) forward in G (FLOP counter / 2)."""
-    import torch
-    from torch.utils.flop_counter import FlopCounterMode
-
-    counter = FlopCounterMode(display=False)
-    with torch.no_grad(), counter:
-        model(torch.zeros(1, 3, *hw))
-    return counter.get_total_flops() / 2e9
 
 
 def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: int, gmacs: float, ms: float) -> Row:
@@ -196,6 +187,7 @@ def prepare_model(name: str, model, cfg, hw: tuple[int, int], workdir: Path, pub
 def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int, workdir: Path, log: Path | None, say=print) -> list[Row]:
     """Rows for every model, size and thread count: torch, ONNX FP32, [INT8] timed
     interleaved, then the log pipeline (not for the baseline) when a log is given."""
+    from unified_net.model import count_gmacs
     from unified_net.onnx_runner import OnnxRunner
     from unified_net.runners import TorchRunner
 
@@ -328,11 +320,10 @@ def write_rows(path: str | None, rows: list) -> None:
 
 def run_training_bench(args: argparse.Namespace) -> int:
     from unified_net.config import load_config
-    from unified_net.train_bench import bench_training, report
 
     config = (args.config or [str(TRAIN_CONFIG)])[0]
-    rows = bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
-    print("\n".join(report(rows)))
+    rows = train_bench.bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
+    print("\n".join(train_bench.report(rows)))
     write_rows(args.json, rows)
     return 0
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.utils.flop_counter import FlopCounterMode
 
 from tasks import TASKS
 from tasks.base import Task
@@ -62,3 +63,11 @@ def split_outputs(outputs: dict[str, torch.Tensor], task: str) -> dict[str, torc
 
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
+
+
+def count_gmacs(model: nn.Module, hw: tuple[int, int]) -> float:
+    """Multiply-accumulates of one (1, 3, H, W) forward in G (FLOP counter / 2)."""
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        model(torch.zeros(1, 3, *hw))
+    return counter.get_total_flops() / 2e9

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 
 FULL, NETWORK = "train-full", "train-network"
+FP32_CEILING_GFLOPS = 370.0  # practical ONNX Runtime FP32 ceiling on the 2-core dev machine (bench reports shares of it)
 
 
 @dataclass
@@ -32,7 +33,7 @@ class TrainRow:
 
 def training_gflop_per_sample(model, hw: tuple[int, int]) -> float:
     """FLOP (in G) of one training sample: forward (2 x MACs) x 3 for forward + backward."""
-    from unified_net.bench import count_gmacs
+    from unified_net.model import count_gmacs
 
     was_training = model.training
     model.eval()  # the counter runs a forward without touching BatchNorm statistics
@@ -46,7 +47,6 @@ def bench_training(cfg, config_name: str, steps: int = 12, block: int = 3, warmu
     steps (after `warmup` untimed steps of each) -> [train-full row, train-network row]."""
     import torch
 
-    from unified_net.bench import FP32_CEILING_GFLOPS
     from unified_net.train import Trainer
 
     if steps < 1 or block < 1:
