@@ -18,9 +18,10 @@ from unified_net.checkpoint import CheckpointError, save_checkpoint
 from unified_net.config import load_config, validate_tree
 from unified_net.export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
 from unified_net.model import build_model
-from unified_net.onnx_runner import OnnxRunner, load_any
+from unified_net.onnx_runner import OnnxRunner
 from unified_net.parser import FrameParser
 from unified_net.preprocess import prepare
+from unified_net.runners import load_runner
 from unified_net.vocab import KEYPOINT_NAMES, SKELETON
 
 HW = (128, 160)
@@ -176,7 +177,7 @@ def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
     assert meta["class_names"]["ball_goal"] == cfg.tasks["ball_goal"]["classes"]
     assert meta["input"]["color"] == "RGB" and (meta["input"]["height"], meta["input"]["width"]) == HW
     assert np.allclose(meta["input"]["mean"], [0.485, 0.456, 0.406]) and np.allclose(meta["input"]["std"], [0.229, 0.224, 0.225])
-    runner, loaded = load_any(exported, threads=1)
+    runner, loaded, _ = load_runner(exported, threads=1)
     assert isinstance(runner, OnnxRunner) and runner.metadata["config"] == meta["config"]
     assert loaded.model_dump() == cfg.model_dump()
 
@@ -219,7 +220,7 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "INT8 vs FP32 on 2 held-out frames" in text and "agreement with FP32" in text
     assert read_metadata(out)["input"]["height"] == 96
-    _, loaded = load_any(export_cli.int8_path(out))
+    _, loaded, _ = load_runner(export_cli.int8_path(out))
     assert json.dumps(loaded.tasks, sort_keys=True) == json.dumps(cfg.tasks, sort_keys=True)
 
 
@@ -235,4 +236,4 @@ def test_export_cli_errors(tmp_path):
     with pytest.raises(CheckpointError, match="bad.onnx"):
         OnnxRunner(bad)
     with pytest.raises(CheckpointError, match="unknown model file type"):
-        load_any(tmp_path / "model.bin")
+        load_runner(tmp_path / "model.bin")

@@ -284,29 +284,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def load_runner(model: Path | None, backend: str | None, threads: int | None):
-    """-> (runner, FrameParser, test short side) for a checkpoint, an ONNX file or, with
-    model None, the shipped default model."""
-    from unified_net.checkpoint import CheckpointError, default_model_path, load_model
+def runner_from_args(args: argparse.Namespace):
+    """-> (runner, FrameParser, test short side) for --model (a checkpoint, an ONNX file or,
+    None, the shipped default model) run by --backend (None: by the file type), --threads."""
+    from unified_net.checkpoint import CheckpointError, default_model_path
     from unified_net.parser import FrameParser
+    from unified_net.runners import load_runner
 
-    path = Path(model) if model is not None else default_model_path()
-    is_onnx = path.suffix.lower() == ".onnx"
-    backend = backend or ("onnx" if is_onnx else "torch")
-    if (backend == "onnx") != is_onnx:
+    path, backend = Path(args.model) if args.model is not None else default_model_path(), args.backend
+    if backend is not None and (backend == "onnx") != (path.suffix.lower() == ".onnx"):
         raise CheckpointError(f"{path}: --backend {backend} needs {'an .onnx model' if backend == 'onnx' else 'a checkpoint (.pt/.safetensors)'}")
-    if backend == "onnx":
-        from unified_net.onnx_runner import OnnxRunner
-
-        # Spinning after a call would take the cores from the decoding and parsing threads.
-        runner = OnnxRunner(path, threads=threads, spinning="in-run")
-        cfg = runner.config
-    else:
-        from unified_net.runners import TorchRunner
-
-        net, cfg = load_model(path)
-        runner = TorchRunner(net, threads=threads)
-    return runner, FrameParser(cfg.tasks), cfg.model.input.test_short_side
+    # Spinning after a call would take the cores from the decoding and parsing threads.
+    runner, cfg, short_side = load_runner(path, backend, args.threads, spinning="in-run")
+    return runner, FrameParser(cfg.tasks), short_side
 
 
 def ground_projector(source: ImageSource, args: argparse.Namespace):
@@ -335,7 +325,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     check_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [args.input, args.model], overwrite=args.overwrite)
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
     projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
-    runner, parser, short_side = load_runner(args.model, args.backend, args.threads)
+    runner, parser, short_side = runner_from_args(args)
     from unified_net.jsonl_writer import JsonlWriter
     from unified_net.mcap_results import McapResultsWriter
     from unified_net.rerun_log import RerunLogger

@@ -1,8 +1,8 @@
 """ONNX Runtime runner: (B, 3, H, W) float32 normalised RGB -> dict[output name, ndarray].
 
 Reads the config and names embedded by unified_net.export, so an .onnx file is all a
-robot needs. `load_any(path)` opens a .pt/.safetensors checkpoint (torch) or an .onnx
-model (ONNX Runtime) behind the same runner interface.
+robot needs. runners.load_runner opens an .onnx model or a checkpoint behind the same
+runner interface.
 """
 
 from __future__ import annotations
@@ -73,17 +73,3 @@ class OnnxRunner:
             raise ValueError(f"{self.path}: input must be (B, 3, H, W) with H, W multiples of 32, got {x.shape}")
         return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x})))
 
-
-def load_any(path: str | Path, threads: int | None = None, spinning: str = "always"):
-    """A model file -> (runner, Config): .onnx via ONNX Runtime, .pt/.safetensors via torch."""
-    path = Path(path)
-    if path.suffix == ".onnx":
-        runner = OnnxRunner(path, threads=threads, spinning=spinning)
-        return runner, runner.config
-    if path.suffix in (".pt", ".pth", ".safetensors"):
-        from unified_net.checkpoint import load_model
-        from unified_net.runners import TorchRunner
-
-        model, cfg = load_model(path)
-        return TorchRunner(model, threads=threads), cfg
-    raise CheckpointError(f"{path}: unknown model file type {path.suffix!r} (expected .onnx, .pt or .safetensors)")

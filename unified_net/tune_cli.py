@@ -24,20 +24,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net.checkpoint import load_model, save_with_task_options
+    from unified_net.checkpoint import save_with_task_options
     from unified_net.eval_cli import sources_from_args
     from unified_net.evaluation.operating_points import choose_operating_points
     from unified_net.evaluation.run import load_samples, validation_sources
     from unified_net.outputs import check_outputs
-    from unified_net.runners import TorchRunner
+    from unified_net.runners import load_runner
 
     check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it
-    model, cfg = load_model(args.checkpoint)
+    runner, cfg, short_side = load_runner(args.checkpoint, "torch", args.threads)
     sources = sources_from_args(args)
     sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
     samples = load_samples(sources, progress=not args.no_progress)
     where = ", ".join(s.path for s in sources)
-    chosen, report = choose_operating_points(TorchRunner(model, threads=args.threads), cfg.tasks, samples, cfg.model.input.test_short_side, where)
+    chosen, report = choose_operating_points(runner, cfg.tasks, samples, short_side, where)
     print("\n".join(report))
     if not chosen:
         raise ValueError(f"{where}: labels neither detections nor poses; no operating point to choose")

@@ -22,6 +22,7 @@ from tasks import TASKS
 from tasks.base import Task
 from unified_net.parser import FrameParser
 from unified_net.preprocess import Letterbox, prepare
+from unified_net.runners import load_runner
 
 def tasks_to_evaluate(parser: FrameParser, samples: Sequence[Sample], where: str, only: Sequence[str] | None = None) -> list[Task]:
     """The parser's tasks that at least one sample labels (restricted to `only`). None left is
@@ -127,16 +128,13 @@ def evaluate(
 ) -> dict:
     """Checkpoint + data -> metrics dict (see the module docstring); `short_side` replaces the
     checkpoint's test size (to choose the inference size)."""
-    from unified_net.checkpoint import load_model
-    from unified_net.runners import TorchRunner
-
-    model, cfg = load_model(checkpoint_path)
+    runner, cfg, test_short_side = load_runner(checkpoint_path, "torch", threads)
     sources = sources if sources is not None else validation_sources(cfg, checkpoint_path)
     samples = load_samples(sources, images_dir, progress, limit)
     where = ", ".join(s.path for s in sources)
     if short_side is not None and short_side <= 0:
         raise EvaluationError(f"--short-side {short_side}: must be a positive number of pixels")
-    return evaluate_samples(TorchRunner(model, threads=threads), cfg.tasks, samples, short_side or cfg.model.input.test_short_side, where, progress)
+    return evaluate_samples(runner, cfg.tasks, samples, short_side or test_short_side, where, progress)
 
 
 def format_report(result: dict, task_options: dict[str, dict] | None = None) -> str:
