@@ -5,7 +5,7 @@ ONNX file). Out: any of a rerun recording (.rrd), JSON lines and an MCAP with Fo
 image annotations, plus a closing summary (frames read / decoded / skipped and why,
 mean milliseconds per stage). Decoding (producer thread) and parsing + writing (consumer
 thread) run beside the network (calling thread): during its calls when there are spare
-cores, else between them (see run_pipeline).
+cores, else between them (see Pipeline).
 """
 
 from __future__ import annotations
@@ -117,19 +117,8 @@ def overlaps_network(runner: Callable) -> bool:
     return available_cores() - threads >= 2
 
 
-def run_pipeline(
-    source_iter: Iterable[SourceFrame],
-    runner: Callable,
-    parser,
-    writers: Sequence[FrameWriter],
-    short_side: int = 384,
-    progress: bool = True,
-    on_frame: Callable[[int], None] | None = None,
-    queue_size: int = 4,
-    overlap: bool | None = None,
-    locate: Callable | None = None,
-) -> Summary:
-    """Decode + preprocess (thread) -> runner (this thread) -> parse + write (thread).
+class Pipeline:
+    """Decode + preprocess (thread "decode") -> runner (this thread) -> parse + write (thread "write").
 
     runner: (1, 3, H, W) float32 -> dict of maps; parser: FrameParser; writers: objects
     with log(source, frame, timings_ms). on_frame(n) runs after the n-th network call.
@@ -139,88 +128,76 @@ def run_pipeline(
     it runs. None picks by the spare cores (overlaps_network). locate(source, frame) -> frame
     adds ground positions after parsing (geometry.GroundProjector.locate; counted in "parse").
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
-    be written, and returns with `interrupted` set; the caller closes the writers."""
-    if overlap is None:
-        overlap = overlaps_network(runner)
-    summary = Summary()
-    stop = threading.Event()
-    inputs: queue.Queue = queue.Queue(maxsize=queue_size if overlap else 1)
-    outputs: queue.Queue = queue.Queue(maxsize=queue_size)
-    failure: list[BaseException] = []
-    # Lock-step: the reader may fetch one frame per token (one token per network call), and
-    # the network waits until the writer has finished the previous frame.
-    may_read = threading.Semaphore(0)
-    written = threading.Semaphore(0)
+    be written, and `run` returns with `interrupted` set; the caller closes the writers."""
 
-    def produce() -> None:
+    def __init__(
+        self,
+        source_iter: Iterable[SourceFrame],
+        runner: Callable,
+        parser,
+        writers: Sequence[FrameWriter],
+        short_side: int = 384,
+        progress: bool = True,
+        on_frame: Callable[[int], None] | None = None,
+        queue_size: int = 4,
+        overlap: bool | None = None,
+        locate: Callable | None = None,
+    ):
+        self.source_iter, self.runner, self.parser, self.writers = source_iter, runner, parser, writers
+        self.short_side, self.progress, self.on_frame, self.locate = short_side, progress, on_frame, locate
+        self.overlap = overlaps_network(runner) if overlap is None else overlap
+        self.summary = Summary()
+        self.stop = threading.Event()
+        self.inputs: queue.Queue = queue.Queue(maxsize=queue_size if self.overlap else 1)
+        self.outputs: queue.Queue = queue.Queue(maxsize=queue_size)
+        self.failure: list[BaseException] = []
+        # Lock-step: the reader may fetch one frame per token (one token per network call), and
+        # the network waits until the writer has finished the previous frame.
+        self.may_read = threading.Semaphore(0)
+        self.written = threading.Semaphore(0)
+
+    # -- reading (thread "decode") -------------------------------------------------------------
+    def read(self) -> None:
+        """Every source frame, prepared, into `inputs`, then _DONE (or the error as _Failed)."""
         try:
-            for sf in source_iter:
-                summary.read += 1
-                summary.stage_ms["decode"].append(sf.decode_ms)
-                if sf.image is None:
-                    summary.skipped[sf.error or "undecodable image"] += 1
+            for sf in self.source_iter:
+                item = self.preprocess(sf)
+                if item is None:
                     continue
-                summary.decoded += 1
-                t0 = time.perf_counter()
-                try:
-                    x, lb = prepare(sf.image, short_side=short_side)
-                except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
-                    summary.skipped[str(err)] += 1
-                    continue
-                timings = {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
-                if not _put(inputs, (sf, x, lb, timings), stop):
+                if not _put(self.inputs, item, self.stop):
                     return
-                if not overlap and not _acquire(may_read, stop):
+                if not self.overlap and not _acquire(self.may_read, self.stop):
                     return
-            _put(inputs, _DONE, stop)
+            _put(self.inputs, _DONE, self.stop)
         except BaseException as e:  # handed to the main thread, which re-raises it
-            _put(inputs, _Failed(e), stop)
+            _put(self.inputs, _Failed(e), self.stop)
 
-    def consume() -> None:
+    def preprocess(self, sf: SourceFrame):
+        """A source frame -> (frame, network input, letterbox, timings), or None when it is
+        skipped (counted by reason)."""
+        summary = self.summary
+        summary.read += 1
+        summary.stage_ms["decode"].append(sf.decode_ms)
+        if sf.image is None:
+            summary.skipped[sf.error or "undecodable image"] += 1
+            return None
+        summary.decoded += 1
+        t0 = time.perf_counter()
         try:
-            while True:
-                item = outputs.get()
-                if item is _DONE:
-                    return
-                sf, maps, lb, timings = item
-                t0 = time.perf_counter()
-                frame = parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
-                if locate is not None:
-                    frame = locate(sf, frame)
-                timings["parse"] = (time.perf_counter() - t0) * 1e3
-                t0 = time.perf_counter()
-                for w in writers:
-                    w.log(sf, frame, timings)
-                timings["write"] = (time.perf_counter() - t0) * 1e3
-                for stage, ms in timings.items():
-                    if stage != "decode":
-                        summary.stage_ms[stage].append(ms)
-                summary.processed += 1
-                written.release()
-        except BaseException as e:
-            failure.append(e)
-            stop.set()
+            x, lb = prepare(sf.image, short_side=self.short_side)
+        except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
+            summary.skipped[str(err)] += 1
+            return None
+        return sf, x, lb, {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
 
-    # OpenCV's own worker pool would compete with the network's threads and with the other
-    # side thread for the same cores; one frame at a time gains nothing from it.
-    cv2_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    # The libraries' own objects (torch, rerun, onnxruntime: about 200 000) never become
-    # garbage; frozen, the collector stops rescanning them, which otherwise stalls a frame
-    # every few seconds for tens of milliseconds.
-    gc.collect()
-    gc.freeze()
-    producer = threading.Thread(target=produce, name="decode", daemon=True)
-    consumer = threading.Thread(target=consume, name="write", daemon=True)
-    start = time.perf_counter()
-    producer.start()
-    consumer.start()
-    bar = tqdm(unit="frame", desc="infer", disable=None if progress else True, dynamic_ncols=True)
-    try:
+    # -- the network (calling thread) ----------------------------------------------------------
+    def run_network(self, bar: tqdm) -> None:
+        """Prepared frames from `inputs` through the runner into `outputs`, until the reader
+        is done or `stop` is set; the reader's error is raised here."""
         n = 0
-        while not stop.is_set():
+        while not self.stop.is_set():
             try:
-                item = inputs.get(timeout=0.1)
+                item = self.inputs.get(timeout=0.1)
             except queue.Empty:
                 continue
             if item is _DONE:
@@ -228,34 +205,96 @@ def run_pipeline(
             if isinstance(item, _Failed):
                 raise item.error
             sf, x, lb, timings = item
-            if not overlap and n > 0 and not _acquire(written, stop):
+            if not self.overlap and n > 0 and not _acquire(self.written, self.stop):
                 break
             t0 = time.perf_counter()
-            maps = runner(x)
+            maps = self.runner(x)
             timings["network"] = (time.perf_counter() - t0) * 1e3
-            may_read.release()
-            if not _put(outputs, (sf, maps, lb, timings), stop):
+            self.may_read.release()
+            if not _put(self.outputs, (sf, maps, lb, timings), self.stop):
                 break
             n += 1
             bar.update(1)
-            if on_frame is not None:
-                on_frame(n)
-    except KeyboardInterrupt:
-        summary.interrupted = True
-    finally:
-        bar.close()
-        # Let the writer finish what already went through the network (unless it failed:
-        # _put gives up once the writer sets `stop`), then stop the reader.
-        _put(outputs, _DONE, stop)
-        consumer.join()
-        stop.set()
-        producer.join(timeout=10)
-        cv2.setNumThreads(cv2_threads)
-        gc.unfreeze()
-        summary.wall_s = time.perf_counter() - start
-    if failure:
-        raise failure[0]
-    return summary
+            if self.on_frame is not None:
+                self.on_frame(n)
+
+    # -- parsing and writing (thread "write") --------------------------------------------------
+    def write(self) -> None:
+        """Every item of `outputs` parsed and logged by each writer, until _DONE; an error
+        sets `stop` and is raised by `run`."""
+        try:
+            while True:
+                item = self.outputs.get()
+                if item is _DONE:
+                    return
+                sf, maps, lb, timings = item
+                t0 = time.perf_counter()
+                frame = self.parse(sf, maps, lb)
+                timings["parse"] = (time.perf_counter() - t0) * 1e3
+                t0 = time.perf_counter()
+                for w in self.writers:
+                    w.log(sf, frame, timings)
+                timings["write"] = (time.perf_counter() - t0) * 1e3
+                self.count(timings)
+                self.written.release()
+        except BaseException as e:
+            self.failure.append(e)
+            self.stop.set()
+
+    def parse(self, sf: SourceFrame, maps: dict, lb) -> Frame:
+        """The network's maps -> the frame's results (with ground positions when `locate`)."""
+        frame = self.parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
+        return frame if self.locate is None else self.locate(sf, frame)
+
+    # -- summary -------------------------------------------------------------------------------
+    def count(self, timings: dict[str, float]) -> None:
+        """A frame written: its stage times (decode was counted when read) into the summary."""
+        for stage, ms in timings.items():
+            if stage != "decode":
+                self.summary.stage_ms[stage].append(ms)
+        self.summary.processed += 1
+
+    def run(self) -> Summary:
+        """The three stages to the end of the source (or Ctrl-C) -> the summary; an error of
+        any stage is raised once the others have stopped."""
+        # OpenCV's own worker pool would compete with the network's threads and with the other
+        # side thread for the same cores; one frame at a time gains nothing from it.
+        cv2_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        # The libraries' own objects (torch, rerun, onnxruntime: about 200 000) never become
+        # garbage; frozen, the collector stops rescanning them, which otherwise stalls a frame
+        # every few seconds for tens of milliseconds.
+        gc.collect()
+        gc.freeze()
+        producer = threading.Thread(target=self.read, name="decode", daemon=True)
+        consumer = threading.Thread(target=self.write, name="write", daemon=True)
+        start = time.perf_counter()
+        producer.start()
+        consumer.start()
+        bar = tqdm(unit="frame", desc="infer", disable=None if self.progress else True, dynamic_ncols=True)
+        try:
+            self.run_network(bar)
+        except KeyboardInterrupt:
+            self.summary.interrupted = True
+        finally:
+            bar.close()
+            # Let the writer finish what already went through the network (unless it failed:
+            # _put gives up once the writer sets `stop`), then stop the reader.
+            _put(self.outputs, _DONE, self.stop)
+            consumer.join()
+            self.stop.set()
+            producer.join(timeout=10)
+            cv2.setNumThreads(cv2_threads)
+            gc.unfreeze()
+            self.summary.wall_s = time.perf_counter() - start
+        if self.failure:
+            raise self.failure[0]
+        return self.summary
+
+
+def run_pipeline(source_iter: Iterable[SourceFrame], runner: Callable, parser, writers: Sequence[FrameWriter], **options) -> Summary:
+    """Pipeline(...).run(): see Pipeline for the stages and `options`."""
+    return Pipeline(source_iter, runner, parser, writers, **options).run()
 
 
 # ----------------------------------------------------------------------------- command
