@@ -4,12 +4,16 @@ Every module is parsed with `ast` (nothing is imported) and every import of a pr
 counts, at module level or inside a function: a function-level import hides a cycle from
 Python's start-up, not from the design. `from pkg import name` where pkg.name is a module
 is an import of that module; an import of a package's __init__ is an import of the package.
-Imports under `if TYPE_CHECKING:` never run and are left out (annotations only).
+Imports under `if TYPE_CHECKING:` never run and are left out (annotations only). Also: the
+command line starts without the heavy libraries (what the function-level imports are for).
 """
 
 from __future__ import annotations
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -126,3 +130,14 @@ def test_no_import_cycle_among_the_project_modules():
     assert {"unified_net.infer", "unified_net.evaluation", "heads.pose", "tasks"} <= set(graph)
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+HEAVY = ("torch", "onnxruntime", "onnx", "rerun", "mcap", "rosbags", "pycocotools", "faster_coco_eval")
+
+
+def test_the_command_line_starts_without_the_heavy_libraries():
+    """Every `unified-net` start imports all subcommand modules (for their arguments): those
+    import torch, ONNX, rerun, mcap and the COCO tools only when a command runs."""
+    code = f"import sys; from unified_net.cli import build_parser; build_parser(); print([m for m in {HEAVY!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -14,17 +14,29 @@ from __future__ import annotations
 
 import argparse
 import gc
+import itertools
 import json
 import statistics
 import tempfile
 import time
+from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from unified_net import train_bench
+from unified_net.config import load_config
+from unified_net.data.synth import bench_synth
+from unified_net.image_sources import ImageSource
+from unified_net.infer import run_pipeline
+from unified_net.memory import reuse_freed_memory
+from unified_net.outputs import atomic_write, check_outputs
+from unified_net.preprocess import letterbox, normalize
 from unified_net.train_bench import FP32_CEILING_GFLOPS
+
+# The modules that load torch, onnx, onnxruntime or rerun are imported inside the functions that
+# use them: this module is loaded by every `unified-net` start (the subcommands' arguments).
 
 BASELINE_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_pose.yaml"
 TRAIN_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "unified.yaml"
@@ -86,11 +98,6 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
     so that bursts of load on a shared machine hit both alike; both are measured as total time
     over frames (throughput, not a median). -> (pipeline ms per frame, None when no frame went
     through; network-alone ms per call; per-stage means as text)."""
-    import itertools
-    from collections import defaultdict
-
-    from unified_net.image_sources import ImageSource
-    from unified_net.infer import run_pipeline
     from unified_net.onnx_runner import OnnxRunner
     from unified_net.parser import FrameParser
     from unified_net.rerun_log import RerunLogger
@@ -127,7 +134,6 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
 
 def _random_frames(hw: tuple[int, int], n: int = 8):
     """Calibration stand-ins for random-weight speed runs (ranges do not change the speed)."""
-    from unified_net.preprocess import letterbox, normalize
     from unified_net.quantize import CalibrationFrame
 
     rng = np.random.default_rng(0)
@@ -297,7 +303,6 @@ def _load(config: str, checkpoint: str | None, seed: int = 0):
     import torch
 
     from unified_net.checkpoint import load_model
-    from unified_net.config import load_config
     from unified_net.model import build_model
 
     if checkpoint:
@@ -312,15 +317,11 @@ def write_rows(path: str | None, rows: list) -> None:
     """The rows as a JSON list to `path` (None: nothing), atomically: a report of a run that was
     cut short never replaces the previous one. Replacing it is what `make bench` is for."""
     if path:
-        from unified_net.outputs import atomic_write
-
         atomic_write(Path(path), lambda f: f.write(json.dumps([asdict(r) for r in rows], indent=1).encode()))
         print(f"wrote {path}")
 
 
 def run_training_bench(args: argparse.Namespace) -> int:
-    from unified_net.config import load_config
-
     config = (args.config or [str(TRAIN_CONFIG)])[0]
     rows = train_bench.bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
     print("\n".join(train_bench.report(rows)))
@@ -331,11 +332,7 @@ def run_training_bench(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from unified_net.memory import reuse_freed_memory
-
     if args.json:  # a folder or an unwritable place is refused before the minutes of measuring
-        from unified_net.outputs import check_outputs
-
         check_outputs({"--json": args.json}, [], overwrite=True)
     if args.train:
         return run_training_bench(args)
@@ -373,8 +370,6 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(targets(rows, baseline, models)))
     print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
     if args.synth > 0:
-        from unified_net.data.synth import bench_synth
-
         rate = bench_synth(args.synth)
         verdict = "PASS" if rate >= 50 else "MISS"
         print(f"synthetic renderer: {rate:.1f} images/s at 640x480 on one core (target >= 50) {verdict}")

@@ -14,8 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save
 
 from unified_net.config import Config, validate_tree
+from unified_net.model import UnifiedNet, build_tasks
 from unified_net.outputs import atomic_write
 
 FORMAT = "unified-net/1"
@@ -28,8 +31,6 @@ class CheckpointError(ValueError):
 
 
 def task_metadata(cfg: Config) -> dict[str, Any]:
-    from unified_net.model import build_tasks
-
     return {name: t.metadata() for name, t in build_tasks(cfg).items()}
 
 
@@ -53,9 +54,6 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     if path.suffix.lower() == ".onnx":
         raise CheckpointError(f"{path}: an ONNX model, not a checkpoint; this command needs the .pt or .safetensors it was exported from (infer runs .onnx files with --model)")
     if path.suffix == ".safetensors":
-        from safetensors import safe_open
-        from safetensors.torch import load_file
-
         try:
             with safe_open(str(path), "pt") as f:
                 meta = f.metadata() or {}
@@ -83,8 +81,6 @@ def config_of(ckpt: dict[str, Any], source: str = "<checkpoint>") -> Config:
 
 def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float32):
     """Checkpoint or shipped model -> (UnifiedNet in eval mode, Config). None = default model."""
-    from unified_net.model import UnifiedNet
-
     path = Path(path) if path is not None else default_model_path()
     ckpt = read_checkpoint(path)
     cfg = config_of(ckpt, str(path))
@@ -135,8 +131,6 @@ def load_init_weights(model: torch.nn.Module, path: str | Path, fresh: list[str]
 
 def save_safetensors(ckpt_path: str | Path | dict, out: str | Path, fp16: bool = True) -> Path:
     """A training checkpoint (path, or as read) -> a shipped model file (weights only, FP16 by default)."""
-    from safetensors.torch import save
-
     ckpt = read_checkpoint(ckpt_path) if isinstance(ckpt_path, (str, Path)) else ckpt_path
     tensors = {k: (v.half() if fp16 and v.is_floating_point() else v).contiguous() for k, v in ckpt["model"].items()}
     meta = {"format": FORMAT, "config": json.dumps(ckpt["config"]), "metadata": json.dumps(ckpt["metadata"])}

@@ -1,8 +1,9 @@
 """The `unified-net` command: train, eval, export, infer, info, bench, synth.
 
 Each subcommand lives in its own module exposing `add_arguments(parser)` and `run(args) -> int`;
-this file only routes. Expected errors (bad config, data, checkpoint) print one clear
-message and exit 2, without a stack trace; SIGINT and SIGTERM stop a command cleanly with
+this file only routes: it imports them by name, so none of them imports it (their shared
+argparse types are in arguments.py). Expected errors (bad config, data, checkpoint) print one
+clear message and exit 2, without a stack trace; SIGINT and SIGTERM stop a command cleanly with
 exit code 128 + the signal.
 """
 
@@ -10,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
+
+from unified_net import signals
+from unified_net.config import ConfigError
 
 SUBCOMMANDS = {
     "train": ("unified_net.train_cli", "train a network from a YAML config"),
@@ -23,28 +26,6 @@ SUBCOMMANDS = {
     "bench": ("unified_net.bench", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),
     "synth": ("unified_net.synth_cli", "render synthetic RoboCup scenes or a recorded match"),
 }
-
-
-def positive_int(text: str) -> int:
-    """argparse type: text -> an integer >= 1; anything else is argparse's error naming the flag."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
-def seconds(text: str) -> float:
-    """argparse type: text -> a finite number of seconds >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
-    return value
 
 
 def _load(name: str):
@@ -68,8 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:
+    # Imported only when an error is to be caught: checkpoint and train load torch, which
+    # `unified-net --help` and the commands without a network never need.
     from unified_net.checkpoint import CheckpointError
-    from unified_net.config import ConfigError
     from unified_net.train import TrainingError
 
     errors: list[type[BaseException]] = [ConfigError, CheckpointError, TrainingError, FileNotFoundError, ValueError]
@@ -86,8 +68,6 @@ def main(argv: list[str] | None = None) -> int:
     if module is None:
         print(f"unified-net {args.command}: not implemented yet", file=sys.stderr)
         return 2
-    from unified_net import signals
-
     try:
         with signals.interruptible():
             return int(module.run(args) or 0)

@@ -11,6 +11,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from unified_net.checkpoint import CheckpointError, default_model_path
+from unified_net.cli import main as cli
+from unified_net.config import load_config
+from unified_net.train import train
+
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE_LOG = REPO / "logs" / "sample_match.mcap"
 OUT_DIR = REPO / "runs" / "demo"
@@ -18,9 +23,6 @@ FALLBACK_STEPS = 150  # tiny config, batch 4 at 128x128: well under three minute
 
 
 def fallback_model() -> Path:
-    from unified_net.config import load_config
-    from unified_net.train import train
-
     ckpt = OUT_DIR / "tiny" / "last.pt"
     if ckpt.is_file():
         print(f"using the demo model trained earlier: {ckpt}")
@@ -36,9 +38,6 @@ def fallback_model() -> Path:
 
 
 def main() -> int:
-    from unified_net.checkpoint import CheckpointError, default_model_path
-    from unified_net.cli import main as cli
-
     if not SAMPLE_LOG.is_file():
         print(f"error: the sample log {SAMPLE_LOG} is missing (regenerate it with `unified-net synth --match`)", file=sys.stderr)
         return 2

@@ -8,10 +8,13 @@ import json
 import sys
 from pathlib import Path
 
+from unified_net.arguments import positive_int
+from unified_net.config import SourceConfig
+from unified_net.evaluation import EvaluationError
+from unified_net.outputs import atomic_write, check_outputs
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from unified_net.cli import positive_int
-
     p.add_argument("--checkpoint", default=None, help="training checkpoint (.pt) or .safetensors model; default: the shipped model")
     p.add_argument(
         "--data",
@@ -38,10 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # The checkpoint and evaluation modules load torch: imported when the command runs.
     from unified_net.checkpoint import default_model_path
-    from unified_net.evaluation import EvaluationError
     from unified_net.evaluation.run import evaluate, format_report
-    from unified_net.outputs import atomic_write, check_outputs
 
     args.checkpoint = args.checkpoint or str(default_model_path())
     if args.json_out:  # refused before the evaluation, not after it
@@ -62,8 +64,6 @@ def run(args: argparse.Namespace) -> int:
 
 def sources_from_args(args: argparse.Namespace):
     """--data specs and --source names -> SourceConfigs, or None (the config's data.val)."""
-    from unified_net.config import SourceConfig
-
     sources = [SourceConfig.parse_spec(spec) for spec in args.data] if args.data else None
     if args.source:
         sources = (sources or []) + named_val_sources(args.checkpoint, args.source)

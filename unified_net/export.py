@@ -25,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.export import Dim
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from heads.pose import PoseHead
@@ -34,7 +35,7 @@ from unified_net.decoder import PyramidDecoder, up2
 from unified_net.model import UnifiedNet
 from unified_net.onnx_runner import METADATA_PREFIX, OnnxRunner
 from unified_net.outputs import staged
-from unified_net.preprocess import MEAN_RGB, STD_RGB
+from unified_net.preprocess import MEAN_RGB, STD_RGB, fit_size
 
 INPUT_NAME = "image"
 CHANNEL_MULTIPLE = 16  # ONNX Runtime's blocked (AVX-512) conv kernels want multiples of 16
@@ -318,8 +319,6 @@ def _export_graph(model: nn.Module, out: Path, hw: tuple[int, int], names: list[
     # The exporter logs a warning per torchvision op it cannot register; none are used here.
     logging.getLogger("torch.onnx._internal.exporter._registration").setLevel(logging.ERROR)
     try:
-        from torch.export import Dim
-
         # Skip connections need H, W divisible by 32: derived dims express that.
         h, w = Dim("h32", min=1, max=256), Dim("w32", min=1, max=256)
         with warnings.catch_warnings():
@@ -383,6 +382,4 @@ def export_onnx(
 
 def default_input_size(cfg: Config) -> tuple[int, int]:
     """The test-time size of a 640x480 camera image under this config (paper: 512x384)."""
-    from unified_net.preprocess import fit_size
-
     return fit_size(480, 640, cfg.model.input.test_short_side)

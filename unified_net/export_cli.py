@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from unified_net.arguments import positive_int
+from unified_net.outputs import check_outputs
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from unified_net.cli import positive_int
-
     parser.add_argument("--checkpoint", default=None, help="training checkpoint (.pt) or .safetensors model; default: the shipped model")
     parser.add_argument("--out", required=True, help="output .onnx path")
     parser.add_argument("--height", type=positive_int, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
@@ -32,7 +33,6 @@ def int8_path(out: Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     from unified_net.checkpoint import default_model_path, load_model
     from unified_net.export import default_input_size, export_onnx
-    from unified_net.outputs import check_outputs
 
     if args.int8 and not args.calib:
         raise ValueError("--int8 needs --calib SRC (a KIND:PATH data spec, an image folder, an MCAP log or a video)")

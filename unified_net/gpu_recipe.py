@@ -23,6 +23,15 @@ import math
 import sys
 from pathlib import Path
 
+from safetensors import safe_open
+from safetensors.torch import save
+
+from unified_net.checkpoint import FORMAT, atomic_write, read_checkpoint
+from unified_net.config import load_config, validate_tree
+from unified_net.data.pack import write_pack
+from unified_net.data.sources import load_source, source_name
+from unified_net.train import train
+
 SHARD_BYTES = 16 * 2**20
 
 
@@ -30,10 +39,6 @@ def pack(config: str, out: str, short_side: int | None = None, quality: int = 80
     """Config's real training sources -> one pack; short side default: scale 1 of the
     augmentation (the inference size, or the canvas), which keeps the pack of the default
     config near 30 MiB (35 MiB at quality 85), so it travels with the repository within a 64 MiB limit."""
-    from unified_net.config import load_config
-    from unified_net.data.pack import write_pack
-    from unified_net.data.sources import load_source, source_name
-
     cfg = load_config(config, overrides)
     aug = cfg.data.augment
     if short_side is None:
@@ -49,9 +54,6 @@ def gpu_config(config: str, pack_path: str, batch_size: int, device: str, worker
     """The config with its real sources read from the pack, a batch of `batch_size` on
     `device` (bf16 on CUDA), lr scaled by sqrt(batch / config batch), as many samples as the
     config's schedule (or `samples`)."""
-    from unified_net.config import load_config, validate_tree
-    from unified_net.data.sources import source_name
-
     cfg = load_config(config, overrides)
     tree = cfg.model_dump(mode="json")
     for entry, spec in zip(tree["data"]["train"], cfg.data.train):
@@ -80,10 +82,6 @@ def gpu_config(config: str, pack_path: str, batch_size: int, device: str, worker
 def split_weights(checkpoint: str | Path, folder: str | Path, shard_bytes: int = SHARD_BYTES) -> list[Path]:
     """A checkpoint -> FP16 safetensors shards of at most `shard_bytes` each, every shard
     carrying the config, so that `join` (or any one shard) knows the architecture."""
-    from safetensors.torch import save
-
-    from unified_net.checkpoint import FORMAT, atomic_write, read_checkpoint
-
     ckpt = read_checkpoint(checkpoint)
     meta = {"format": FORMAT, "config": json.dumps(ckpt["config"]), "metadata": json.dumps(ckpt["metadata"])}
     tensors = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in ckpt["model"].items()}
@@ -111,11 +109,6 @@ def split_weights(checkpoint: str | Path, folder: str | Path, shard_bytes: int =
 
 def join_weights(folder: str | Path, out: str | Path) -> Path:
     """Shards written by split_weights -> one shipped FP16 model file."""
-    from safetensors import safe_open
-    from safetensors.torch import save
-
-    from unified_net.checkpoint import atomic_write
-
     parts = sorted(Path(folder).glob("part-*.safetensors"))
     if not parts:
         raise FileNotFoundError(f"{folder}: no part-NN.safetensors shards")
@@ -158,8 +151,6 @@ def main(argv: list[str] | None = None) -> int:
         stats = pack(args.config, args.out, args.short_side, args.quality, args.overrides)
         print(f"packed {stats['samples']} samples ({stats['bytes'] / 2**20:.1f} MiB, short side {stats['short_side']}) into {args.out}: {stats['per_source']}")
     elif args.command == "train":
-        from unified_net.train import train
-
         cfg = gpu_config(args.config, args.pack, args.batch_size, args.device, args.workers, args.samples, args.overrides)
         print(f"GPU recipe: {cfg.train.max_steps} steps of {cfg.train.batch_size} on {cfg.train.device} (bf16 {cfg.train.bf16}), lr {cfg.train.lr:.2e}")
         summary = train(cfg, args.out, progress=sys.stderr.isatty())

@@ -27,7 +27,16 @@ from typing import Protocol
 import cv2
 from tqdm import tqdm
 
+from unified_net import signals
+from unified_net.arguments import positive_int, seconds
+from unified_net.data.synth import league_spec
+from unified_net.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.image_sources import ImageSource, SourceFrame
+from unified_net.info_cli import listing
+from unified_net.jsonl_writer import JsonlWriter
+from unified_net.log_files import open_log
+from unified_net.log_reader import NoImageTopicError
+from unified_net.memory import reuse_freed_memory
 from unified_net.outputs import check_outputs, staged
 from unified_net.preprocess import prepare
 from unified_net.results import Frame
@@ -301,8 +310,6 @@ def run_pipeline(source_iter: Iterable[SourceFrame], runner: Callable, parser, w
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from unified_net.cli import positive_int, seconds
-
     p.add_argument("input", type=Path, help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images or a video file")
     p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
@@ -326,6 +333,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def runner_from_args(args: argparse.Namespace):
     """-> (runner, FrameParser, test short side) for --model (a checkpoint, an ONNX file or,
     None, the shipped default model) run by --backend (None: by the file type), --threads."""
+    # torch (and the tasks' heads): imported when the command runs, not by `unified-net --help`.
     from unified_net.checkpoint import CheckpointError, default_model_path
     from unified_net.parser import FrameParser
     from unified_net.runners import load_runner
@@ -341,9 +349,6 @@ def runner_from_args(args: argparse.Namespace):
 def ground_projector(source: ImageSource, args: argparse.Namespace):
     """The log's CameraInfo and TF -> (a GroundProjector, or None when no topic has both;
     the topics left in pixels only and why, for the summary)."""
-    from unified_net.data.synth import league_spec
-    from unified_net.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
-
     projector = GroundProjector.from_log(
         source.log, source.topics, ground_frames=args.ground_frame or DEFAULT_GROUND_FRAMES,
         ball_radius=league_spec(args.league).ball_diameter / 2 if args.ball_radius is None else args.ball_radius,
@@ -356,8 +361,6 @@ def ground_projector(source: ImageSource, args: argparse.Namespace):
 def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
     """Run the whole command; outputs are moved into place when the run completes or is
     interrupted, and removed when it fails."""
-    from unified_net.memory import reuse_freed_memory
-
     reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
     outputs = {k: Path(getattr(args, k)) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
     # Refused before any work: an output over the input or the model, or over another output.
@@ -365,9 +368,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
     projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
     runner, parser, short_side = runner_from_args(args)
-    from unified_net.jsonl_writer import JsonlWriter
-    from unified_net.mcap_results import McapResultsWriter
-    from unified_net.rerun_log import RerunLogger
+    from unified_net.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
+    from unified_net.rerun_log import RerunLogger  # rerun: about a second to import
 
     # Each output is written to a temporary beside it; the writers close first (LIFO), then
     # the temporaries are renamed into place, or removed when the run failed.
@@ -392,17 +394,11 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net import signals
-    from unified_net.log_files import open_log
-    from unified_net.log_reader import NoImageTopicError
-
     try:
         summary = infer(args)
     except NoImageTopicError as err:  # the error line, then what the log does hold
         print(f"error: {err}", file=sys.stderr)
         try:
-            from unified_net.info_cli import listing
-
             print(listing(open_log(args.input, check=False)), file=sys.stderr)
         except (ValueError, OSError):
             pass

@@ -12,12 +12,11 @@ import math
 import sys
 from pathlib import Path
 
-from unified_net.data.synth import LEAGUES, SynthError
+from unified_net.arguments import positive_int
+from unified_net.data.synth import LEAGUES, SynthError, write_dataset
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from unified_net.cli import positive_int
-
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--out", metavar="DIR", help="write a dataset folder (images/, masks/, annotations.json)")
     what.add_argument("--match", metavar="OUT.mcap", help="record a temporally coherent match into an MCAP file")
@@ -52,15 +51,13 @@ def run(args: argparse.Namespace) -> int:
             return _fail(f"{flag} must be a positive finite number, got {value}")
     try:
         if args.out is not None:
-            from unified_net.data.synth import write_dataset
-
             if args.count is None:
                 return _fail("--out needs --count N (how many scenes to render)")
             path = write_dataset(args.out, args.count, args.seed, args.width, args.height, progress=progress, league=args.league,
                                  quality=92 if args.quality is None else args.quality, overwrite=args.overwrite)
             print(f"wrote {args.count} scenes to {Path(args.out)} ({path.name}, images/, masks/)")
             return 0
-        from unified_net.data.synth_match import render_match
+        from unified_net.data.synth_match import render_match  # the mcap and protobuf libraries: only for --match
 
         if args.count is not None:
             return _fail("--count belongs to --out; a match is sized by --seconds and --fps")

@@ -25,9 +25,13 @@ from unified_net.checkpoint import CheckpointError, atomic_write, load_init_weig
 from unified_net.config import Config, dump_config
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
+from unified_net.data.sampling import MixedSampler
+from unified_net.data.sources import load_source
 from unified_net.distributed import all_reduce_sum, sync_batchnorm
+from unified_net.evaluation.run import evaluate_samples
 from unified_net.model import build_model, build_tasks, split_outputs
 from unified_net.outputs import stale_temps
+from unified_net.runners import TorchRunner
 
 
 class TrainingError(RuntimeError):
@@ -107,8 +111,6 @@ def set_rng_state(state: dict) -> None:
 def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
     """Config sources -> their samples; reports skipped (unreadable) files per source, and the
     loader stops when more than max_bad_fraction of a source is bad."""
-    from unified_net.data.sources import load_source
-
     sources = []
     for spec in specs:
         if not Path(spec.path).exists() and spec.kind != "synthetic":
@@ -124,8 +126,6 @@ def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
 
 
 def make_sampler(sizes: list[int], weights: list[float], seed: int, rank: int, world: int):
-    from unified_net.data.sampling import MixedSampler
-
     return MixedSampler(sizes, weights, num_samples=None, seed=seed, rank=rank, world_size=world)
 
 
@@ -372,9 +372,6 @@ class Trainer:
     def task_metrics(self) -> dict[str, float]:
         """The evaluation metrics (pose AP, detection F1, segmentation IoU) on the validation
         samples at the test size, through the same parser as inference: "val.<task>.<metric>"."""
-        from unified_net.evaluation.run import evaluate_samples
-        from unified_net.runners import TorchRunner
-
         samples = [s for source in self.val_sources for s in source]
         runner = TorchRunner(self.model, channels_last=self.cfg.train.channels_last, device=self.device)
         result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation")

@@ -10,6 +10,8 @@ import argparse
 import time
 from pathlib import Path
 
+from unified_net.config import load_config
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="YAML config (see configs/)")
@@ -22,8 +24,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net.config import load_config
-
     overrides = list(args.overrides)
     if args.device:
         overrides.append(f"train.device={args.device}")
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         resume = Path(args.resume) if args.resume else None
         out = Path(args.out) if args.out else resume.parent if resume else Path("runs") / f"{Path(args.config).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-    from unified_net.train import check_run_folder, train_maybe_distributed
+    from unified_net.train import check_run_folder, train_maybe_distributed  # torch: only when training
 
     # Every rank checks here, before any of them can write (rank 0 writes after DDP's start-up).
     check_run_folder(out, resume is not None, args.overwrite)

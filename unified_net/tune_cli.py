@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import argparse
 
+from unified_net.arguments import positive_int
+from unified_net.eval_cli import sources_from_args
+from unified_net.outputs import check_outputs
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from unified_net.cli import positive_int
-
     p.add_argument("--checkpoint", required=True, help="training checkpoint (.pt) or shipped model (.safetensors)")
     p.add_argument("--data", action="append", default=None, metavar="KIND:PATH", help="labelled data, as for eval (repeatable; default: the config's data.val)")
     p.add_argument("--source", action="append", default=None, metavar="NAME", help="only the config's data.val source(s) of this name (repeatable)")
@@ -24,11 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # These load torch: imported when the command runs.
     from unified_net.checkpoint import save_with_task_options
-    from unified_net.eval_cli import sources_from_args
     from unified_net.evaluation.operating_points import choose_operating_points
     from unified_net.evaluation.run import load_samples, validation_sources
-    from unified_net.outputs import check_outputs
     from unified_net.runners import load_runner
 
     check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it

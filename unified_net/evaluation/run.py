@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from unified_net.config import SourceConfig
 from unified_net.data.sample import Sample
+from unified_net.data.sources import load_source
 from unified_net.evaluation import EvaluationError
 from tasks import TASKS
 from tasks.base import Task
@@ -94,8 +95,6 @@ def headline_numbers(result: dict, task_options: dict[str, dict] | None = None) 
 def load_samples(sources: Sequence[SourceConfig], images_dir: str | None = None, progress: bool = True, limit: int | None = None) -> list[Sample]:
     """Sources -> their samples, in order. `images_dir` fills in sources without an image
     folder; `limit` caps the total (passed down so that the loaders decode no more)."""
-    from unified_net.data.sources import load_source
-
     samples: list[Sample] = []
     for src in sources:
         left = None if limit is None else limit - len(samples)
