@@ -1,12 +1,13 @@
 """ONNX Runtime runner: (B, 3, H, W) float32 normalised RGB -> dict[output name, ndarray].
 
 Reads the config and names embedded by unified_net.export, so an .onnx file is all a
-robot needs. `load_any(path)` opens a .pt/.safetensors checkpoint (torch) or an .onnx
-model (ONNX Runtime) behind the same runner interface.
+robot needs. runners.load_runner opens an .onnx model or a checkpoint behind the same
+runner interface.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import numpy as np
 from unified_net.checkpoint import CheckpointError
 from unified_net.config import Config, validate_tree
 
-
+METADATA_PREFIX = "unified_net."  # the keys of the ONNX metadata_props that unified_net.export writes
 SPINNING = ("always", "in-run", "never")
 
 
@@ -53,10 +54,6 @@ class OnnxRunner:
         self.metadata = self._read_metadata()
 
     def _read_metadata(self) -> dict:
-        import json
-
-        from unified_net.export import METADATA_PREFIX
-
         props = self.session.get_modelmeta().custom_metadata_map
         try:
             return {k[len(METADATA_PREFIX):]: json.loads(v) for k, v in props.items() if k.startswith(METADATA_PREFIX)}
@@ -76,17 +73,3 @@ class OnnxRunner:
             raise ValueError(f"{self.path}: input must be (B, 3, H, W) with H, W multiples of 32, got {x.shape}")
         return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x})))
 
-
-def load_any(path: str | Path, threads: int | None = None, spinning: str = "always"):
-    """A model file -> (runner, Config): .onnx via ONNX Runtime, .pt/.safetensors via torch."""
-    path = Path(path)
-    if path.suffix == ".onnx":
-        runner = OnnxRunner(path, threads=threads, spinning=spinning)
-        return runner, runner.config
-    if path.suffix in (".pt", ".pth", ".safetensors"):
-        from unified_net.checkpoint import load_model
-        from unified_net.runners import TorchRunner
-
-        model, cfg = load_model(path)
-        return TorchRunner(model, threads=threads), cfg
-    raise CheckpointError(f"{path}: unknown model file type {path.suffix!r} (expected .onnx, .pt or .safetensors)")
