@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m unified_net.demo
+	$(PY) -m unified_net.cli.demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -17,8 +17,8 @@ from torch import nn
 from heads.common import FOCAL_PRIOR_BIAS, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 from heads.decoding import cell_to_input, find_peaks_per_map
 from heads.meta import OUTPUT_STRIDE
-from unified_net.preprocess import Letterbox
-from unified_net.results import Detection
+from unified_net.core.preprocess import Letterbox
+from unified_net.core.results import Detection
 
 SIZE_SCALE = 64.0
 CENTRE_ANCHORED = frozenset({"ball"})  # every other class is anchored at its bottom centre

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from heads.decoding import input_to_cell as pixel_to_cell  # noqa: F401  (one convention, one place)
-from unified_net.vocab import SKELETON
+from unified_net.core.vocab import SKELETON
 
 
 def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:

@@ -16,10 +16,10 @@ from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, cell_centres, limb_channels, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 from heads.pose_grouping import group_robots
-from unified_net.decoder import init_decoder_weights, lateral, step, up2
-from unified_net.preprocess import Letterbox
-from unified_net.results import RobotPose
-from unified_net.vocab import SKELETON
+from unified_net.model.neck import init_decoder_weights, lateral, step, up2
+from unified_net.core.preprocess import Letterbox
+from unified_net.core.results import RobotPose
+from unified_net.core.vocab import SKELETON
 
 
 def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:

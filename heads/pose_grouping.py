@@ -34,7 +34,7 @@ import numpy as np
 
 from heads.common import limb_channels
 from heads.decoding import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
-from unified_net.vocab import KEYPOINT_NAMES, SKELETON
+from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 MAX_LINE_SAMPLES = 20

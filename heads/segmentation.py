@@ -16,8 +16,8 @@ from torch import nn
 from heads.common import output_conv
 from heads.decoding import argmax_over_zero, field_boundary, finite_or, sample_grid
 from heads.meta import OUTPUT_STRIDE
-from unified_net.preprocess import Letterbox
-from unified_net.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
+from unified_net.core.preprocess import Letterbox
+from unified_net.core.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
 
 FIELD_BOUNDARY_STEP = 4  # original-image pixels between the boundary's sampled columns
 

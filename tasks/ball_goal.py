@@ -19,7 +19,7 @@ from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
 from unified_net.evaluation import pct
 from unified_net.evaluation.detection import DetectionEvaluator
-from unified_net.vocab import DETECTION_CLASSES
+from unified_net.core.vocab import DETECTION_CLASSES
 
 DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
 

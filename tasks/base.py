@@ -20,8 +20,8 @@ from torch import nn
 
 from heads.meta import HeadMeta
 from unified_net.data.sample import Sample
-from unified_net.preprocess import Letterbox
-from unified_net.results import Frame
+from unified_net.core.preprocess import Letterbox
+from unified_net.core.results import Frame
 
 
 class TaskOptions(BaseModel):

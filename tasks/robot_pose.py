@@ -17,7 +17,7 @@ from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
 from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
-from unified_net.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
+from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 
 
 class RobotPoseOptions(TaskOptions):

@@ -12,7 +12,7 @@ import numpy as np
 from tasks import TASKS
 from unified_net.data.sample import Sample
 from heads.decoding import cell_to_input, input_to_cell
-from unified_net.vocab import SKELETON
+from unified_net.core.vocab import SKELETON
 
 
 def _grid(input_hw: tuple[int, int], stride: int) -> tuple[np.ndarray, np.ndarray]:

@@ -11,10 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from unified_net.cli import main
-from unified_net.config import SourceConfig
+from unified_net.cli.main import main
+from unified_net.core.config import SourceConfig
 from unified_net.data.sources import DataError, load_source
-from unified_net.image_limits import MAX_PIXELS
+from unified_net.io.image_limits import MAX_PIXELS
 
 
 def scene(h: int = 120, w: int = 160) -> np.ndarray:

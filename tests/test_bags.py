@@ -17,11 +17,11 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from unified_net import cli
-from unified_net.image_sources import ImageSource
-from unified_net.log_files import open_log
-from unified_net.log_reader import LogReadError, NoImageTopicError
-from unified_net.mcap_io import Ros2ImageWriter
+from unified_net.cli import main as cli
+from unified_net.io.image_sources import ImageSource
+from unified_net.io.log_files import open_log
+from unified_net.io.log_reader import LogReadError, NoImageTopicError
+from unified_net.io.mcap_io import Ros2ImageWriter
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000

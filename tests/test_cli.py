@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from unified_net.cli import SUBCOMMANDS, build_parser, main
+from unified_net.cli.main import SUBCOMMANDS, build_parser, main
 
 
 @pytest.mark.parametrize("command", sorted(SUBCOMMANDS))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from unified_net.cli import main
+from unified_net.cli.main import main
 
 
 @pytest.mark.parametrize("override,problem", [
@@ -81,7 +81,7 @@ def test_a_config_that_is_not_utf8_is_named(tmp_path, capsys):
     ],
 )
 def test_task_option_values_are_checked_naming_the_key(task, key, value):
-    from unified_net.config import ConfigError, validate_tree
+    from unified_net.core.config import ConfigError, validate_tree
 
     with pytest.raises(ConfigError, match=rf"^cfg\.yaml: invalid config: tasks\.{task}\.{key}: "):
         validate_tree({"tasks": {task: {key: value}}}, "cfg.yaml")

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from unified_net.checkpoint import DEFAULT_MODEL, load_model
-from unified_net.cli import main
+from unified_net.model.checkpoint import DEFAULT_MODEL, load_model
+from unified_net.cli.main import main
 
 pytestmark = pytest.mark.skipif(not DEFAULT_MODEL.is_file(), reason=f"no default model shipped at {DEFAULT_MODEL}")
 
@@ -53,8 +53,8 @@ def test_eval_without_checkpoint_reads_the_shipped_model(capsys):
 
 
 def test_export_without_checkpoint_exports_the_default_model(tmp_path, tiny_ckpt, monkeypatch, capsys):
-    import unified_net.checkpoint as checkpoint
-    from unified_net.export import read_metadata
+    import unified_net.model.checkpoint as checkpoint
+    from unified_net.export.onnx_export import read_metadata
 
     # The tiny checkpoint stands in for the shipped model: same code path, a smaller graph.
     monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tiny_ckpt)

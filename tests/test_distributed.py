@@ -28,9 +28,9 @@ import torch.multiprocessing as mp
 import yaml
 
 from toy_data import make_toy_samples
-from unified_net.checkpoint import read_checkpoint
-from unified_net.config import validate_tree
-from unified_net.train import Trainer, TrainingError
+from unified_net.model.checkpoint import read_checkpoint
+from unified_net.core.config import validate_tree
+from unified_net.training.trainer import Trainer, TrainingError
 
 STEPS = 3
 TREE = {
@@ -70,7 +70,7 @@ def free_port() -> int:
 
 def rank_main(rank: int, world: int, port: int, out: str) -> None:
     """What torchrun starts per rank, with torchrun's environment variables."""
-    from unified_net.train import train_maybe_distributed
+    from unified_net.training.trainer import train_maybe_distributed
 
     os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
     lines = []

@@ -10,17 +10,17 @@ import torch
 from synthetic_outputs import codec_outputs, robot
 
 from tasks import TASKS
-from unified_net.checkpoint import save_checkpoint
-from unified_net.cli import main
-from unified_net.config import SourceConfig, load_config
+from unified_net.model.checkpoint import save_checkpoint
+from unified_net.cli.main import main
+from unified_net.core.config import SourceConfig, load_config
 from unified_net.evaluation import EvaluationError
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
 from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
-from unified_net.model import build_model
-from unified_net.preprocess import letterbox
-from unified_net.results import Detection, RobotPose
+from unified_net.model.network import build_model
+from unified_net.core.preprocess import letterbox
+from unified_net.core.results import Detection, RobotPose
 
 
 def noisy_detections(gt: dict, noise_px: float, seed: int = 0) -> list[dict]:
@@ -190,7 +190,7 @@ def _old_points_closest_first(ref, got, radius):
 
 
 def test_greedy_match_gives_what_the_three_old_matchers_gave():
-    from unified_net.quantize import _match_points
+    from unified_net.export.quantize import _match_points
 
     rng = np.random.default_rng(0)
     for trial in range(400):

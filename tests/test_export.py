@@ -13,16 +13,16 @@ import torch
 from torch import nn
 
 from toy_data import make_toy_samples
-from unified_net import export_cli
-from unified_net.checkpoint import CheckpointError, save_checkpoint
-from unified_net.config import load_config, validate_tree
-from unified_net.export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
-from unified_net.model import build_model
-from unified_net.onnx_runner import OnnxRunner
-from unified_net.parser import FrameParser
-from unified_net.preprocess import prepare
-from unified_net.runners import load_runner
-from unified_net.vocab import KEYPOINT_NAMES, SKELETON
+from unified_net.cli import export as export_cli
+from unified_net.model.checkpoint import CheckpointError, save_checkpoint
+from unified_net.core.config import load_config, validate_tree
+from unified_net.export.onnx_export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
+from unified_net.model.network import build_model
+from unified_net.runtime.onnx_runner import OnnxRunner
+from unified_net.decode.parser import FrameParser
+from unified_net.core.preprocess import prepare
+from unified_net.runtime.runners import load_runner
+from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 HW = (128, 160)
 
@@ -183,7 +183,7 @@ def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
 
 
 def test_int8_quantization_close_to_fp32(tiny, exported, tmp_path):
-    from unified_net.quantize import CalibrationFrame, compare_int8, quantize_int8, split_holdout
+    from unified_net.export.quantize import CalibrationFrame, compare_int8, quantize_int8, split_holdout
 
     _, cfg = tiny
     frames = []

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from unified_net.image_sources import DEFAULT_TOPIC, ImageSource, ImageSourceError
-from unified_net.mcap_io import Ros2ImageWriter
+from unified_net.io.image_sources import DEFAULT_TOPIC, ImageSource, ImageSourceError
+from unified_net.io.mcap_io import Ros2ImageWriter
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
@@ -45,7 +45,7 @@ def test_folder_source(tmp_path, shared_data):
 def test_training_and_inference_list_the_same_image_files(tmp_path, shared_data):
     # One suffix list (image_limits.IMAGE_SUFFIXES) for an `images` training source and an
     # inference image folder: WebP and TIFF count for both, other files for neither.
-    from unified_net.config import SourceConfig
+    from unified_net.core.config import SourceConfig
     from unified_net.data.sources import load_source
 
     image = cv2.imread(str(shared_data / "frames" / "frame0256.jpg"))

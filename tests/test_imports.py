@@ -127,7 +127,7 @@ def test_the_graph_sees_function_level_and_submodule_imports(tmp_path):
 
 def test_no_import_cycle_among_the_project_modules():
     graph = import_graph()
-    assert {"unified_net.infer", "unified_net.evaluation", "heads.pose", "tasks"} <= set(graph)
+    assert {"unified_net.runtime.infer", "unified_net.evaluation", "heads.pose", "tasks"} <= set(graph)
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
@@ -138,6 +138,6 @@ HEAVY = ("torch", "onnxruntime", "onnx", "rerun", "mcap", "rosbags", "pycocotool
 def test_the_command_line_starts_without_the_heavy_libraries():
     """Every `unified-net` start imports all subcommand modules (for their arguments): those
     import torch, ONNX, rerun, mcap and the COCO tools only when a command runs."""
-    code = f"import sys; from unified_net.cli import build_parser; build_parser(); print([m for m in {HEAVY!r} if m in sys.modules])"
+    code = f"import sys; from unified_net.cli.main import build_parser; build_parser(); print([m for m in {HEAVY!r} if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr

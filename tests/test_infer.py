@@ -17,15 +17,17 @@ import rerun.chunk as rrc
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
-from unified_net import cli, infer
-from unified_net.checkpoint import default_model_path, load_model
-from unified_net.image_sources import ImageSource
-from unified_net.mcap_io import NoImageTopicError, Ros2ImageWriter
-from unified_net.mcap_results import annotations_topic
-from unified_net.parser import FrameParser
-from unified_net.preprocess import prepare
-from unified_net.rerun_log import topic_root
-from unified_net.runners import TorchRunner
+from unified_net.cli import main as cli
+
+from unified_net.runtime import infer
+from unified_net.model.checkpoint import default_model_path, load_model
+from unified_net.io.image_sources import ImageSource
+from unified_net.io.mcap_io import NoImageTopicError, Ros2ImageWriter
+from unified_net.io.mcap_results import annotations_topic
+from unified_net.decode.parser import FrameParser
+from unified_net.core.preprocess import prepare
+from unified_net.io.rerun_log import topic_root
+from unified_net.runtime.runners import TorchRunner
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
@@ -198,7 +200,7 @@ def test_cli_reports_real_rosbag_without_images(shared_data, tiny_ckpt, capsys):
 
 
 def test_cli_without_default_model_says_what_to_do(log_mcap, capsys, tmp_path, monkeypatch):
-    import unified_net.checkpoint as checkpoint
+    import unified_net.model.checkpoint as checkpoint
 
     monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tmp_path / "not_shipped.safetensors")  # a checkout without weights
     with pytest.raises(ValueError):
@@ -209,7 +211,7 @@ def test_cli_without_default_model_says_what_to_do(log_mcap, capsys, tmp_path, m
 
 @pytest.fixture(scope="module")
 def tiny_onnx(tmp_path_factory, tiny_ckpt):
-    from unified_net.export import export_onnx
+    from unified_net.export.onnx_export import export_onnx
 
     model, cfg = load_model(tiny_ckpt)
     path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
@@ -233,7 +235,7 @@ def test_onnx_backend_gives_the_torch_results(tmp_path, tiny_ckpt, tiny_onnx, lo
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the allocator setting is glibc's")
 def test_freed_memory_reuse_is_applied_on_linux():
-    from unified_net.memory import reuse_freed_memory
+    from unified_net.core.memory import reuse_freed_memory
 
     assert reuse_freed_memory() is True
     assert np.ones((1024, 1024), np.float32).sum() == 1024 * 1024  # big blocks still allocate and work

@@ -9,7 +9,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from unified_net import cli
+from unified_net.cli import main as cli
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000

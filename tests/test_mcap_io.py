@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from mcap.records import Channel, Message, Schema
 
-from unified_net.image_sources import decode_message, raw_to_bgr
-from unified_net.mcap_io import McapImageReader, McapReadError, NoImageTopicError, Ros2ImageWriter
+from unified_net.io.image_sources import decode_message, raw_to_bgr
+from unified_net.io.mcap_io import McapImageReader, McapReadError, NoImageTopicError, Ros2ImageWriter
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
@@ -103,7 +103,7 @@ def test_ros2_raw_image_encodings_with_padded_rows(tmp_path, small_bgr, encoding
 
 
 def test_ns_split_and_join_round_trip():
-    from unified_net.log_reader import join_ns, split_ns
+    from unified_net.io.log_reader import join_ns, split_ns
 
     for t in (0, 1, 999_999_999, 1_000_000_000, T0, T0 + 123_456_789, 2**63 - 1, -1, -1_500_000_000):
         sec, nsec = split_ns(t)

@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from tasks import TASKS
-from unified_net.backbone import PretrainedMismatch, ResNet, load_pretrained
-from unified_net.config import load_config, validate_tree
-from unified_net.model import build_model, count_parameters, split_outputs
-from unified_net.train import compute_losses
+from unified_net.model.backbone import PretrainedMismatch, ResNet, load_pretrained
+from unified_net.core.config import load_config, validate_tree
+from unified_net.model.network import build_model, count_parameters, split_outputs
+from unified_net.training.trainer import compute_losses
 
 
 def test_paper_posenet_has_12_78_million_parameters(repo_root):
@@ -41,8 +41,8 @@ def _tiny(tasks):
 
 def _batch(samples, cfg, hw=(128, 160)):
     from unified_net.data.dataset import collate
-    from unified_net.model import build_tasks
-    from unified_net.preprocess import normalize
+    from unified_net.model.network import build_tasks
+    from unified_net.core.preprocess import normalize
 
     tasks = build_tasks(cfg)
     items = []

@@ -8,13 +8,13 @@ import torch
 
 from test_recipe import tiny_tree
 from toy_data import make_toy_samples
-from unified_net.checkpoint import load_model, read_checkpoint, save_with_task_options
-from unified_net.config import validate_tree
+from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
+from unified_net.core.config import validate_tree
 from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_THRESHOLDS, choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
-from unified_net.export import relative_error
-from unified_net.runners import TorchRunner
-from unified_net.train import Trainer
+from unified_net.export.onnx_export import relative_error
+from unified_net.runtime.runners import TorchRunner
+from unified_net.training.trainer import Trainer
 
 
 @pytest.fixture(scope="module")
@@ -74,13 +74,13 @@ def test_operating_points_travel_in_the_checkpoint(trained, tmp_path, suffix):
 
 
 def test_tune_cli_refuses_to_overwrite_its_input(trained):
-    from unified_net.cli import main
+    from unified_net.cli.main import main
 
     assert main(["tune", "--checkpoint", str(trained), "--out", str(trained)]) == 2
 
 
 def test_tune_cli_writes_a_model_the_other_commands_read(trained, tmp_path, capsys):
-    from unified_net.cli import main
+    from unified_net.cli.main import main
 
     out = tmp_path / "tuned.safetensors"
     before = trained.read_bytes()

@@ -7,7 +7,7 @@ from synthetic_outputs import pose_outputs, robot
 from heads.common import limb_channels
 from tasks.robot_pose import RobotPoseOptions
 from heads.pose_grouping import Connection, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb, score_limbs
-from unified_net.vocab import SKELETON
+from unified_net.core.vocab import SKELETON
 
 INPUT_HW = (384, 512)
 

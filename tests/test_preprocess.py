@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from unified_net.preprocess import MEAN_RGB, STD_RGB, letterbox, normalize, prepare
+from unified_net.core.preprocess import MEAN_RGB, STD_RGB, letterbox, normalize, prepare
 
 
 def reference_normalize(images_bgr: np.ndarray) -> np.ndarray:

@@ -10,14 +10,14 @@ import yaml
 
 from heads.common import focal_loss, gaussian_peaks, heatmap_peaks, weighted_mse
 from toy_data import make_toy_samples
-from unified_net.checkpoint import load_init_weights, save_checkpoint
-from unified_net.config import AugmentConfig, SourceConfig, validate_tree
+from unified_net.model.checkpoint import load_init_weights, save_checkpoint
+from unified_net.core.config import AugmentConfig, SourceConfig, validate_tree
 from unified_net.data.augment import Augmenter
 from unified_net.data.sample import Sample
-from unified_net.model import build_model
-from unified_net.parser import FrameParser
-from unified_net.preprocess import Letterbox
-from unified_net.train import Trainer
+from unified_net.model.network import build_model
+from unified_net.decode.parser import FrameParser
+from unified_net.core.preprocess import Letterbox
+from unified_net.training.trainer import Trainer
 
 FOCAL_TASKS = {
     "robot_pose": {"s2_planes": 16, "keypoint_loss": "focal", "limb_loss": "mse_per_mass"},

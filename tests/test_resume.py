@@ -17,10 +17,10 @@ import torch
 import yaml
 
 from toy_data import make_toy_samples
-from unified_net.checkpoint import CheckpointError, read_checkpoint
-from unified_net.config import load_config, validate_tree
-from unified_net.outputs import stale_temps
-from unified_net.train import Trainer, TrainingError
+from unified_net.model.checkpoint import CheckpointError, read_checkpoint
+from unified_net.core.config import load_config, validate_tree
+from unified_net.core.outputs import stale_temps
+from unified_net.training.trainer import Trainer, TrainingError
 
 # Real rendered scenes (synthetic source) through the real CLI; 8 scenes, batch 2: 4 steps an epoch.
 CLI_CONFIG = {

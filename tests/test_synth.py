@@ -13,15 +13,15 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from unified_net.cli import main as cli_main
-from unified_net.config import SourceConfig
-from unified_net.data import synth
-from unified_net.data.synth import (
+from unified_net.cli.main import main as cli_main
+from unified_net.core.config import SourceConfig
+from unified_net.synth import scenes as synth
+from unified_net.synth.scenes import (
     Camera, Frame, Humanoid, SyntheticSource, SynthError, box_solids, humanoid_geometry, load_synthetic,
     render_frame, render_scene, sample_frame, sample_pose, sample_robot_look, write_dataset,
 )
-from unified_net.data.synth_match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
-from unified_net.vocab import KEYPOINT_NAMES
+from unified_net.synth.match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
+from unified_net.core.vocab import KEYPOINT_NAMES
 
 
 def test_projection_matches_hand_computation():

@@ -8,10 +8,10 @@ import torch
 import yaml
 
 from toy_data import make_toy_samples
-from unified_net.checkpoint import CheckpointError, load_model, read_checkpoint
-from unified_net.config import ConfigError, load_config, validate_tree
+from unified_net.model.checkpoint import CheckpointError, load_model, read_checkpoint
+from unified_net.core.config import ConfigError, load_config, validate_tree
 from unified_net.data.dataset import SourceList, TaskDataset, collate
-from unified_net.train import Trainer, TrainingError, compute_losses
+from unified_net.training.trainer import Trainer, TrainingError, compute_losses
 
 TINY = {
     "model": {"planes": 32, "input": {"height": 128, "width": 128, "test_short_side": 128}},

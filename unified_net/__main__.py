@@ -2,6 +2,6 @@
 
 import sys
 
-from unified_net.cli import main
+from unified_net.cli.main import main
 
 sys.exit(main())

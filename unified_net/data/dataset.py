@@ -13,9 +13,9 @@ import numpy as np
 import torch
 
 from tasks.base import Task
-from unified_net.config import AugmentConfig
+from unified_net.core.config import AugmentConfig
 from unified_net.data.sample import Sample
-from unified_net.preprocess import normalize
+from unified_net.core.preprocess import normalize
 
 
 class SourceList(torch.utils.data.Dataset):

@@ -30,11 +30,11 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 from tqdm import tqdm
 
-from unified_net.config import SourceConfig, validation_lines
+from unified_net.core.config import SourceConfig, validation_lines
 from unified_net.data.sample import Sample
-from unified_net.image_limits import IMAGE_SUFFIXES, ImageTooLarge, read_image
+from unified_net.io.image_limits import IMAGE_SUFFIXES, ImageTooLarge, read_image
 from unified_net.data.sampling import split_by_group
-from unified_net.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
+from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
 
 log = logging.getLogger(__name__)
 
@@ -837,9 +837,9 @@ def load_images(cfg: SourceConfig, progress: bool = True, max_bad_fraction: floa
 
 
 def load_synthetic_source(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
-    """Rendered scenes from unified_net.data.synth (imported here so that this module imports
+    """Rendered scenes from unified_net.synth.scenes (imported here so that this module imports
     without the renderer); split and limit apply to its samples like to any source."""
-    from unified_net.data.synth import load_synthetic
+    from unified_net.synth.scenes import load_synthetic
 
     scenes = load_synthetic(cfg)
     if cfg.split == "all" and cfg.path == "generate":
@@ -852,7 +852,7 @@ class PackedOptions(_Options):
 
 
 def load_packed(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
-    """A data pack written by `unified_net.gpu_recipe pack` (unified_net.data.pack) -> its samples."""
+    """A data pack written by `unified_net.training.gpu_recipe pack` (unified_net.data.pack) -> its samples."""
     from unified_net.data.pack import read_pack
 
     opts = _options(PackedOptions, cfg)

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from heads.blob import anchor_points
-from unified_net.results import Detection
+from unified_net.core.results import Detection
 
 
 def point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from unified_net.vocab import SEG_IGNORE
+from unified_net.core.vocab import SEG_IGNORE
 
 
 class ConfusionMatrix:

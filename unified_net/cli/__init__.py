@@ -1,0 +1,1 @@
+"""The `unified-net` command and its subcommands."""

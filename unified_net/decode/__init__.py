@@ -1,0 +1,1 @@
+"""Raw network outputs -> typed per-frame results (the parser, a loop over the tasks' codecs)."""

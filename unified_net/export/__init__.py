@@ -1,0 +1,1 @@
+"""ONNX export with a CPU-friendly graph, and INT8 quantization."""

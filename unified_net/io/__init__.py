@@ -1,0 +1,1 @@
+"""Reading robot logs and images (MCAP, rosbag2, folders, video, camera geometry); writing results (JSON lines, rerun, MCAP)."""

@@ -1,0 +1,1 @@
+"""The network: ResNet backbone, pyramid neck, task heads bound by the tasks, and checkpoints."""

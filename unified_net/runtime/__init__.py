@@ -1,0 +1,1 @@
+"""Running the network: torch and ONNX Runtime runners, inference on logs, the speed bench."""

@@ -1,0 +1,377 @@
+"""`unified-net bench`: speed of the network per backend, beside the paper's PoseNet.
+
+In: one or more configs (random weights unless --checkpoint), input sizes "WxH", thread
+counts, runs. Out: a markdown table like the paper's Tables 1/3 (params, GFLOPs = 2 x MACs
+counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency ratio against
+the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
+graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
+pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
+as many calls of the network alone), then the targets with
+PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import itertools
+import json
+import statistics
+import tempfile
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from unified_net.training import bench as train_bench
+from unified_net.core.config import load_config
+from unified_net.synth.scenes import bench_synth
+from unified_net.io.image_sources import ImageSource
+from unified_net.runtime.infer import run_pipeline
+from unified_net.core.memory import reuse_freed_memory
+from unified_net.core.outputs import atomic_write, check_outputs
+from unified_net.core.preprocess import letterbox, normalize
+from unified_net.training.bench import FP32_CEILING_GFLOPS
+
+# The modules that load torch, onnx, onnxruntime or rerun are imported inside the functions that
+# use them: this module is loaded by every `unified-net` start (the subcommands' arguments).
+
+BASELINE_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper_pose.yaml"
+TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "unified.yaml"
+DEFAULT_LOG = Path("logs/sample_match.mcap")
+TARGET_SIZE, TARGET_THREADS = "512x384", 2
+BACKEND_LABELS = {
+    "torch": "torch eager FP32",
+    "onnx": "ORT FP32",
+    "onnx-int8": "ORT INT8",
+    "pipeline": "log pipeline (ORT FP32)",
+    "network-alone": "ORT FP32, between pipeline runs",
+}
+
+
+@dataclass
+class Row:
+    model: str
+    input: str
+    backend: str
+    threads: int
+    params: int
+    gmacs: float
+    latency_ms: float
+    fps: float
+
+
+def parse_sizes(text: str) -> list[tuple[int, int]]:
+    """'512x384,384x384' -> [(width, height), ...]; each a positive multiple of 32."""
+    sizes = []
+    for item in text.split(","):
+        w, sep, h = item.strip().lower().partition("x")
+        if not sep or not w.isdigit() or not h.isdigit():
+            raise ValueError(f"--sizes {item!r}: expected WIDTHxHEIGHT, e.g. 512x384")
+        if int(w) % 32 or int(h) % 32 or not int(w) or not int(h):
+            raise ValueError(f"--sizes {item!r}: width and height must be positive multiples of 32")
+        sizes.append((int(w), int(h)))
+    return sizes
+
+
+def parse_threads(text: str) -> list[int]:
+    try:
+        threads = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--threads {text!r}: expected a comma-separated list of integers, e.g. 1,2") from None
+    if any(t < 1 for t in threads):
+        raise ValueError(f"--threads {text!r}: thread counts must be >= 1")
+    return threads
+
+
+def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: int, gmacs: float, ms: float) -> Row:
+    return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
+
+
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 2, segment: int = 15) -> tuple[float | None, float, str]:
+    """Throughput of the whole log pipeline (decode + network + parse + rerun logging,
+    scheduled as `infer` does) over `log` through infer.run_pipeline, beside the network alone
+    on a (1, 3, H, W) input (ORT FP32, spinning threads: its fastest). The log is cut into runs
+    of `segment` frames, each following as many back-to-back network calls, `rounds` passes,
+    so that bursts of load on a shared machine hit both alike; both are measured as total time
+    over frames (throughput, not a median). -> (pipeline ms per frame, None when no frame went
+    through; network-alone ms per call; per-stage means as text)."""
+    from unified_net.runtime.onnx_runner import OnnxRunner
+    from unified_net.decode.parser import FrameParser
+    from unified_net.io.rerun_log import RerunLogger
+
+    x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
+    alone = OnnxRunner(onnx_path, threads=threads)
+    runner = OnnxRunner(onnx_path, threads=threads, spinning="in-run")  # as `infer` runs it
+    parser = FrameParser(cfg.tasks)
+    for r in (alone, runner):  # warm-up
+        r(x)
+    alone_s = pipeline_s = 0.0
+    calls = frames = 0
+    stage_ms: dict[str, list[float]] = defaultdict(list)
+    for i in range(rounds):
+        source = ImageSource(log)
+        frame_iter = iter(source)
+        with RerunLogger(workdir / f"bench{i}.rrd", source.topics) as rrd:
+            while True:
+                t0 = time.perf_counter()
+                for _ in range(segment):
+                    alone(x)
+                alone_s += time.perf_counter() - t0
+                calls += segment
+                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, parser, [rrd], short_side=min(size), progress=False)
+                if not summary.read:
+                    break
+                pipeline_s += summary.wall_s
+                frames += summary.processed
+                for k, v in summary.stage_ms.items():
+                    stage_ms[k] += v
+    stages = ", ".join(f"{k} {sum(v) / len(v):.1f}" for k, v in stage_ms.items() if v)
+    return (pipeline_s * 1e3 / frames if frames else None), alone_s * 1e3 / calls, stages
+
+
+def _random_frames(hw: tuple[int, int], n: int = 8):
+    """Calibration stand-ins for random-weight speed runs (ranges do not change the speed)."""
+    from unified_net.export.quantize import CalibrationFrame
+
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(n):
+        image = rng.integers(0, 256, (*hw, 3), dtype=np.uint8)
+        canvas, lb = letterbox(image, hw)
+        frames.append(CalibrationFrame(f"random{i}", normalize(canvas), lb))
+    return frames
+
+
+def interleaved_medians(fns: dict[str, object], x: np.ndarray, runs: int, warmup: int) -> dict[str, float]:
+    """Median ms per callable, timed round-robin (one call of each per round) so that load
+    from other processes on a shared machine hits every variant alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn(x)
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(runs):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn(x)
+            times[k].append((time.perf_counter() - t0) * 1e3)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+@dataclass
+class Prepared:
+    """One model ready to time: its weights, config, exported graphs and counts."""
+
+    name: str
+    model: object
+    cfg: object
+    params: int
+    fp32: Path
+    int8: Path | None
+    baseline: bool
+
+
+def prepare_model(name: str, model, cfg, hw: tuple[int, int], workdir: Path, published: bool, int8: bool, calib: str | None, say=print) -> Prepared:
+    """Export the FP32 graph (CPU-friendly, or as published for the baseline) and the INT8 one."""
+    from unified_net.export.onnx_export import export_onnx
+    from unified_net.model.network import count_parameters
+
+    model = model.eval()
+    fp32 = export_onnx(model, cfg, workdir / f"{name}.onnx", hw, fast=not published, log=say)
+    int8_path = None
+    if int8:
+        from unified_net.export.quantize import calibration_frames, quantize_int8
+
+        frames = calibration_frames(calib, hw, 16) if calib else _random_frames(hw)
+        int8_path = quantize_int8(fp32, workdir / f"{name}.int8.onnx", frames, log=say)
+    say(f"{name}: exported the {'published' if published else 'CPU-friendly'} graph" + (" and INT8" if int8_path else ""))
+    return Prepared(name, model, cfg, count_parameters(model), fp32, int8_path, published)
+
+
+def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int, workdir: Path, log: Path | None, say=print) -> list[Row]:
+    """Rows for every model, size and thread count: torch, ONNX FP32, [INT8] timed
+    interleaved, then the log pipeline (not for the baseline) when a log is given."""
+    from unified_net.model.network import count_gmacs
+    from unified_net.runtime.onnx_runner import OnnxRunner
+    from unified_net.runtime.runners import TorchRunner
+
+    rows = []
+    for size in sizes:
+        hw = (size[1], size[0])
+        gmacs = {m.name: count_gmacs(m.model, hw) for m in models}
+        x = np.random.default_rng(0).standard_normal((1, 3, *hw)).astype(np.float32)
+        for t in threads:
+            fns = {}
+            for m in models:
+                fns[(m.name, "torch")] = TorchRunner(m.model, threads=t)
+                fns[(m.name, "onnx")] = OnnxRunner(m.fp32, threads=t)
+                if m.int8 is not None:
+                    fns[(m.name, "onnx-int8")] = OnnxRunner(m.int8, threads=t)
+            ms = interleaved_medians(fns, x, runs, warmup)
+            # The pipeline runs as `infer` does, in a process that holds one model: the other
+            # sessions' thread pools and arenas are let go first (they slowed it measurably).
+            fns.clear()
+            gc.collect()
+            for m in models:
+                for backend in ("torch", "onnx", "onnx-int8"):
+                    if (m.name, backend) in ms:
+                        rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
+                if log is not None and not m.baseline:
+                    per_frame, alone, stages = pipeline_ms(m.fp32, m.cfg, log, size, t, workdir)
+                    if per_frame is not None:
+                        rows.append(_row(m.name, size, "pipeline", t, m.params, gmacs[m.name], per_frame))
+                        rows.append(_row(m.name, size, "network-alone", t, m.params, gmacs[m.name], alone))
+                        say(f"{m.name} pipeline {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame (network alone {alone:.1f}); mean ms per stage: {stages}")
+            say(f"measured {size[0]}x{size[1]}, {t} threads")
+    return rows
+
+
+# ---------------------------------------------------------------------------------------
+# table and targets
+
+
+def _find(rows: list[Row], model: str, backend: str, size: str, threads: int) -> Row | None:
+    return next((r for r in rows if (r.model, r.backend, r.input, r.threads) == (model, backend, size, threads)), None)
+
+
+def markdown_table(rows: list[Row], baseline: str, backbones: dict[str, str]) -> str:
+    head = "| Method | Input | Backbone | Params | GFLOPs | Backend | Threads | Latency (ms) | FPS | GFLOP/s | vs paper PoseNet |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        base = _find(rows, baseline, "onnx", r.input, r.threads)
+        ratio = f"{r.latency_ms / base.latency_ms:.2f}x" if base and base.latency_ms > 0 else "-"
+        method = "paper PoseNet (as published)" if r.model == baseline else r.model
+        lines.append(
+            f"| {method} | {r.input} | {backbones.get(r.model, '-')} | {r.params / 1e6:.2f} M | {2 * r.gmacs:.1f} | {BACKEND_LABELS[r.backend]} "
+            f"| {r.threads} | {r.latency_ms:.1f} | {r.fps:.1f} | {2 * r.gmacs / r.latency_ms * 1e3:.0f} | {ratio} |"
+        )
+    return "\n".join(lines)
+
+
+def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
+    """The issue's targets at 512x384 / 2 threads (else the first size and thread count
+    measured, said so), one PASS/MISS line each per model."""
+    size, threads = TARGET_SIZE, TARGET_THREADS
+    if not any(r.input == size and r.threads == threads for r in rows):
+        size, threads = rows[0].input, rows[0].threads
+    lines = [f"targets at {size}, {threads} threads" + ("" if (size, threads) == (TARGET_SIZE, TARGET_THREADS) else f" (the targets are set for {TARGET_SIZE}, {TARGET_THREADS} threads)") + ":"]
+
+    def check(label: str, value: float | None, limit: float, higher_is_better: bool, unit: str = "x") -> None:
+        if value is None:
+            lines.append(f"- {label}: not measured")
+            return
+        ok = value >= limit if higher_is_better else value <= limit
+        lines.append(f"- {label}: {value:.2f}{unit} ({'>=' if higher_is_better else '<='} {limit:g}{unit}) {'PASS' if ok else 'MISS'}")
+
+    base = _find(rows, baseline, "onnx", size, threads)
+    for m in models:
+        torch_r, onnx_r, int8_r = (_find(rows, m, b, size, threads) for b in ("torch", "onnx", "onnx-int8"))
+        check(f"{m} ORT FP32 latency / paper PoseNet as published", onnx_r.latency_ms / base.latency_ms if onnx_r and base else None, 1.1, False)
+        check(f"{m} ORT FP32 speed-up over torch eager", torch_r.latency_ms / onnx_r.latency_ms if torch_r and onnx_r else None, 1.5, True)
+        check(f"{m} INT8 speed-up over ORT FP32", onnx_r.latency_ms / int8_r.latency_ms if onnx_r and int8_r else None, 2.5, True)
+        util = 2 * onnx_r.gmacs / onnx_r.latency_ms * 1e3 / FP32_CEILING_GFLOPS * 100 if onnx_r else None
+        check(f"{m} ORT FP32 share of {FP32_CEILING_GFLOPS:g} GFLOP/s", util, 60, True, " %")
+        pipe_r, alone_r = _find(rows, m, "pipeline", size, threads), _find(rows, m, "network-alone", size, threads)
+        check(f"{m} log pipeline throughput / network alone", alone_r.latency_ms / pipe_r.latency_ms if alone_r and pipe_r else None, 0.9, True)
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# command
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
+    parser.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
+    parser.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
+    parser.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
+    parser.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
+    parser.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
+    parser.add_argument("--threads", default=str(TARGET_THREADS), help="intra-op thread counts, comma-separated (e.g. 1,2)")
+    parser.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed runs first")
+    parser.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
+    parser.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
+    parser.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
+    parser.add_argument("--json", help="write the rows as a JSON list to this file")
+    parser.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
+
+
+def _load(config: str, checkpoint: str | None, seed: int = 0):
+    import torch
+
+    from unified_net.model.checkpoint import load_model
+    from unified_net.model.network import build_model
+
+    if checkpoint:
+        return load_model(checkpoint)
+    cfg = load_config(config)
+    cfg.model.pretrained = None  # speed does not depend on the weights
+    torch.manual_seed(seed)
+    return build_model(cfg, log=lambda *_: None).eval(), cfg
+
+
+def write_rows(path: str | None, rows: list) -> None:
+    """The rows as a JSON list to `path` (None: nothing), atomically: a report of a run that was
+    cut short never replaces the previous one. Replacing it is what `make bench` is for."""
+    if path:
+        atomic_write(Path(path), lambda f: f.write(json.dumps([asdict(r) for r in rows], indent=1).encode()))
+        print(f"wrote {path}")
+
+
+def run_training_bench(args: argparse.Namespace) -> int:
+    config = (args.config or [str(TRAIN_CONFIG)])[0]
+    rows = train_bench.bench_training(load_config(config), Path(config).stem, steps=args.train_steps)
+    print("\n".join(train_bench.report(rows)))
+    write_rows(args.json, rows)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    if args.json:  # a folder or an unwritable place is refused before the minutes of measuring
+        check_outputs({"--json": args.json}, [], overwrite=True)
+    if args.train:
+        return run_training_bench(args)
+    if not args.config:
+        raise ValueError("bench needs --config (e.g. --config configs/unified.yaml)")
+
+    reuse_freed_memory()  # as `infer` runs, for every row alike
+    sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)
+    if args.runs < 1:
+        raise ValueError(f"--runs {args.runs}: must be >= 1")
+    if args.checkpoint and len(args.config) != 1:
+        raise ValueError("--checkpoint goes with exactly one --config")
+    log = Path(args.log) if args.log else None
+    if log is not None and not log.is_file():
+        print(f"note: {log} not found; no pipeline rows")
+        log = None
+    baseline = Path(args.baseline).stem
+    models = [Path(c).stem for c in args.config if Path(c).stem != baseline]
+    torch_threads = torch.get_num_threads()
+    prepared: list[Prepared] = []
+    backbones: dict[str, str] = {}
+    with tempfile.TemporaryDirectory(prefix="unified-net-bench-") as tmp:
+        specs = [(args.baseline, None, True)] + [(c, args.checkpoint, False) for c in args.config if Path(c).stem != baseline]
+        for config, checkpoint, is_baseline in specs:
+            model, cfg = _load(config, checkpoint)
+            name = Path(config).stem
+            backbones[name] = cfg.model.backbone
+            first_hw = (sizes[0][1], sizes[0][0])
+            prepared.append(prepare_model(name, model, cfg, first_hw, Path(tmp), published=is_baseline, int8=not is_baseline and not args.no_int8, calib=args.calib))
+        rows = bench_models(prepared, sizes, threads, args.runs, args.warmup, Path(tmp), log)
+    torch.set_num_threads(torch_threads)
+    print()
+    print(markdown_table(rows, baseline, backbones))
+    print()
+    print("\n".join(targets(rows, baseline, models)))
+    print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
+    if args.synth > 0:
+        rate = bench_synth(args.synth)
+        verdict = "PASS" if rate >= 50 else "MISS"
+        print(f"synthetic renderer: {rate:.1f} images/s at 640x480 on one core (target >= 50) {verdict}")
+    write_rows(args.json, rows)
+    return 0

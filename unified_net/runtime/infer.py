@@ -1,0 +1,413 @@
+"""`unified-net infer`: run the network over a recording and write what it saw.
+
+In: an MCAP file, an image folder or a video (see image_sources), a model (checkpoint or
+ONNX file). Out: any of a rerun recording (.rrd), JSON lines and an MCAP with Foxglove
+image annotations, plus a closing summary (frames read / decoded / skipped and why,
+mean milliseconds per stage). Decoding (producer thread) and parsing + writing (consumer
+thread) run beside the network (calling thread): during its calls when there are spare
+cores, else between them (see Pipeline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import queue
+import sys
+import threading
+import time
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+from tqdm import tqdm
+
+from unified_net.core import signals
+from unified_net.cli.arguments import positive_int, seconds
+from unified_net.synth.scenes import league_spec
+from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
+from unified_net.io.image_sources import ImageSource, SourceFrame
+from unified_net.cli.info import listing
+from unified_net.io.jsonl_writer import JsonlWriter
+from unified_net.io.log_files import open_log
+from unified_net.io.log_reader import NoImageTopicError
+from unified_net.core.memory import reuse_freed_memory
+from unified_net.core.outputs import check_outputs, staged
+from unified_net.core.preprocess import prepare
+from unified_net.core.results import Frame
+
+STAGES = ("decode", "preprocess", "network", "parse", "write")
+
+
+class FrameWriter(Protocol):
+    def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class Summary:
+    """What a run did. Times in milliseconds per frame, wall time in seconds."""
+
+    read: int = 0  # frames the source yielded
+    decoded: int = 0
+    processed: int = 0  # frames through the network and written
+    skipped: Counter = field(default_factory=Counter)  # reason -> frames
+    notes: list[str] = field(default_factory=list)
+    stage_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    wall_s: float = 0.0
+    interrupted: bool = False
+
+    def mean_ms(self, stage: str) -> float:
+        values = self.stage_ms.get(stage) or [0.0]
+        return sum(values) / len(values)
+
+    @property
+    def fps(self) -> float:
+        return self.processed / self.wall_s if self.wall_s > 0 else 0.0
+
+    def report(self) -> str:
+        lines = [
+            f"frames read {self.read}, decoded {self.decoded}, processed {self.processed}"
+            + (" (interrupted: outputs hold the frames processed so far)" if self.interrupted else ""),
+            f"throughput {self.fps:.1f} frames/s over {self.wall_s:.1f} s",
+            "mean ms per frame: " + ", ".join(f"{s} {self.mean_ms(s):.1f}" for s in STAGES if s in self.stage_ms),
+        ]
+        lines += [f"skipped {n}: {reason}" for reason, n in self.skipped.most_common()]
+        return "\n".join(lines + self.notes)
+
+
+_DONE = object()
+
+
+class _Failed:
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+def _put(q: queue.Queue, item: object, stop: threading.Event) -> bool:
+    """Blocking put that gives up once `stop` is set (so no thread hangs on a full queue)."""
+    while not stop.is_set():
+        try:
+            q.put(item, timeout=0.1)
+            return True
+        except queue.Full:
+            continue
+    return False
+
+
+def _acquire(sem: threading.Semaphore, stop: threading.Event) -> bool:
+    """Blocking acquire that gives up once `stop` is set."""
+    while not stop.is_set():
+        if sem.acquire(timeout=0.1):
+            return True
+    return False
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def overlaps_network(runner: Callable) -> bool:
+    """Whether decoding and parsing should run while the network runs: only with at least two
+    cores beyond the network's own threads (a runner without a `threads` count uses them all).
+    Otherwise they would take cores from the network's threads, which then wait for each
+    other at every operator, and the network slows by more than the side work costs."""
+    threads = getattr(runner, "threads", None) or available_cores()
+    return available_cores() - threads >= 2
+
+
+class Pipeline:
+    """Decode + preprocess (thread "decode") -> runner (this thread) -> parse + write (thread "write").
+
+    runner: (1, 3, H, W) float32 -> dict of maps; parser: FrameParser; writers: objects
+    with log(source, frame, timings_ms). on_frame(n) runs after the n-th network call.
+    Schedules: with `overlap` the decode and write threads work while the network runs
+    (up to queue_size frames ahead); without it they run between network calls, decoding
+    the next frame beside parsing the last, so the network has every core to itself while
+    it runs. None picks by the spare cores (overlaps_network). locate(source, frame) -> frame
+    adds ground positions after parsing (geometry.GroundProjector.locate; counted in "parse").
+    Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
+    be written, and `run` returns with `interrupted` set; the caller closes the writers."""
+
+    def __init__(
+        self,
+        source_iter: Iterable[SourceFrame],
+        runner: Callable,
+        parser,
+        writers: Sequence[FrameWriter],
+        short_side: int = 384,
+        progress: bool = True,
+        on_frame: Callable[[int], None] | None = None,
+        queue_size: int = 4,
+        overlap: bool | None = None,
+        locate: Callable | None = None,
+    ):
+        self.source_iter, self.runner, self.parser, self.writers = source_iter, runner, parser, writers
+        self.short_side, self.progress, self.on_frame, self.locate = short_side, progress, on_frame, locate
+        self.overlap = overlaps_network(runner) if overlap is None else overlap
+        self.summary = Summary()
+        self.stop = threading.Event()
+        self.inputs: queue.Queue = queue.Queue(maxsize=queue_size if self.overlap else 1)
+        self.outputs: queue.Queue = queue.Queue(maxsize=queue_size)
+        self.failure: list[BaseException] = []
+        # Lock-step: the reader may fetch one frame per token (one token per network call), and
+        # the network waits until the writer has finished the previous frame.
+        self.may_read = threading.Semaphore(0)
+        self.written = threading.Semaphore(0)
+
+    # -- reading (thread "decode") -------------------------------------------------------------
+    def read(self) -> None:
+        """Every source frame, prepared, into `inputs`, then _DONE (or the error as _Failed)."""
+        try:
+            for sf in self.source_iter:
+                item = self.preprocess(sf)
+                if item is None:
+                    continue
+                if not _put(self.inputs, item, self.stop):
+                    return
+                if not self.overlap and not _acquire(self.may_read, self.stop):
+                    return
+            _put(self.inputs, _DONE, self.stop)
+        except BaseException as e:  # handed to the main thread, which re-raises it
+            _put(self.inputs, _Failed(e), self.stop)
+
+    def preprocess(self, sf: SourceFrame):
+        """A source frame -> (frame, network input, letterbox, timings), or None when it is
+        skipped (counted by reason)."""
+        summary = self.summary
+        summary.read += 1
+        summary.stage_ms["decode"].append(sf.decode_ms)
+        if sf.image is None:
+            summary.skipped[sf.error or "undecodable image"] += 1
+            return None
+        summary.decoded += 1
+        t0 = time.perf_counter()
+        try:
+            x, lb = prepare(sf.image, short_side=self.short_side)
+        except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
+            summary.skipped[str(err)] += 1
+            return None
+        return sf, x, lb, {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
+
+    # -- the network (calling thread) ----------------------------------------------------------
+    def run_network(self, bar: tqdm) -> None:
+        """Prepared frames from `inputs` through the runner into `outputs`, until the reader
+        is done or `stop` is set; the reader's error is raised here."""
+        n = 0
+        while not self.stop.is_set():
+            try:
+                item = self.inputs.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if item is _DONE:
+                break
+            if isinstance(item, _Failed):
+                raise item.error
+            sf, x, lb, timings = item
+            if not self.overlap and n > 0 and not _acquire(self.written, self.stop):
+                break
+            t0 = time.perf_counter()
+            maps = self.runner(x)
+            timings["network"] = (time.perf_counter() - t0) * 1e3
+            self.may_read.release()
+            if not _put(self.outputs, (sf, maps, lb, timings), self.stop):
+                break
+            n += 1
+            bar.update(1)
+            if self.on_frame is not None:
+                self.on_frame(n)
+
+    # -- parsing and writing (thread "write") --------------------------------------------------
+    def write(self) -> None:
+        """Every item of `outputs` parsed and logged by each writer, until _DONE; an error
+        sets `stop` and is raised by `run`."""
+        try:
+            while True:
+                item = self.outputs.get()
+                if item is _DONE:
+                    return
+                sf, maps, lb, timings = item
+                t0 = time.perf_counter()
+                frame = self.parse(sf, maps, lb)
+                timings["parse"] = (time.perf_counter() - t0) * 1e3
+                t0 = time.perf_counter()
+                for w in self.writers:
+                    w.log(sf, frame, timings)
+                timings["write"] = (time.perf_counter() - t0) * 1e3
+                self.count(timings)
+                self.written.release()
+        except BaseException as e:
+            self.failure.append(e)
+            self.stop.set()
+
+    def parse(self, sf: SourceFrame, maps: dict, lb) -> Frame:
+        """The network's maps -> the frame's results (with ground positions when `locate`)."""
+        frame = self.parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
+        return frame if self.locate is None else self.locate(sf, frame)
+
+    # -- summary -------------------------------------------------------------------------------
+    def count(self, timings: dict[str, float]) -> None:
+        """A frame written: its stage times (decode was counted when read) into the summary."""
+        for stage, ms in timings.items():
+            if stage != "decode":
+                self.summary.stage_ms[stage].append(ms)
+        self.summary.processed += 1
+
+    def run(self) -> Summary:
+        """The three stages to the end of the source (or Ctrl-C) -> the summary; an error of
+        any stage is raised once the others have stopped."""
+        # OpenCV's own worker pool would compete with the network's threads and with the other
+        # side thread for the same cores; one frame at a time gains nothing from it.
+        cv2_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        # The libraries' own objects (torch, rerun, onnxruntime: about 200 000) never become
+        # garbage; frozen, the collector stops rescanning them, which otherwise stalls a frame
+        # every few seconds for tens of milliseconds.
+        gc.collect()
+        gc.freeze()
+        producer = threading.Thread(target=self.read, name="decode", daemon=True)
+        consumer = threading.Thread(target=self.write, name="write", daemon=True)
+        start = time.perf_counter()
+        producer.start()
+        consumer.start()
+        bar = tqdm(unit="frame", desc="infer", disable=None if self.progress else True, dynamic_ncols=True)
+        try:
+            self.run_network(bar)
+        except KeyboardInterrupt:
+            self.summary.interrupted = True
+        finally:
+            bar.close()
+            # Let the writer finish what already went through the network (unless it failed:
+            # _put gives up once the writer sets `stop`), then stop the reader.
+            _put(self.outputs, _DONE, self.stop)
+            consumer.join()
+            self.stop.set()
+            producer.join(timeout=10)
+            cv2.setNumThreads(cv2_threads)
+            gc.unfreeze()
+            self.summary.wall_s = time.perf_counter() - start
+        if self.failure:
+            raise self.failure[0]
+        return self.summary
+
+
+def run_pipeline(source_iter: Iterable[SourceFrame], runner: Callable, parser, writers: Sequence[FrameWriter], **options) -> Summary:
+    """Pipeline(...).run(): see Pipeline for the stages and `options`."""
+    return Pipeline(source_iter, runner, parser, writers, **options).run()
+
+
+# ----------------------------------------------------------------------------- command
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", type=Path, help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images or a video file")
+    p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
+    p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
+    p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
+    p.add_argument("--jsonl", type=Path, default=None, help="write one JSON line of results per frame")
+    p.add_argument("--mcap-out", type=Path, default=None, help="write an MCAP with the images and foxglove.ImageAnnotations")
+    p.add_argument("--every", type=positive_int, default=1, metavar="N", help="process every Nth frame of each topic")
+    p.add_argument("--start", type=seconds, default=None, metavar="S", help="skip frames before S seconds from the start")
+    p.add_argument("--end", type=seconds, default=None, metavar="S", help="stop after S seconds from the start")
+    p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
+    p.add_argument("--threads", type=positive_int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--overwrite", action="store_true", help="replace output files that already exist")
+    p.add_argument("--league", choices=("kid", "adult"), default="kid", help="field size for the top-down view and the ball radius (kid: 0.075 m, adult: 0.105 m)")
+    p.add_argument("--ball-radius", type=float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
+    p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
+                   help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
+    p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def runner_from_args(args: argparse.Namespace):
+    """-> (runner, FrameParser, test short side) for --model (a checkpoint, an ONNX file or,
+    None, the shipped default model) run by --backend (None: by the file type), --threads."""
+    # torch (and the tasks' heads): imported when the command runs, not by `unified-net --help`.
+    from unified_net.model.checkpoint import CheckpointError, default_model_path
+    from unified_net.decode.parser import FrameParser
+    from unified_net.runtime.runners import load_runner
+
+    path, backend = Path(args.model) if args.model is not None else default_model_path(), args.backend
+    if backend is not None and (backend == "onnx") != (path.suffix.lower() == ".onnx"):
+        raise CheckpointError(f"{path}: --backend {backend} needs {'an .onnx model' if backend == 'onnx' else 'a checkpoint (.pt/.safetensors)'}")
+    # Spinning after a call would take the cores from the decoding and parsing threads.
+    runner, cfg, short_side = load_runner(path, backend, args.threads, spinning="in-run")
+    return runner, FrameParser(cfg.tasks), short_side
+
+
+def ground_projector(source: ImageSource, args: argparse.Namespace):
+    """The log's CameraInfo and TF -> (a GroundProjector, or None when no topic has both;
+    the topics left in pixels only and why, for the summary)."""
+    projector = GroundProjector.from_log(
+        source.log, source.topics, ground_frames=args.ground_frame or DEFAULT_GROUND_FRAMES,
+        ball_radius=league_spec(args.league).ball_diameter / 2 if args.ball_radius is None else args.ball_radius,
+        max_distance=args.max_distance or DEFAULT_MAX_DISTANCE,
+    )
+    missing = [projector.missing(t) for t in source.topics]
+    return (None if all(missing) else projector), [m for m in missing if m]
+
+
+def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
+    """Run the whole command; outputs are moved into place when the run completes or is
+    interrupted, and removed when it fails."""
+    reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
+    outputs = {k: Path(getattr(args, k)) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
+    # Refused before any work: an output over the input or the model, or over another output.
+    check_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [args.input, args.model], overwrite=args.overwrite)
+    source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
+    projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
+    runner, parser, short_side = runner_from_args(args)
+    from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
+    from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
+
+    # Each output is written to a temporary beside it; the writers close first (LIFO), then
+    # the temporaries are renamed into place, or removed when the run failed.
+    with ExitStack() as stack:
+        partial = {k: stack.enter_context(staged(p)) for k, p in outputs.items()}
+        writers: list = []
+        if "rrd" in partial:
+            writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics, league=args.league if projector else None)))
+        if "jsonl" in partial:
+            writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
+        if "mcap_out" in partial:
+            writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
+        summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
+                               locate=projector.locate if projector else None)
+    summary.notes += [f"wrote {p}" for p in outputs.values()]
+    summary.skipped.update(source.skipped)
+    summary.notes[:0] = source.notes
+    if projector is not None:
+        geometry_notes += [f"{n} frames without ground positions: {reason}" for reason, n in projector.problems.items()]
+    summary.notes[:0] = geometry_notes
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        summary = infer(args)
+    except NoImageTopicError as err:  # the error line, then what the log does hold
+        print(f"error: {err}", file=sys.stderr)
+        try:
+            print(listing(open_log(args.input, check=False)), file=sys.stderr)
+        except (ValueError, OSError):
+            pass
+        return 2
+    print(summary.report(), file=sys.stderr)
+    if not any(getattr(args, k) is not None for k in ("rrd", "jsonl", "mcap_out")):
+        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
+    if summary.processed == 0 and not summary.interrupted:
+        print("warning: no frame was processed" + (" (every frame was skipped)" if summary.read else " (no frame in the chosen window, topics and --every)"), file=sys.stderr)
+    if args.rrd is not None:
+        print(f"open it with: rerun {args.rrd}", file=sys.stderr)
+    return signals.exit_code() if summary.interrupted else 0

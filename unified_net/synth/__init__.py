@@ -1,0 +1,1 @@
+"""Synthetic scenes and match logs rendered with exact labels."""

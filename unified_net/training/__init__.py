@@ -1,0 +1,1 @@
+"""Masked joint training: the trainer, DDP, throughput bench and the GPU recipe."""
