@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test install bench clean
+.PHONY: demo test lint install bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,7 +17,11 @@ demo: $(STAMP)
 	$(PY) -m unified_net.cli.demo
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check unified_net heads tasks tests
 	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check unified_net heads tasks tests
 
 bench: $(STAMP)
 	$(VENV)/bin/unified-net bench --config configs/unified.yaml --json runs/bench.json

@@ -27,21 +27,30 @@ Robot score = mean over the 6 keypoint scores, missing = 0.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import cv2
 import numpy as np
 
 from heads.common import limb_channels
-from heads.decoding import cell_to_input, finite_or, find_peaks_per_map, input_to_cell, resize_maps
+from heads.decoding import cell_to_input, find_peaks_per_map, finite_or, input_to_cell, resize_maps
 from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 MAX_LINE_SAMPLES = 20
 NMS_KERNEL = 3
 
-if TYPE_CHECKING:  # the options are the task's own (no runtime import: tasks import heads)
-    from tasks.robot_pose import RobotPoseOptions
+class GroupingSettings(Protocol):
+    """What grouping reads of the robot_pose task's options (tasks.robot_pose.RobotPoseOptions
+    holds the values and defaults; this only names the fields, so heads/ need not import tasks/)."""
+
+    limb_encoding: str
+    multi_scale: bool
+    peak_threshold: float
+    top_k: int
+    max_robots: int
+    limb_min_share: float
+    limb_min_value: float
 
 
 @dataclass(frozen=True)
@@ -62,7 +71,7 @@ class Connection:
     match: float  # 0.5 conn + 0.25 peak(src) + 0.25 peak(dst): the greedy order
 
 
-def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: "RobotPoseOptions") -> tuple[np.ndarray, int, np.ndarray]:
+def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> tuple[np.ndarray, int, np.ndarray]:
     """Raw maps of one image -> (keypoints (6, h', w') fused on the finest grid, its stride,
     limbs (L, h, w) at stride 4 as they are)."""
     nl = limb_channels(opts.limb_encoding)
@@ -87,7 +96,7 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: "RobotPoseOptions") -
     return fused, 2, limbs
 
 
-def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: "RobotPoseOptions") -> list[np.ndarray]:
+def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingSettings) -> list[np.ndarray]:
     """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
     (input coordinates), peak value (n <= top_k)."""
     out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=NMS_KERNEL)
@@ -110,7 +119,7 @@ def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarr
     return top * (1 - fv) + bottom * fv
 
 
-def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: "RobotPoseOptions", skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
+def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: GroupingSettings, skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
     """Per limb of `skeleton`, the line-integral scores of all (src, dst) candidate pairs,
     greedily matched one-to-one by match score. limb_maps: (L, h, w) heatmaps or (2L, h, w)
     PAF (x, y per limb) at stride 4; candidates: per keypoint type (n, 3) x, y, peak value.
@@ -124,9 +133,9 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: "Robo
     num = len(skeleton)
     src = np.zeros((num, na, 3), np.float32)
     dst = np.zeros((num, nb, 3), np.float32)
-    for l in range(num):
-        src[l, : len(srcs[l])] = srcs[l]
-        dst[l, : len(dsts[l])] = dsts[l]
+    for li in range(num):
+        src[li, : len(srcs[li])] = srcs[li]
+        dst[li, : len(dsts[li])] = dsts[li]
     img_h = limb_maps.shape[1] * 4  # the input height, for the long-limb penalty
     a = src[:, :, None, :2]  # (L, na, 1, 2)
     b = dst[:, None, :, :2]  # (L, 1, nb, 2)
@@ -157,9 +166,9 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: "Robo
     ok = (share >= opts.limb_min_share) & (conn > 0)
     match = 0.5 * conn + 0.25 * src[:, :, None, 2] + 0.25 * dst[:, None, :, 2]
     out: list[list[Connection]] = []
-    for l in range(num):
-        ka, kb = len(srcs[l]), len(dsts[l])
-        ok_l, match_l, conn_l = ok[l, :ka, :kb], match[l, :ka, :kb], conn[l, :ka, :kb]
+    for li in range(num):
+        ka, kb = len(srcs[li]), len(dsts[li])
+        ok_l, match_l, conn_l = ok[li, :ka, :kb], match[li, :ka, :kb], conn[li, :ka, :kb]
         pairs = np.argwhere(ok_l)
         order = np.argsort(-match_l[ok_l], kind="stable")
         used_src: set[int] = set()
@@ -175,7 +184,7 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: "Robo
     return out
 
 
-def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: "RobotPoseOptions") -> list[Connection]:
+def score_limb(limb: np.ndarray, src: np.ndarray, dst: np.ndarray, opts: GroupingSettings) -> list[Connection]:
     """One limb: limb (1, h, w) heatmap or (2, h, w) PAF (x, y) at stride 4, candidates
     src (na, 3) and dst (nb, 3) -> its accepted connections (see score_limbs)."""
     return score_limbs(limb, [np.asarray(src, np.float32), np.asarray(dst, np.float32)], opts, skeleton=((0, 1),))[0]
@@ -234,7 +243,7 @@ def assemble(
     return robots
 
 
-def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: "RobotPoseOptions") -> list[GroupedRobot]:
+def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> list[GroupedRobot]:
     """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
     keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
     candidates = keypoint_candidates(keypoint_maps, stride, opts)

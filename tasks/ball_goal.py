@@ -10,16 +10,15 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-import torch
 from pydantic import Field, field_validator
 
 from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
+from unified_net.core.vocab import DETECTION_CLASSES
 from unified_net.evaluation import pct
 from unified_net.evaluation.detection import DetectionEvaluator
-from unified_net.core.vocab import DETECTION_CLASSES
 
 DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
 

@@ -19,9 +19,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from heads.meta import HeadMeta
-from unified_net.data.sample import Sample
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import Frame
+from unified_net.data.sample import Sample
 
 
 class TaskOptions(BaseModel):

@@ -13,9 +13,9 @@ from heads.common import masked_mean
 from heads.meta import HeadMeta, MapSpec
 from heads.segmentation import SegmentationCodec, SegmentationHead
 from tasks.base import Task, TaskOptions
+from unified_net.core.vocab import SEGMENTATION_CLASSES
 from unified_net.evaluation import pct
 from unified_net.evaluation.segmentation import ConfusionMatrix
-from unified_net.core.vocab import SEGMENTATION_CLASSES
 
 
 class FieldLinesOptions(TaskOptions):

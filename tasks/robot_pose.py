@@ -15,9 +15,9 @@ from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
 from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
+from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
-from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 
 
 class RobotPoseOptions(TaskOptions):

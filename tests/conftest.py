@@ -30,8 +30,8 @@ def tiny_ckpt(tmp_path_factory, repo_root):
     detections: a real checkpoint for end-to-end runs, not a useful detector."""
     import torch
 
-    from unified_net.model.checkpoint import save_checkpoint
     from unified_net.core.config import load_config
+    from unified_net.model.checkpoint import save_checkpoint
     from unified_net.model.network import UnifiedNet
 
     cfg = load_config(repo_root / "configs" / "tiny.yaml")

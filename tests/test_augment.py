@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from unified_net.core.config import AugmentConfig, SourceConfig
+from unified_net.core.preprocess import letterbox
+from unified_net.core.vocab import KEYPOINT_NAMES, SEG_IGNORE
 from unified_net.data.augment import Augmenter, fit_sample, warp_sample
 from unified_net.data.sample import Sample
 from unified_net.data.sources import load_source
-from unified_net.core.preprocess import letterbox
-from unified_net.core.vocab import KEYPOINT_NAMES, SEG_IGNORE
 
 OUT = (384, 384)
 GEOMETRY_ONLY = dict(brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, blur=0.0, noise=0.0)

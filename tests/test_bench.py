@@ -8,11 +8,11 @@ import json
 
 import cv2
 import pytest
-
 from toy_data import make_toy_samples
-from unified_net.runtime import bench
+
 from unified_net.io.mcap_io import Ros2ImageWriter
 from unified_net.model.network import count_gmacs
+from unified_net.runtime import bench
 
 JSON_KEYS = {"model", "input", "backend", "threads", "params", "gmacs", "latency_ms", "fps"}
 COLUMNS = ["Method", "Input", "Backbone", "Params", "GFLOPs", "Backend", "Threads", "Latency (ms)", "FPS", "GFLOP/s", "vs paper PoseNet"]

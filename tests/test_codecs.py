@@ -7,12 +7,12 @@ import pytest
 
 from heads.blob import BlobCodec, anchor_points
 from heads.common import pixel_to_cell, pool_mask
-from unified_net.decode.parser import FrameParser
 from heads.decoding import cell_to_input, find_peaks
-from unified_net.core.preprocess import Letterbox
 from heads.pose import PoseCodec
 from heads.segmentation import SegmentationCodec
+from unified_net.core.preprocess import Letterbox
 from unified_net.core.vocab import DETECTION_CLASSES, SKELETON
+from unified_net.decode.parser import FrameParser
 
 
 def test_blob_round_trip_recovers_anchor_and_box():

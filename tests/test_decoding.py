@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from heads import decoding
-from heads.decoding import argmax_over_zero, cell_to_input, finite_or, field_boundary, find_peaks, find_peaks_per_map, input_to_cell, resize_maps, sample_grid
+from heads.decoding import argmax_over_zero, cell_to_input, field_boundary, find_peaks, find_peaks_per_map, finite_or, input_to_cell, resize_maps, sample_grid
 
 
 def blob(shape, x, y, sigma=2.0, peak=1.0):

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from unified_net.model.checkpoint import DEFAULT_MODEL, load_model
 from unified_net.cli.main import main
+from unified_net.model.checkpoint import DEFAULT_MODEL, load_model
 
 pytestmark = pytest.mark.skipif(not DEFAULT_MODEL.is_file(), reason=f"no default model shipped at {DEFAULT_MODEL}")
 

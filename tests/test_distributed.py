@@ -26,10 +26,10 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 import yaml
-
 from toy_data import make_toy_samples
-from unified_net.model.checkpoint import read_checkpoint
+
 from unified_net.core.config import validate_tree
+from unified_net.model.checkpoint import read_checkpoint
 from unified_net.training.trainer import Trainer, TrainingError
 
 STEPS = 3
@@ -118,7 +118,7 @@ def test_two_gloo_processes_match_one_process_with_the_same_global_batch(tmp_pat
     assert moved > 1e-3  # training changed the weights far beyond the tolerance
     worst = max(((got[k] - expected[k]).abs().max().item(), k) for k in expected if expected[k].is_floating_point())
     assert worst[0] < 1e-5, worst
-    rows = [json.loads(l) for l in (tmp_path / "two" / "metrics.jsonl").read_text().splitlines()]
+    rows = [json.loads(line) for line in (tmp_path / "two" / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows] == list(range(1, STEPS + 1))  # rank 1 wrote nothing
     log = (tmp_path / "two" / "rank0.log").read_text()
     assert "2 process(es), gloo" in log and "effective batch size 4 (2 per process)" in log

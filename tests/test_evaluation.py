@@ -10,17 +10,17 @@ import torch
 from synthetic_outputs import codec_outputs, robot
 
 from tasks import TASKS
-from unified_net.model.checkpoint import save_checkpoint
 from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
+from unified_net.core.preprocess import letterbox
+from unified_net.core.results import Detection, RobotPose
 from unified_net.evaluation import EvaluationError
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
 from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
+from unified_net.model.checkpoint import save_checkpoint
 from unified_net.model.network import build_model
-from unified_net.core.preprocess import letterbox
-from unified_net.core.results import Detection, RobotPose
 
 
 def noisy_detections(gt: dict, noise_px: float, seed: int = 0) -> list[dict]:
@@ -104,7 +104,8 @@ def test_coco_rle_reads_every_crowd_form_for_both_callers():
         gt = normalise_coco_ground_truth({"images": [{"id": 1, "height": h, "width": w}], "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "segmentation": seg}]})
         crowd = gt["annotations"][0]
         assert crowd["area"] == float(got.sum()) and crowd["bbox"] == [float(v) for v in mask_utils.toBbox(coco_rle(seg, h, w))], name
-    assert normalise_coco_ground_truth({"images": [{"id": 1, "height": h, "width": w}], "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "segmentation": compressed}]})["annotations"][0]["bbox"] == [2.0, 3.0, 3.0, 4.0]
+    gt = {"images": [{"id": 1, "height": h, "width": w}], "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "segmentation": compressed}]}
+    assert normalise_coco_ground_truth(gt)["annotations"][0]["bbox"] == [2.0, 3.0, 3.0, 4.0]
     with pytest.raises(DataError, match="crowd RLE size"):
         _crowd_mask({"size": [h + 1, w], "counts": compressed["counts"]}, h, w, "x")
 
@@ -193,7 +194,7 @@ def test_greedy_match_gives_what_the_three_old_matchers_gave():
     from unified_net.export.quantize import _match_points
 
     rng = np.random.default_rng(0)
-    for trial in range(400):
+    for _ in range(400):
         n, m = rng.integers(0, 7, size=2)
         # Integer coordinates and repeated scores: many ties, where the visiting order decides.
         pred = rng.integers(0, 12, size=(n, 2)).astype(np.float64)

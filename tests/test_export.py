@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 import torch
 from torch import nn
-
 from toy_data import make_toy_samples
+
 from unified_net.cli import export as export_cli
-from unified_net.model.checkpoint import CheckpointError, save_checkpoint
 from unified_net.core.config import load_config, validate_tree
+from unified_net.core.preprocess import prepare
+from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
+from unified_net.decode.parser import FrameParser
 from unified_net.export.onnx_export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
+from unified_net.model.checkpoint import CheckpointError, save_checkpoint
 from unified_net.model.network import build_model
 from unified_net.runtime.onnx_runner import OnnxRunner
-from unified_net.decode.parser import FrameParser
-from unified_net.core.preprocess import prepare
 from unified_net.runtime.runners import load_runner
-from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 HW = (128, 160)
 
@@ -48,9 +48,9 @@ def lively(model: nn.Module, seed: int = 0) -> nn.Module:
         model.eval()
         x = torch.from_numpy(np.concatenate([prepare(s.image, net_hw=HW)[0] for s in make_toy_samples(4, seed=seed)]))
         finals = {name: seq[-1] for name, seq in model.named_modules() if isinstance(seq, nn.Sequential) and name.startswith("heads.") and isinstance(seq[-1], nn.Conv2d)}
-        for name, conv in finals.items():
+        for conv in finals.values():
             seen = []
-            hook = conv.register_forward_hook(lambda mod, inp, out: seen.append(out))
+            hook = conv.register_forward_hook(lambda mod, inp, out: seen.append(out))  # noqa: B023  (removed before the next turn)
             model(x)
             hook.remove()
             out = seen[0]
@@ -173,7 +173,7 @@ def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
     meta = read_metadata(exported)
     assert meta["graph"] == "cpu-friendly"
     assert meta["keypoint_names"] == list(KEYPOINT_NAMES)
-    assert meta["skeleton"] == [list(l) for l in SKELETON]
+    assert meta["skeleton"] == [list(limb) for limb in SKELETON]
     assert meta["class_names"]["ball_goal"] == cfg.tasks["ball_goal"]["classes"]
     assert meta["input"]["color"] == "RGB" and (meta["input"]["height"], meta["input"]["width"]) == HW
     assert np.allclose(meta["input"]["mean"], [0.485, 0.456, 0.406]) and np.allclose(meta["input"]["std"], [0.229, 0.224, 0.225])

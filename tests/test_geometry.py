@@ -13,12 +13,12 @@ import pytest
 import rerun.chunk as rrc
 
 from unified_net.cli import main as cli
-from unified_net.synth.scenes import Camera
-from unified_net.synth.match import CAMERA_FRAME, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
 from unified_net.io.geometry import CameraModel, GroundProjector, TfBuffer, matrix_quaternion, quaternion_matrix
 from unified_net.io.log_files import open_log
 from unified_net.io.mcap_io import Ros2ImageWriter
 from unified_net.io.rerun_log import topic_root
+from unified_net.synth.match import CAMERA_FRAME, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
+from unified_net.synth.scenes import Camera
 
 T0 = 1_700_000_000_000_000_000
 

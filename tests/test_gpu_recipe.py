@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from toy_data import make_toy_samples
 
-from unified_net.training import gpu_recipe
-from unified_net.model.checkpoint import load_model
 from unified_net.core.config import SourceConfig
 from unified_net.data.pack import read_pack, write_pack
 from unified_net.data.sources import DataError, load_source
 from unified_net.export.onnx_export import relative_error
-from toy_data import make_toy_samples
+from unified_net.model.checkpoint import load_model
+from unified_net.training import gpu_recipe
 
 
 def test_pack_round_trip_scales_labels_and_keeps_masks(tmp_path):

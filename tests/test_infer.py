@@ -18,15 +18,14 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
 from unified_net.cli import main as cli
-
-from unified_net.runtime import infer
-from unified_net.model.checkpoint import default_model_path, load_model
+from unified_net.core.preprocess import prepare
+from unified_net.decode.parser import FrameParser
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.mcap_io import NoImageTopicError, Ros2ImageWriter
 from unified_net.io.mcap_results import annotations_topic
-from unified_net.decode.parser import FrameParser
-from unified_net.core.preprocess import prepare
 from unified_net.io.rerun_log import topic_root
+from unified_net.model.checkpoint import default_model_path, load_model
+from unified_net.runtime import infer
 from unified_net.runtime.runners import TorchRunner
 
 T0 = 1_700_000_000_000_000_000
@@ -140,7 +139,7 @@ def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_al
                 try:
                     return fn(*args, **kwargs)
                 finally:
-                    spans[kind].append((t0, time.perf_counter()))
+                    spans[kind].append((t0, time.perf_counter()))  # noqa: B023  (used within the same turn)
 
             return wrapped
 
@@ -150,7 +149,7 @@ def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_al
                 yield sf
 
         runner = TorchRunner(model, threads=1)
-        slow_runner = timed("network", lambda x: (time.sleep(0.02), runner(x))[1])  # room for overlaps to show
+        slow_runner = timed("network", lambda x: (time.sleep(0.02), runner(x))[1])  # noqa: B023  (room for overlaps to show)
         parser = FrameParser(cfg.tasks)
         parser.parse = timed("parse", parser.parse)
         writer = Collect()

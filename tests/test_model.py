@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from tasks import TASKS
-from unified_net.model.backbone import PretrainedMismatch, ResNet, load_pretrained
 from unified_net.core.config import load_config, validate_tree
+from unified_net.model.backbone import PretrainedMismatch, ResNet, load_pretrained
 from unified_net.model.network import build_model, count_parameters, split_outputs
 from unified_net.training.trainer import compute_losses
 
@@ -40,9 +40,9 @@ def _tiny(tasks):
 
 
 def _batch(samples, cfg, hw=(128, 160)):
+    from unified_net.core.preprocess import normalize
     from unified_net.data.dataset import collate
     from unified_net.model.network import build_tasks
-    from unified_net.core.preprocess import normalize
 
     tasks = build_tasks(cfg)
     items = []

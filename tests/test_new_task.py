@@ -21,12 +21,12 @@ from heads.meta import HeadMeta, MapSpec
 from tasks import TASKS
 from tasks.ball_goal import BlobEvaluator, detection_report
 from tasks.base import Task, TaskOptions
-from unified_net.model.checkpoint import load_model
 from unified_net.cli.main import main
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.run import evaluate_samples, format_report, headline_numbers
-from unified_net.decode.parser import FrameParser
 from unified_net.core.preprocess import prepare
+from unified_net.decode.parser import FrameParser
+from unified_net.evaluation.run import evaluate_samples, format_report, headline_numbers
+from unified_net.model.checkpoint import load_model
 from unified_net.runtime.runners import TorchRunner
 from unified_net.training.trainer import Trainer
 

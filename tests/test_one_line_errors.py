@@ -12,10 +12,10 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from unified_net.model.checkpoint import save_checkpoint
 from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
 from unified_net.data.sources import load_source
+from unified_net.model.checkpoint import save_checkpoint
 from unified_net.model.network import UnifiedNet
 
 

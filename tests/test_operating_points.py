@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import pytest
 import torch
-
 from test_recipe import tiny_tree
 from toy_data import make_toy_samples
-from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
+
 from unified_net.core.config import validate_tree
 from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_THRESHOLDS, choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
+from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
 from unified_net.runtime.runners import TorchRunner
 from unified_net.training.trainer import Trainer
 

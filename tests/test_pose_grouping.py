@@ -5,8 +5,8 @@ import pytest
 from synthetic_outputs import pose_outputs, robot
 
 from heads.common import limb_channels
+from heads.pose_grouping import Connection, assemble, fuse_maps, group_robots, keypoint_candidates, score_limb, score_limbs
 from tasks.robot_pose import RobotPoseOptions
-from heads.pose_grouping import Connection, assemble, group_robots, keypoint_candidates, fuse_maps, score_limb, score_limbs
 from unified_net.core.vocab import SKELETON
 
 INPUT_HW = (384, 512)
@@ -153,7 +153,7 @@ def test_all_limbs_at_once_score_as_each_limb_alone(encoding):
             maps = maps * 2 - 1
         candidates = [np.concatenate([rng.random((k, 2)) * [128, 96], rng.random((k, 1))], 1).astype(np.float32) for k in rng.integers(0, 6, 6)]
         together = score_limbs(maps, candidates, opts)
-        alone = [score_limb(maps[l * per_limb : (l + 1) * per_limb], candidates[s], candidates[d], opts) for l, (s, d) in enumerate(SKELETON)]
+        alone = [score_limb(maps[i * per_limb : (i + 1) * per_limb], candidates[s], candidates[d], opts) for i, (s, d) in enumerate(SKELETON)]
         assert together == alone
         found += sum(map(len, together))
     assert found > 20  # the comparison covered real matches, not only empty lists

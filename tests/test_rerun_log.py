@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 
+from unified_net.core.results import Detection, Frame, RobotPose
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.rerun_log import RerunLogger, topic_root
-from unified_net.core.results import Detection, Frame, RobotPose
 
 T0 = 1_700_000_000_000_000_000
 TOPIC = "/head_cam/image/compressed"

@@ -15,11 +15,11 @@ import time
 import pytest
 import torch
 import yaml
-
 from toy_data import make_toy_samples
-from unified_net.model.checkpoint import CheckpointError, read_checkpoint
+
 from unified_net.core.config import load_config, validate_tree
 from unified_net.core.outputs import stale_temps
+from unified_net.model.checkpoint import CheckpointError, read_checkpoint
 from unified_net.training.trainer import Trainer, TrainingError
 
 # Real rendered scenes (synthetic source) through the real CLI; 8 scenes, batch 2: 4 steps an epoch.

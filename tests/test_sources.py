@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from unified_net.core.config import SourceConfig
-from unified_net.data.sources import LOADERS, DataError, DataNotFoundError, load_source
 from unified_net.core.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
+from unified_net.data.sources import LOADERS, DataError, DataNotFoundError, load_source
 
 FIELD, LINES, BACKGROUND = (SEGMENTATION_CLASSES.index(n) for n in ("field", "lines", "background"))
 MSL_MAP = {"ball": "ball", "goal post": "goalpost", "obstacle": "robot"}

@@ -15,13 +15,25 @@ from mcap_ros2.decoder import DecoderFactory
 
 from unified_net.cli.main import main as cli_main
 from unified_net.core.config import SourceConfig
-from unified_net.synth import scenes as synth
-from unified_net.synth.scenes import (
-    Camera, Frame, Humanoid, SyntheticSource, SynthError, box_solids, humanoid_geometry, load_synthetic,
-    render_frame, render_scene, sample_frame, sample_pose, sample_robot_look, write_dataset,
-)
-from unified_net.synth.match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
 from unified_net.core.vocab import KEYPOINT_NAMES
+from unified_net.synth import scenes as synth
+from unified_net.synth.match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
+from unified_net.synth.scenes import (
+    Camera,
+    Frame,
+    Humanoid,
+    SynthError,
+    SyntheticSource,
+    box_solids,
+    humanoid_geometry,
+    load_synthetic,
+    render_frame,
+    render_scene,
+    sample_frame,
+    sample_pose,
+    sample_robot_look,
+    write_dataset,
+)
 
 
 def test_projection_matches_hand_computation():
@@ -259,7 +271,7 @@ def _read_match(path):
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
-        for _, channel, message, decoded in reader.iter_decoded_messages(topics=[IMAGE_TOPIC], log_time_order=True):
+        for _, _channel, message, decoded in reader.iter_decoded_messages(topics=[IMAGE_TOPIC], log_time_order=True):
             stamps.append(decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec)
             assert decoded.format == "jpeg" and decoded.header.frame_id == "camera_optical_frame"
             images.append(cv2.imdecode(np.frombuffer(bytes(decoded.data), np.uint8), cv2.IMREAD_COLOR))

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 import yaml
-
 from toy_data import make_toy_samples
-from unified_net.model.checkpoint import CheckpointError, load_model, read_checkpoint
+
 from unified_net.core.config import ConfigError, load_config, validate_tree
-from unified_net.data.dataset import SourceList, TaskDataset, collate
+from unified_net.data.dataset import collate
+from unified_net.model.checkpoint import CheckpointError, load_model, read_checkpoint
 from unified_net.training.trainer import Trainer, TrainingError, compute_losses
 
 TINY = {
@@ -60,7 +59,7 @@ def eval_losses(trainer, batch):
 
 def test_overfitting_a_handful_of_scenes_halves_every_task_loss(tmp_path):
     overfit_halves_every_task_loss(tiny_cfg(max_steps=70), tmp_path)
-    rows = [l for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
+    rows = [line for line in (tmp_path / "metrics.jsonl").read_text().splitlines() if line]
     assert len(rows) >= 70 and "robot_pose.limbs" in rows[0]
 
 
@@ -134,7 +133,7 @@ def test_validation_reports_task_metrics_and_keeps_the_best_by_ap(tmp_path):
     trainer.run()
     import json
 
-    rows = [json.loads(l) for l in (tmp_path / "metrics.jsonl").read_text().splitlines() if l]
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines() if line]
     val = [r for r in rows if "val.loss" in r]
     assert val, "no validation row"
     for key in ("val.robot_pose.AP", "val.ball_goal.F1", "val.field_lines.IoU.lines", "val.robot_pose.limbs"):

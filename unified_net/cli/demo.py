@@ -11,9 +11,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from unified_net.model.checkpoint import CheckpointError, default_model_path
 from unified_net.cli.main import main as cli
 from unified_net.core.config import load_config
+from unified_net.model.checkpoint import CheckpointError, default_model_path
 from unified_net.training.trainer import train
 
 REPO = Path(__file__).resolve().parents[2]

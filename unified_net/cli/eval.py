@@ -10,8 +10,8 @@ from pathlib import Path
 
 from unified_net.cli.arguments import positive_int
 from unified_net.core.config import SourceConfig
-from unified_net.evaluation import EvaluationError
 from unified_net.core.outputs import atomic_write, check_outputs
+from unified_net.evaluation import EvaluationError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,8 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # The checkpoint and evaluation modules load torch: imported when the command runs.
-    from unified_net.model.checkpoint import default_model_path
     from unified_net.evaluation.run import evaluate, format_report
+    from unified_net.model.checkpoint import default_model_path
 
     args.checkpoint = args.checkpoint or str(default_model_path())
     if args.json_out:  # refused before the evaluation, not after it

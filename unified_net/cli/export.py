@@ -31,8 +31,8 @@ def int8_path(out: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net.model.checkpoint import default_model_path, load_model
     from unified_net.export.onnx_export import default_input_size, export_onnx
+    from unified_net.model.checkpoint import default_model_path, load_model
 
     if args.int8 and not args.calib:
         raise ValueError("--int8 needs --calib SRC (a KIND:PATH data spec, an image folder, an MCAP log or a video)")
@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     export_onnx(model, cfg, out, hw, fast=not args.published)
     print(f"wrote {out} ({'published' if args.published else 'CPU-friendly'} graph, recorded input {hw[1]}x{hw[0]}, ONNX Runtime matches torch)")
     if args.int8:
-        from unified_net.runtime.onnx_runner import OnnxRunner
         from unified_net.export.quantize import calibration_frames, compare_int8, quantize_int8, split_holdout
+        from unified_net.runtime.onnx_runner import OnnxRunner
 
         calib, held = split_holdout(calibration_frames(args.calib, hw, args.calib_frames))
         q = quantize_int8(out, int8_path(out), calib)

@@ -27,9 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # These load torch: imported when the command runs.
-    from unified_net.model.checkpoint import save_with_task_options
     from unified_net.evaluation.operating_points import choose_operating_points
     from unified_net.evaluation.run import load_samples, validation_sources
+    from unified_net.model.checkpoint import save_with_task_options
     from unified_net.runtime.runners import load_runner
 
     check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it

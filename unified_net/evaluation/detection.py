@@ -26,7 +26,9 @@ def point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def greedy_match(cost: np.ndarray, max_cost: float, scores: np.ndarray | None = None) -> np.ndarray:
-    """(N, M) cost (distance, -IoU), max_cost, (N,) scores or None -> (N,) matched column per row, -1 = none: one-to-one, rows best score first each to its cheapest free column, or without scores the cheapest pairs first."""
+    """(N, M) cost (distance, -IoU), max_cost, (N,) scores or None -> (N,) matched column per
+    row, -1 = none: one-to-one, rows best score first each to its cheapest free column, or
+    without scores the cheapest pairs first."""
     cost = np.asarray(cost)
     match = np.full(cost.shape[0], -1, dtype=np.int64)
     if cost.size == 0:

@@ -15,15 +15,16 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from unified_net.core.config import SourceConfig
-from unified_net.data.sample import Sample
-from unified_net.data.sources import load_source
-from unified_net.evaluation import EvaluationError
 from tasks import TASKS
 from tasks.base import Task
-from unified_net.decode.parser import FrameParser
+from unified_net.core.config import SourceConfig
 from unified_net.core.preprocess import Letterbox, prepare
+from unified_net.data.sample import Sample
+from unified_net.data.sources import load_source
+from unified_net.decode.parser import FrameParser
+from unified_net.evaluation import EvaluationError
 from unified_net.runtime.runners import load_runner
+
 
 def tasks_to_evaluate(parser: FrameParser, samples: Sequence[Sample], where: str, only: Sequence[str] | None = None) -> list[Task]:
     """The parser's tasks that at least one sample labels (restricted to `only`). None left is

@@ -211,8 +211,8 @@ def frame_agreement(ref_frames: list, got_frames: list, match_distance: float = 
 
 def compare_int8(fp32_runner, int8_runner, frames: list[CalibrationFrame], cfg: Config, match_distance: float | None = None) -> Agreement:
     """Run both runners on `frames` (the held-out part), compare raw maps and parsed frames."""
-    from unified_net.export.onnx_export import relative_error
     from unified_net.decode.parser import FrameParser
+    from unified_net.export.onnx_export import relative_error
 
     parser = FrameParser(cfg.tasks)
     if match_distance is None:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from unified_net.io.image_sources import SourceFrame
 from unified_net.core.results import Frame
+from unified_net.io.image_sources import SourceFrame
 
 
 def frame_record(source: SourceFrame, frame: Frame) -> dict:

@@ -33,10 +33,21 @@ from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from unified_net.io.log_reader import (  # noqa: F401  (re-exported: the names callers of this module know)
-    FOXGLOVE_COMPRESSED_IMAGE, FOXGLOVE_RAW_IMAGE, IMAGE_SCHEMAS, MCAP_MAGIC, ROS2_COMPRESSED_IMAGE, ROS2_IMAGE,
-    ImageMessage, LogReadError, LogReader, LogRecord, NoDecoderError, NoImageTopicError, image_message,
+    FOXGLOVE_COMPRESSED_IMAGE,
+    FOXGLOVE_RAW_IMAGE,
+    IMAGE_SCHEMAS,
+    MCAP_MAGIC,
+    ROS2_COMPRESSED_IMAGE,
+    ROS2_IMAGE,
+    ImageMessage,
+    LogReader,
+    LogReadError,
+    LogRecord,
+    NoDecoderError,
+    NoImageTopicError,
+    image_message,
+    split_ns,
 )
-from unified_net.io.log_reader import split_ns
 
 log = logging.getLogger(__name__)
 
@@ -250,7 +261,9 @@ class Ros2ImageWriter:
             message = PbCompressedImage(timestamp=_pb_time(stamp_ns), frame_id=frame_id, data=bytes(data), format=format)
             self.write_protobuf(topic, stamp_ns, message, log_time_ns)
 
-    def write_foxglove_raw(self, topic: str, stamp_ns: int, image: np.ndarray, encoding: str, frame_id: str = "camera", log_time_ns: int | None = None, step: int | None = None, message_encoding: str = "protobuf") -> None:
+    def write_foxglove_raw(
+        self, topic: str, stamp_ns: int, image: np.ndarray, encoding: str, frame_id: str = "camera", log_time_ns: int | None = None, step: int | None = None, message_encoding: str = "protobuf"
+    ) -> None:
         """foxglove.RawImage (same layout rules as write_raw) in protobuf or JSON."""
         data, step = _rows_with_step(image, step)
         h, w = int(image.shape[0]), int(image.shape[1])

@@ -22,12 +22,12 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from unified_net.core.results import Frame
+from unified_net.core.vocab import SKELETON
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.log_reader import split_ns
 from unified_net.io.mcap_io import Ros2ImageWriter
-from unified_net.core.results import Frame
-from unified_net.core.vocab import SKELETON
 
 FRAME_PERIOD_NS = 33_333_333  # time step given to frames of a folder, which have no stamps
 
@@ -52,7 +52,8 @@ def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
     for d in frame.detections:
         color = detection_color(d.cls)
         ann.circles.append(CircleAnnotation(timestamp=ts, position=Point2(x=d.x, y=d.y), diameter=10.0, thickness=2.0, outline_color=_color(color), fill_color=_color(color, 0.3)))
-        ann.texts.append(TextAnnotation(timestamp=ts, position=Point2(x=d.x + 6.0, y=d.y - 6.0), text=f"{d.cls} {d.score:.2f}", font_size=12.0, text_color=_color((255, 255, 255)), background_color=_color((0, 0, 0), 0.6)))
+        label, white, shade = f"{d.cls} {d.score:.2f}", _color((255, 255, 255)), _color((0, 0, 0), 0.6)
+        ann.texts.append(TextAnnotation(timestamp=ts, position=Point2(x=d.x + 6.0, y=d.y - 6.0), text=label, font_size=12.0, text_color=white, background_color=shade))
         if d.box is not None:
             x1, y1, x2, y2 = d.box
             ann.points.append(PointsAnnotation(timestamp=ts, type=PointsAnnotation.LINE_LOOP, points=_points([(x1, y1), (x2, y1), (x2, y2), (x1, y2)]), outline_color=_color(color), thickness=2.0))

@@ -18,8 +18,8 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save
 
 from unified_net.core.config import Config, validate_tree
-from unified_net.model.network import UnifiedNet, build_tasks
 from unified_net.core.outputs import atomic_write
+from unified_net.model.network import UnifiedNet, build_tasks
 
 FORMAT = "unified-net/1"
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -89,7 +89,7 @@ def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float3
     state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in ckpt["model"].items()}
     try:
         model.load_state_dict(state, strict=True)
-    except RuntimeError as err:
+    except RuntimeError:
         own = model.state_dict()
         missing = [k for k in own if k not in state]
         unexpected = [k for k in state if k not in own]

@@ -13,8 +13,8 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from tasks import TASKS
 from tasks.base import Task
-from unified_net.model.backbone import ResNet, load_pretrained
 from unified_net.core.config import Config
+from unified_net.model.backbone import ResNet, load_pretrained
 from unified_net.model.neck import PyramidDecoder
 
 

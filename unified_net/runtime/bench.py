@@ -25,14 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from unified_net.training import bench as train_bench
 from unified_net.core.config import load_config
-from unified_net.synth.scenes import bench_synth
-from unified_net.io.image_sources import ImageSource
-from unified_net.runtime.infer import run_pipeline
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import atomic_write, check_outputs
 from unified_net.core.preprocess import letterbox, normalize
+from unified_net.io.image_sources import ImageSource
+from unified_net.runtime.infer import run_pipeline
+from unified_net.synth.scenes import bench_synth
+from unified_net.training import bench as train_bench
 from unified_net.training.bench import FP32_CEILING_GFLOPS
 
 # The modules that load torch, onnx, onnxruntime or rerun are imported inside the functions that
@@ -98,9 +98,9 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
     so that bursts of load on a shared machine hit both alike; both are measured as total time
     over frames (throughput, not a median). -> (pipeline ms per frame, None when no frame went
     through; network-alone ms per call; per-stage means as text)."""
-    from unified_net.runtime.onnx_runner import OnnxRunner
     from unified_net.decode.parser import FrameParser
     from unified_net.io.rerun_log import RerunLogger
+    from unified_net.runtime.onnx_runner import OnnxRunner
 
     x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
     alone = OnnxRunner(onnx_path, threads=threads)

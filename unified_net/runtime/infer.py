@@ -27,19 +27,19 @@ from typing import Protocol
 import cv2
 from tqdm import tqdm
 
-from unified_net.core import signals
 from unified_net.cli.arguments import positive_int, seconds
-from unified_net.synth.scenes import league_spec
-from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
-from unified_net.io.image_sources import ImageSource, SourceFrame
 from unified_net.cli.info import listing
-from unified_net.io.jsonl_writer import JsonlWriter
-from unified_net.io.log_files import open_log
-from unified_net.io.log_reader import NoImageTopicError
+from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import check_outputs, staged
 from unified_net.core.preprocess import prepare
 from unified_net.core.results import Frame
+from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
+from unified_net.io.image_sources import ImageSource, SourceFrame
+from unified_net.io.jsonl_writer import JsonlWriter
+from unified_net.io.log_files import open_log
+from unified_net.io.log_reader import NoImageTopicError
+from unified_net.synth.scenes import league_spec
 
 STAGES = ("decode", "preprocess", "network", "parse", "write")
 
@@ -334,8 +334,8 @@ def runner_from_args(args: argparse.Namespace):
     """-> (runner, FrameParser, test short side) for --model (a checkpoint, an ONNX file or,
     None, the shipped default model) run by --backend (None: by the file type), --threads."""
     # torch (and the tasks' heads): imported when the command runs, not by `unified-net --help`.
-    from unified_net.model.checkpoint import CheckpointError, default_model_path
     from unified_net.decode.parser import FrameParser
+    from unified_net.model.checkpoint import CheckpointError, default_model_path
     from unified_net.runtime.runners import load_runner
 
     path, backend = Path(args.model) if args.model is not None else default_model_path(), args.backend

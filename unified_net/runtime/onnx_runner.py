@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from unified_net.model.checkpoint import CheckpointError
 from unified_net.core.config import Config, validate_tree
+from unified_net.model.checkpoint import CheckpointError
 
 METADATA_PREFIX = "unified_net."  # the keys of the ONNX metadata_props that unified_net.export.onnx_export writes
 SPINNING = ("always", "in-run", "never")

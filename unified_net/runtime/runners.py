@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from unified_net.model.checkpoint import CheckpointError, default_model_path, load_model
 from unified_net.core.config import Config
+from unified_net.model.checkpoint import CheckpointError, default_model_path, load_model
 from unified_net.runtime.onnx_runner import OnnxRunner
 
 CHECKPOINT_SUFFIXES = (".pt", ".pth", ".safetensors")

@@ -89,7 +89,8 @@ def bench_training(cfg, config_name: str, steps: int = 12, block: int = 3, warmu
         for name in (FULL, NETWORK):
             rate = done[name] * trainer.local_batch / seconds[name]
             gflops = rate * per_sample
-            rows.append(TrainRow(name, config_name, f"{hw[1]}x{hw[0]}", trainer.local_batch, torch.get_num_threads(), done[name], round(rate, 3), round(gflops, 1), round(gflops / FP32_CEILING_GFLOPS, 4)))
+            share = round(gflops / FP32_CEILING_GFLOPS, 4)
+            rows.append(TrainRow(name, config_name, f"{hw[1]}x{hw[0]}", trainer.local_batch, torch.get_num_threads(), done[name], round(rate, 3), round(gflops, 1), share))
     return rows
 
 

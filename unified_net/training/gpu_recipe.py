@@ -26,10 +26,10 @@ from pathlib import Path
 from safetensors import safe_open
 from safetensors.torch import save
 
-from unified_net.model.checkpoint import FORMAT, atomic_write, read_checkpoint
 from unified_net.core.config import load_config, validate_tree
 from unified_net.data.pack import write_pack
 from unified_net.data.sources import load_source, source_name
+from unified_net.model.checkpoint import FORMAT, atomic_write, read_checkpoint
 from unified_net.training.trainer import train
 
 SHARD_BYTES = 16 * 2**20

@@ -21,17 +21,17 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
-from unified_net.model.checkpoint import CheckpointError, atomic_write, load_init_weights, read_checkpoint, save_checkpoint
 from unified_net.core.config import Config, dump_config
+from unified_net.core.outputs import stale_temps
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
 from unified_net.data.sampling import MixedSampler
 from unified_net.data.sources import load_source
-from unified_net.training.distributed import all_reduce_sum, sync_batchnorm
 from unified_net.evaluation.run import evaluate_samples
+from unified_net.model.checkpoint import CheckpointError, atomic_write, load_init_weights, read_checkpoint, save_checkpoint
 from unified_net.model.network import build_model, build_tasks, split_outputs
-from unified_net.core.outputs import stale_temps
 from unified_net.runtime.runners import TorchRunner
+from unified_net.training.distributed import all_reduce_sum, sync_batchnorm
 
 
 class TrainingError(RuntimeError):
