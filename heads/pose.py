@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, limb_channels, output_conv, pixel_to_cell, pool_mask
+from heads.meta import OUTPUT_STRIDE
 from heads.pose_grouping import group_robots
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import RobotPose
@@ -109,7 +110,7 @@ class PoseCodec:
         maps[self.k] = 1.0 - maps[: self.k].max(0)
         return maps
 
-    def limb_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int = 4) -> np.ndarray:
+    def limb_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int = OUTPUT_STRIDE) -> np.ndarray:
         """(L, H/4, W/4) heatmaps exp(-d^2 / 2 limb_sigma^2), d in input pixels to the limb
         segment, averaged over the robots whose band covers the cell; or (2L, ...) PAFs."""
         h, w = hw[0] // stride, hw[1] // stride
@@ -148,9 +149,9 @@ class PoseCodec:
 
     def encode(self, keypoints: np.ndarray | None, valid: np.ndarray | None, hw: tuple[int, int]) -> dict[str, np.ndarray]:
         t = {
-            "keypoints_s4": self.keypoint_maps(keypoints, hw, 4),
-            "limbs": self.limb_maps(keypoints, hw, 4),
-            "mask_s4": pool_mask(valid, hw, 4),
+            "keypoints_s4": self.keypoint_maps(keypoints, hw, OUTPUT_STRIDE),
+            "limbs": self.limb_maps(keypoints, hw, OUTPUT_STRIDE),
+            "mask_s4": pool_mask(valid, hw, OUTPUT_STRIDE),
         }
         if self.multi_scale:
             t["keypoints_s2"] = self.keypoint_maps(keypoints, hw, 2)

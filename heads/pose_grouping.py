@@ -34,6 +34,7 @@ import numpy as np
 
 from heads.common import limb_channels
 from heads.decoding import cell_to_input, find_peaks_per_map, finite_or, input_to_cell, resize_maps
+from heads.meta import OUTPUT_STRIDE
 from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
@@ -105,7 +106,7 @@ def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingSettin
     return out
 
 
-def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarray, stride: int = 4) -> np.ndarray:
+def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarray, stride: int = OUTPUT_STRIDE) -> np.ndarray:
     """(C, h, w) maps of `stride`, channel `channels` (broadcast against xs) sampled
     bilinearly at continuous input points (border replicated) -> xs.shape."""
     h, w = maps.shape[1:]
@@ -136,7 +137,7 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: Group
     for li in range(num):
         src[li, : len(srcs[li])] = srcs[li]
         dst[li, : len(dsts[li])] = dsts[li]
-    img_h = limb_maps.shape[1] * 4  # the input height, for the long-limb penalty
+    img_h = limb_maps.shape[1] * OUTPUT_STRIDE  # the input height, for the long-limb penalty
     a = src[:, :, None, :2]  # (L, na, 1, 2)
     b = dst[:, None, :, :2]  # (L, 1, nb, 2)
     vec = b - a

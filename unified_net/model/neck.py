@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from heads.meta import OUTPUT_STRIDE
+
 
 def up2(x: torch.Tensor) -> torch.Tensor:
     return F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=True)
@@ -40,7 +42,7 @@ def init_decoder_weights(module: nn.Module) -> None:
 
 
 class PyramidDecoder(nn.Module):
-    out_stride = 4
+    out_stride = OUTPUT_STRIDE
 
     def __init__(self, channels: dict[str, int], planes: int = 128):
         super().__init__()
