@@ -101,3 +101,25 @@ def test_nan_weights_are_named_in_a_warning(tmp_path, repo_root, capsys):
     assert main(["infer", str(log), "--model", str(path), "--end", "0.2", "--jsonl", str(tmp_path / "out.jsonl"), "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert f"warning: {path}: 1 weight tensors hold NaN or inf (e.g. {name}); the network's outputs are meaningless" in err
+    assert "frames had non-finite network outputs (NaN or inf)" in err
+
+
+def test_non_finite_onnx_outputs_are_a_warning(tmp_path, tiny_ckpt, repo_root, capsys):
+    import onnx
+    from onnx import numpy_helper
+
+    good = tmp_path / "good.onnx"
+    assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(good)]) == 0
+    log = repo_root / "logs" / "sample_match.mcap"
+    args = ["--end", "0.2", "--jsonl", str(tmp_path / "out.jsonl"), "--threads", "1", "--no-progress", "--overwrite"]
+    assert main(["infer", str(log), "--model", str(good), *args]) == 0
+    assert "non-finite" not in capsys.readouterr().err
+    model = onnx.load(str(good))
+    init = max(model.graph.initializer, key=lambda t: int(np.prod(t.dims)))  # a conv's weights
+    init.CopyFrom(numpy_helper.from_array(np.full(numpy_helper.to_array(init).shape, np.nan, np.float32), init.name))
+    bad = tmp_path / "bad.onnx"
+    onnx.save(model, str(bad))
+    assert main(["infer", str(log), "--model", str(bad), *args]) == 0
+    err = capsys.readouterr().err
+    frames = len((tmp_path / "out.jsonl").read_text().splitlines())
+    assert frames > 0 and f"warning: {frames} of {frames} frames had non-finite network outputs (NaN or inf)" in err and str(bad) in err

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Protocol
 
 import cv2
+import numpy as np
 from tqdm import tqdm
 
 from unified_net.cli.arguments import positive_int, seconds
@@ -62,6 +63,7 @@ class Summary:
     stage_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
     wall_s: float = 0.0
     interrupted: bool = False
+    nonfinite: int = 0  # frames whose network outputs held NaN or inf
 
     def mean_ms(self, stage: str) -> float:
         values = self.stage_ms.get(stage) or [0.0]
@@ -124,6 +126,15 @@ def overlaps_network(runner: Callable) -> bool:
     other at every operator, and the network slows by more than the side work costs."""
     threads = getattr(runner, "threads", None) or available_cores()
     return available_cores() - threads >= 2
+
+
+def all_finite(maps: dict) -> bool:
+    """Whether every map is free of NaN and inf (min and max show both: two fast passes)."""
+    for m in maps.values():
+        m = np.asarray(m)
+        if m.size and not (np.isfinite(m.min()) and np.isfinite(m.max())):
+            return False
+    return True
 
 
 class Pipeline:
@@ -238,6 +249,7 @@ class Pipeline:
                     return
                 sf, maps, lb, timings = item
                 t0 = time.perf_counter()
+                self.summary.nonfinite += not all_finite(maps)
                 frame = self.parse(sf, maps, lb)
                 timings["parse"] = (time.perf_counter() - t0) * 1e3
                 t0 = time.perf_counter()
@@ -408,6 +420,9 @@ def run(args: argparse.Namespace) -> int:
         print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
     if summary.processed == 0 and not summary.interrupted:
         print("warning: no frame was processed" + (" (every frame was skipped)" if summary.read else " (no frame in the chosen window, topics and --every)"), file=sys.stderr)
+    if summary.nonfinite:
+        print(f"warning: {summary.nonfinite} of {summary.processed} frames had non-finite network outputs (NaN or inf); their results are empty or partial. "
+              f"The model file {args.model or '(shipped)'} may be damaged, or its weights diverged in training", file=sys.stderr)
     if args.rrd is not None:
         print(f"open it with: rerun {args.rrd}", file=sys.stderr)
     return signals.exit_code() if summary.interrupted else 0
