@@ -82,7 +82,8 @@ def test_coco_rle_reads_every_crowd_form_for_both_callers():
     # One decoder (coco_pose.coco_rle) for evaluation's crowd boxes and the loader's crowd masks.
     from pycocotools import mask as mask_utils
 
-    from unified_net.data.sources import DataError, _crowd_mask
+    from unified_net.data.sources import DataError
+    from unified_net.data.sources.coco_keypoints import _crowd_mask
     from unified_net.evaluation.coco_pose import coco_rle
 
     h, w = 12, 10

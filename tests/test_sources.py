@@ -248,7 +248,7 @@ def torso21_raw(shared_data):
 
 
 def test_torso21_statistics_match_the_raw_yaml(torso21_raw):
-    from unified_net.data.sources import load_torso21_annotations, torso21_statistics
+    from unified_net.data.sources.torso21 import load_torso21_annotations, torso21_statistics
 
     path, raw = torso21_raw
     stats = torso21_statistics(load_torso21_annotations(path))

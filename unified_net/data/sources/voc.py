@@ -1,0 +1,148 @@
+"""voc: Pascal VOC XML beside each image (NAME.xml next to NAME.jpg) -> detection samples.
+
+Reads: the images of cfg.images or cfg.path (not recursive) and each one's <object> <name>
+and <bndbox> xmin/ymin/xmax/ymax.
+Yields: boxes (N, 4) xyxy pixels clipped to the image, box_classes (object names through
+class_map; names in the vocab map to themselves), det_labelled = labelled_classes (default:
+every class seen in the source's XMLs). An image without an XML is a negative for all labelled
+classes, for the ball only, or left out (missing_xml); a broken XML is a bad record.
+Groups: imageset_NNN in the name, else blocks of block_size sorted names, or the file (group_by).
+Options (VocOptions): missing_xml, labelled_classes, class_map, group_by, block_size.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import field_validator
+
+from unified_net.core.config import SourceConfig
+from unified_net.core.vocab import DETECTION_CLASSES
+from unified_net.data.sources.common import (
+    DataError,
+    Options,
+    Record,
+    SampleList,
+    block_groups,
+    boxes_array,
+    check_box,
+    check_class,
+    existing,
+    images_in,
+    materialise,
+    parse_options,
+)
+from unified_net.io.image_limits import IMAGE_SUFFIXES
+
+log = logging.getLogger(__name__)
+
+
+class VocOptions(Options):
+    # An image without an XML: negative for all labelled classes, negative for the ball only,
+    # or not a sample at all.
+    missing_xml: Literal["negative_all", "negative_ball", "skip"] = "skip"
+    labelled_classes: list[str] | None = None  # None: every class that occurs in the source's XMLs
+    class_map: dict[str, str | None] = {}  # XML object name -> detection class (names in the vocab map to themselves)
+    group_by: Literal["auto", "imageset", "block", "file"] = "auto"  # auto: imageset_NNN if named so, else block
+    block_size: int = 25
+
+    @field_validator("labelled_classes")
+    @classmethod
+    def _known_labelled(cls, v):
+        for name in v or []:
+            check_class(name, "labelled_classes")
+        return v
+
+    @field_validator("class_map")
+    @classmethod
+    def _known_mapped(cls, v):
+        for src, dst in v.items():
+            if dst is not None:
+                check_class(dst, f"class_map[{src!r}]")
+        return v
+
+
+def _read_voc(path: Path, class_map: dict[str, str | None]) -> tuple[list[list[float]], list[str], set[str]]:
+    """VOC XML -> (boxes xyxy, mapped classes, unmapped names)."""
+    try:
+        root = ET.parse(path).getroot()
+        boxes, classes, unmapped = [], [], set()
+        for obj in root.iter("object"):
+            name = (obj.findtext("name") or "").strip()
+            cls = class_map.get(name, name if name in DETECTION_CLASSES else None)
+            if cls is None:
+                unmapped.add(name)
+                continue
+            bb = obj.find("bndbox")
+            boxes.append([float(bb.findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax")])
+            classes.append(cls)
+        return boxes, classes, unmapped
+    except ET.ParseError as err:
+        raise DataError(f"{path}: not valid XML ({err})") from None
+    except (AttributeError, TypeError, ValueError):
+        raise DataError(f"{path}: an <object> without a numeric <bndbox> xmin/ymin/xmax/ymax") from None
+
+
+def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
+    """Pascal VOC XML beside each image (NAME.xml next to NAME.jpg) -> detection samples."""
+    opts = parse_options(VocOptions, cfg)
+    folder = existing(cfg.images or cfg.path, "VOC image folder", want_dir=True)
+    images = images_in(folder)
+    if not images:
+        raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
+
+    parsed: dict[Path, tuple | DataError | None] = {}
+    for image in images:
+        xml = image.with_suffix(".xml")
+        if not xml.is_file():
+            parsed[image] = None
+            continue
+        try:
+            parsed[image] = _read_voc(xml, opts.class_map)
+        except DataError as err:
+            parsed[image] = err
+    unmapped = set().union(*(p[2] for p in parsed.values() if isinstance(p, tuple)))
+    if unmapped:
+        log.warning("%s: object names %s map to no detection class (options.class_map); dropped", folder, sorted(unmapped))
+    seen = set().union(*(p[1] for p in parsed.values() if isinstance(p, tuple)))
+    labelled = frozenset(opts.labelled_classes if opts.labelled_classes is not None else seen)
+    if not labelled:
+        raise DataError(f"{folder}: no labelled classes (no XML has a known object; set options.labelled_classes)")
+
+    blocks = block_groups([p.stem for p in images], opts.block_size)
+
+    def group_of(image: Path) -> str:
+        found = re.search(r"imageset_\d+", image.stem)
+        if opts.group_by == "imageset" or (opts.group_by == "auto" and found):
+            if not found:
+                raise DataError(f"{image}: group_by imageset, but the name has no imageset_NNN")
+            return found.group(0)
+        return image.stem if opts.group_by == "file" else blocks[image.stem]
+
+    def labels_for(entry, xml: Path) -> Callable[[np.ndarray], dict]:
+        def labels(image: np.ndarray) -> dict:
+            if isinstance(entry, DataError):
+                raise entry
+            if entry is None:
+                classes = labelled if opts.missing_xml == "negative_all" else frozenset({"ball"})
+                return {"boxes": boxes_array([]), "box_classes": [], "det_labelled": classes}
+            boxes, classes, _ = entry
+            keep = [i for i, c in enumerate(classes) if c in labelled]
+            h, w = image.shape[:2]
+            boxes = [check_box(b, h, w, str(xml)) for b in boxes]
+            return {"boxes": boxes_array([boxes[i] for i in keep]), "box_classes": [classes[i] for i in keep], "det_labelled": labelled}
+
+        return labels
+
+    records = [
+        Record(image, image.name, group_of(image), labels_for(entry, image.with_suffix(".xml")))
+        for image, entry in parsed.items()
+        if entry is not None or opts.missing_xml != "skip"
+    ]
+    return materialise(records, cfg, progress, max_bad_fraction)
