@@ -259,6 +259,19 @@ def test_sigterm_during_train_stops_cleanly_at_a_checkpoint(tmp_path, repo_root)
     assert read_checkpoint(run / "last.pt")["step"] >= 1 and not stale_temps(run)
 
 
+def test_a_kill_during_export_leaves_the_previous_model_as_it_was(tiny_ckpt, tmp_path, repo_root):
+    """SIGKILL (no handler runs) while the new model is being written: the previous file is
+    untouched, because export writes a temporary beside it and renames it into place last."""
+    out = tmp_path / "model.onnx"
+    out.write_bytes(b"a previous good model")
+    proc = _cli(repo_root, "export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--overwrite")
+    _wait_for(lambda: any(p.name != "model.onnx" for p in tmp_path.iterdir()), proc, "the temporary of the new model")
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    assert out.read_bytes() == b"a previous good model"
+
+
 def test_sigterm_during_synth_leaves_no_half_dataset(tmp_path, repo_root):
     ds = tmp_path / "ds"
     proc = _cli(repo_root, "synth", "--out", str(ds), "--count", "100000", "--width", "64", "--height", "48", "--no-progress")
