@@ -105,7 +105,7 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
     x = np.random.default_rng(0).standard_normal((1, 3, size[1], size[0])).astype(np.float32)
     alone = OnnxRunner(onnx_path, threads=threads)
     runner = OnnxRunner(onnx_path, threads=threads, spinning="in-run")  # as `infer` runs it
-    parser = FrameParser(cfg.tasks)
+    frame_parser = FrameParser(cfg.tasks)
     for r in (alone, runner):  # warm-up
         r(x)
     alone_s = pipeline_s = 0.0
@@ -121,7 +121,7 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
                     alone(x)
                 alone_s += time.perf_counter() - t0
                 calls += segment
-                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, parser, [rrd], short_side=min(size), progress=False)
+                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, frame_parser, [rrd], short_side=min(size), progress=False)
                 if not summary.read:
                     break
                 pipeline_s += summary.wall_s
@@ -282,21 +282,21 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
 # command
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
-    parser.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
-    parser.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
-    parser.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
-    parser.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
-    parser.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
-    parser.add_argument("--threads", default=str(TARGET_THREADS), help="intra-op thread counts, comma-separated (e.g. 1,2)")
-    parser.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
-    parser.add_argument("--warmup", type=int, default=3, help="untimed runs first")
-    parser.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
-    parser.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
-    parser.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
-    parser.add_argument("--json", help="write the rows as a JSON list to this file")
-    parser.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
+    p.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
+    p.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
+    p.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
+    p.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
+    p.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
+    p.add_argument("--threads", default=str(TARGET_THREADS), help="intra-op thread counts, comma-separated (e.g. 1,2)")
+    p.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
+    p.add_argument("--warmup", type=int, default=3, help="untimed runs first")
+    p.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
+    p.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
+    p.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
+    p.add_argument("--json", help="write the rows as a JSON list to this file")
+    p.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
 
 
 def _load(config: str, checkpoint: str | None, seed: int = 0):
