@@ -13,7 +13,7 @@ import pytest
 import rerun.chunk as rrc
 
 from unified_net.cli import main as cli
-from unified_net.synth.scenes import Camera
+from unified_net.synth.camera import Camera
 from unified_net.synth.match import CAMERA_FRAME, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
 from unified_net.io.geometry import CameraModel, GroundProjector, TfBuffer, matrix_quaternion, quaternion_matrix
 from unified_net.io.log_files import open_log

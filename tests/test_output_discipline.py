@@ -20,7 +20,8 @@ import yaml
 from unified_net.model.checkpoint import read_checkpoint, save_checkpoint
 from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
-from unified_net.synth.scenes import COMPLETE_FILE, SynthError, load_synthetic
+from unified_net.synth.dataset import COMPLETE_FILE, load_synthetic
+from unified_net.synth.field import SynthError
 from unified_net.model.network import UnifiedNet
 from unified_net.core.outputs import stale_temps
 

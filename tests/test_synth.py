@@ -15,11 +15,13 @@ from mcap_ros2.decoder import DecoderFactory
 
 from unified_net.cli.main import main as cli_main
 from unified_net.core.config import SourceConfig
-from unified_net.synth import scenes as synth
-from unified_net.synth.scenes import (
-    Camera, Frame, Humanoid, SyntheticSource, SynthError, box_solids, humanoid_geometry, load_synthetic,
-    render_frame, render_scene, sample_frame, sample_pose, sample_robot_look, write_dataset,
-)
+from unified_net.synth.camera import Camera
+from unified_net.synth.dataset import SyntheticSource, load_synthetic, write_dataset
+from unified_net.synth.field import SynthError
+from unified_net.synth.objects import Humanoid, box_solids, humanoid_geometry, sample_pose, sample_robot_look
+from unified_net.synth.ground import ground_and_walls
+from unified_net.synth.render import MIN_VISIBLE_PIXELS, Frame, render_frame
+from unified_net.synth.scenes import bench_synth, render_scene, sample_frame
 from unified_net.synth.match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
 from unified_net.core.vocab import KEYPOINT_NAMES
 
@@ -90,7 +92,7 @@ def test_ball_box_is_where_the_ball_was_drawn():
     without = render_frame(Frame(frame.world, frame.camera, frame.robots, None), np.random.default_rng(0))
     changed = np.abs(rendered.image.astype(int) - without.image.astype(int)).max(axis=2) > 8
     rows, cols = np.nonzero(changed)
-    assert len(rows) >= synth.MIN_VISIBLE_PIXELS
+    assert len(rows) >= MIN_VISIBLE_PIXELS
     # Everything the ball changed lies in its box (anti-aliased rim: one pixel of slack) ...
     assert cols.min() >= box[0] - 1 and cols.max() < box[2] + 1 and rows.min() >= box[1] - 1 and rows.max() < box[3] + 1
     # ... and the box holds ball-coloured pixels: bright and grey (white panels) or dark patches.
@@ -191,7 +193,7 @@ def test_ground_pass_writes_every_pixel(monkeypatch):
     monkeypatch.setattr(np, "empty", nan_empty)
     for i, (w, h) in enumerate([(64, 48), (161, 121), (33, 17)] * 8):
         frame = sample_frame(np.random.default_rng([5, i]), w, h, league=("kid", "adult")[i % 2])
-        image, seg = synth._ground_and_walls(frame.world, frame.camera)
+        image, seg = ground_and_walls(frame.world, frame.camera)
         assert image.shape == (h, w, 3) and np.isfinite(image).all()
         assert set(np.unique(seg)) <= {0, 1, 2}
 
@@ -323,4 +325,4 @@ def test_cli_writes_a_folder_and_reports_bad_arguments(tmp_path, capsys):
 
 
 def test_bench_synth_reports_a_rate():
-    assert synth.bench_synth(2, 64, 48) > 0
+    assert bench_synth(2, 64, 48) > 0

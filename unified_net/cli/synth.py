@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 
 from unified_net.cli.arguments import positive_int
-from unified_net.synth.scenes import LEAGUES, SynthError, write_dataset
+from unified_net.synth.dataset import write_dataset
+from unified_net.synth.field import LEAGUES, SynthError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -837,9 +837,9 @@ def load_images(cfg: SourceConfig, progress: bool = True, max_bad_fraction: floa
 
 
 def load_synthetic_source(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
-    """Rendered scenes from unified_net.synth.scenes (imported here so that this module imports
+    """Rendered scenes from unified_net.synth.dataset (imported here so that this module imports
     without the renderer); split and limit apply to its samples like to any source."""
-    from unified_net.synth.scenes import load_synthetic
+    from unified_net.synth.dataset import load_synthetic
 
     scenes = load_synthetic(cfg)
     if cfg.split == "all" and cfg.path == "generate":

@@ -35,7 +35,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
-from unified_net.synth.scenes import FieldSpec, _field_lines, league_spec
+from unified_net.synth.field import FieldSpec, _field_lines, league_spec
 from unified_net.io.image_sources import SourceFrame
 from unified_net.core.results import Frame
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES, SKELETON

@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from unified_net.core import signals
 from unified_net.cli.arguments import positive_int, seconds
-from unified_net.synth.scenes import league_spec
+from unified_net.synth.field import league_spec
 from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.io.image_sources import ImageSource, SourceFrame
 from unified_net.cli.info import listing

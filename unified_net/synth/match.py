@@ -27,15 +27,16 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from unified_net.synth.scenes import (
-    Ball, Camera, Frame, Humanoid, Pose, SynthError, World, league_spec, render_frame, sample_ball, sample_pose,
-    sample_robot_look, sample_world, walking_pose,
-)
+from unified_net.core.outputs import staged
+from unified_net.core.vocab import KEYPOINT_NAMES
 from unified_net.io.geometry import matrix_quaternion
 from unified_net.io.log_reader import split_ns
 from unified_net.io.mcap_io import Ros2ImageWriter
-from unified_net.core.outputs import staged
-from unified_net.core.vocab import KEYPOINT_NAMES
+from unified_net.synth.camera import Camera
+from unified_net.synth.field import SynthError, league_spec
+from unified_net.synth.objects import Ball, Humanoid, Pose, sample_ball, sample_pose, sample_robot_look, walking_pose
+from unified_net.synth.render import Frame, render_frame
+from unified_net.synth.world import World, sample_world
 
 IMAGE_TOPIC = "/camera/image_raw/compressed"
 CAMERA_INFO_TOPIC = "/camera/camera_info"
