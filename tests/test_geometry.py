@@ -17,8 +17,8 @@ from unified_net.io.geometry import CameraModel, GroundProjector, TfBuffer, matr
 from unified_net.io.log_files import open_log
 from unified_net.io.mcap_io import Ros2ImageWriter
 from unified_net.io.rerun_log import topic_root
+from unified_net.synth.camera import Camera
 from unified_net.synth.match import CAMERA_FRAME, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
-from unified_net.synth.scenes import Camera
 
 T0 = 1_700_000_000_000_000_000
 

@@ -40,7 +40,7 @@ from unified_net.io.image_sources import ImageSource, SourceFrame
 from unified_net.io.jsonl_writer import JsonlWriter
 from unified_net.io.log_files import open_log
 from unified_net.io.log_reader import NoImageTopicError
-from unified_net.synth.scenes import league_spec
+from unified_net.synth.field import league_spec
 
 STAGES = ("decode", "preprocess", "network", "parse", "write")
 
