@@ -65,7 +65,8 @@ class BallGoalTask(Task):
     def __init__(self, name, options):
         super().__init__(name, options)
         o = self.opts
-        self.codec = BlobCodec(o.classes, o.sigma, o.box_size, self.thresholds(), o.nms_distance)
+        meta = self.head_meta()
+        self.codec = BlobCodec(list(meta.classes), o.sigma, o.box_size, dict(meta.operating_points)["threshold"], o.nms_distance)
 
     def thresholds(self) -> tuple[float, ...]:
         """The blob threshold of each class, in the order of `classes`."""
@@ -73,7 +74,7 @@ class BallGoalTask(Task):
         return tuple(float(t.get(c, DEFAULT_THRESHOLD)) if isinstance(t, dict) else float(t) for c in self.opts.classes)
 
     def build_head(self, in_channels, feature_channels, planes):
-        return BlobHead(in_channels, len(self.opts.classes), self.opts.box_size, sigmoid=self.opts.heatmap_loss == "focal")
+        return BlobHead(in_channels, self.head_meta().map("heatmap").channels, self.opts.box_size, sigmoid=self.opts.heatmap_loss == "focal")
 
     def encode(self, sample, hw):
         return self.codec.encode(sample.boxes, sample.box_classes or [], sample.det_labelled, sample.valid, hw)

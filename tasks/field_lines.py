@@ -34,7 +34,7 @@ class FieldLinesTask(Task):
             raise ValueError(f"field_lines.class_weights has {len(cw)} values for {len(self.opts.classes)} classes")
 
     def build_head(self, in_channels, feature_channels, planes):
-        return SegmentationHead(in_channels, len(self.opts.classes))
+        return SegmentationHead(in_channels, self.head_meta().map("logits").channels)
 
     def encode(self, sample, hw):
         t = self.codec.encode(sample.seg, sample.valid, hw)

@@ -48,11 +48,12 @@ class RobotPoseTask(Task):
     def __init__(self, name, options):
         super().__init__(name, options)
         o = self.opts
-        self.codec = PoseCodec(len(KEYPOINT_NAMES), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale, grouping=o)
+        self.codec = PoseCodec(len(self.head_meta().keypoints), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale, grouping=o)
 
     def build_head(self, in_channels, feature_channels, planes):
         o = self.opts
-        return PoseHead(in_channels, feature_channels["stem"], len(KEYPOINT_NAMES), o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
+        num_keypoints = len(self.head_meta().keypoints)
+        return PoseHead(in_channels, feature_channels["stem"], num_keypoints, o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
 
     def encode(self, sample, hw):
         t = self.codec.encode(sample.keypoints, sample.valid, hw)
