@@ -44,10 +44,6 @@ class HeadMeta:
                 return spec
         raise KeyError(f"{self.task} has no map {name!r} (maps: {', '.join(m.name for m in self.maps)})")
 
-    def output_names(self) -> list[str]:
-        """The network output keys of this head, "<task>.<map>"."""
-        return [f"{self.task}.{m.name}" for m in self.maps]
-
     def to_json(self) -> dict:
         """The plain-JSON metadata stored in checkpoints and ONNX files (names that viewers
         and other tools need)."""
