@@ -36,6 +36,11 @@ class Letterbox:
         """(..., 2) original-image pixels -> network-input pixels."""
         return np.asarray(xy, dtype=np.float32) * self.scale
 
+    def of_original(self, orig_h: int, orig_w: int, reduction: int) -> Letterbox:
+        """This letterbox of an image decoded at 1/reduction of its size -> the same placement
+        as a mapping from the original (orig_h, orig_w) image."""
+        return Letterbox(orig_h, orig_w, self.net_h, self.net_w, self.scale / reduction)
+
     @property
     def content_hw(self) -> tuple[int, int]:
         """Size of the image content on the canvas (the rest is padding)."""
@@ -69,6 +74,12 @@ def fit_size(orig_h: int, orig_w: int, short_side: int = 384, multiple: int = 64
     net_h = int(math.ceil(orig_h * scale / multiple - 1e-6) * multiple)
     net_w = int(math.ceil(orig_w * scale / multiple - 1e-6) * multiple)
     return max(net_h, multiple), max(net_w, multiple)
+
+
+def fit_scale(orig_h: int, orig_w: int, short_side: int = 384) -> float:
+    """The factor letterboxing scales an (orig_h, orig_w) image by onto its fit_size input."""
+    net_h, net_w = fit_size(orig_h, orig_w, short_side)
+    return min(net_h / orig_h, net_w / orig_w)
 
 
 def letterbox(image: np.ndarray, net_hw: tuple[int, int]) -> tuple[np.ndarray, Letterbox]:

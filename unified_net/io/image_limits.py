@@ -5,12 +5,17 @@ In: encoded bytes (JPEG, PNG, BMP) or a file path. Out: the decoded BGR image, N
 bytes cannot be decoded, or ImageTooLarge naming the size and the limit. The limit is
 MAX_PIXELS (50 MP; the environment variable UNIFIED_NET_MAX_PIXELS sets another). Other formats
 (WebP, TIFF, ...) are decoded under OpenCV's own limit (1 GP) only.
+
+`decode_reduced` decodes a JPEG at 1/2, 1/4 or 1/8 of its size where the consumer scales it
+down that far anyway (libjpeg's DCT scaling: a fraction of the time and memory), and then the
+limit applies to the pixels decoded.
 """
 
 from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -51,11 +56,51 @@ def encoded_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
-def check_size(data: bytes) -> None:
-    """ImageTooLarge when the header declares more than MAX_PIXELS pixels."""
+# The reductions libjpeg decodes directly (OpenCV passes them on as scale_denom), largest first.
+_REDUCED_COLOR = {8: cv2.IMREAD_REDUCED_COLOR_8, 4: cv2.IMREAD_REDUCED_COLOR_4, 2: cv2.IMREAD_REDUCED_COLOR_2}
+
+
+def check_size(data: bytes, factor: int = 1) -> None:
+    """ImageTooLarge when the header declares more than MAX_PIXELS pixels (after dividing
+    each side by `factor`, the reduction it will be decoded at)."""
     size = encoded_size(data)
-    if size is not None and size[0] * size[1] > MAX_PIXELS:
-        raise ImageTooLarge(f"image of {size[0]}x{size[1]} = {size[0] * size[1] / 1e6:.0f} MP is above the limit of {MAX_PIXELS / 1e6:.0f} MP (UNIFIED_NET_MAX_PIXELS); not decoded")
+    if size is None:
+        return
+    decoded = -(-size[0] // factor) * -(-size[1] // factor)
+    if decoded > MAX_PIXELS:
+        reduced = f" (decoded at 1/{factor}: {_mp(decoded)})" if factor > 1 else ""
+        raise ImageTooLarge(f"image of {size[0]}x{size[1]} = {_mp(size[0] * size[1])}{reduced} is above the limit of {_mp(MAX_PIXELS)} (UNIFIED_NET_MAX_PIXELS); not decoded")
+
+
+def _mp(pixels: int) -> str:
+    return f"{pixels / 1e6:.0f} MP" if pixels >= 10e6 else f"{pixels / 1e6:.1f} MP"
+
+
+def is_jpeg(data: bytes) -> bool:
+    return data[:2] == b"\xff\xd8"
+
+
+def reduction(width: int, height: int, fit: Callable[[int, int], float]) -> int:
+    """The largest of 8, 4, 2 (else 1) at which a JPEG of width x height, decoded that much
+    smaller, is still at least the size `fit(h, w)` (its scale factor) would scale it to:
+    the decoded image is then only ever scaled down, never up."""
+    scale = fit(height, width)
+    return next((k for k in _REDUCED_COLOR if k * scale <= 1.0), 1)
+
+
+def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tuple[np.ndarray | None, int]:
+    """Encoded bytes -> (BGR image, reduction k): a JPEG is decoded at 1/k of its size (pixel
+    (x, y) of the result covers original pixels k*x .. k*x + k) where `fit` (original (h, w)
+    -> the scale the consumer resizes it by) allows; other formats and fit None at k = 1.
+    ImageTooLarge when even the reduced image is above the limit."""
+    if not data:
+        return None, 1
+    size = encoded_size(data) if fit is not None and is_jpeg(data) else None
+    factor = 1 if size is None else reduction(size[0], size[1], fit)
+    if factor == 1:
+        return decode(data), 1
+    check_size(data, factor)
+    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _REDUCED_COLOR[factor]), factor
 
 
 def decode(data: bytes, flags: int = cv2.IMREAD_COLOR) -> np.ndarray | None:

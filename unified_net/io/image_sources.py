@@ -19,7 +19,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from unified_net.io.image_limits import IMAGE_SUFFIXES, decode
+from unified_net.core.preprocess import fit_scale
+from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced, encoded_size
 from unified_net.io.log_files import is_log, open_log
 from unified_net.io.log_reader import ImageMessage, LogReader
 
@@ -85,9 +86,15 @@ def media_type_of(data: bytes, format_hint: str = "") -> str | None:
     return None
 
 
-def decode_encoded(data: bytes) -> np.ndarray | None:
-    """JPEG/PNG/... bytes -> (h, w, 3) uint8 BGR, or None when OpenCV cannot decode them."""
-    return decode(data)  # ImageTooLarge (a ValueError) above the pixel limit, before decoding
+def decode_into(frame: SourceFrame, data: bytes, short_side: int | None) -> None:
+    """Decode `data` into frame.image; with a network short side, a JPEG that letterboxing
+    would shrink by 2x or more is decoded at 1/2, 1/4 or 1/8 (frame.reduction) and
+    frame.original_hw keeps its size. ImageTooLarge (a ValueError) above the pixel limit."""
+    fit = None if short_side is None else (lambda h, w: fit_scale(h, w, short_side))
+    frame.image, frame.reduction = decode_reduced(data, fit)
+    if frame.reduction > 1:
+        size = encoded_size(data)
+        frame.original_hw = (size[1], size[0])
 
 
 @dataclass
@@ -107,17 +114,22 @@ class SourceFrame:
     decode_ms: float = 0.0
     message: ImageMessage | None = None  # the log message it came from, for verbatim copies
     camera: object | None = None  # geometry.CameraView of this frame, set when the log places the camera
+    # A JPEG decoded at 1/reduction of its size (only where the network input is that much
+    # smaller): image is the reduced one, original_hw the size results are given in.
+    reduction: int = 1
+    original_hw: tuple[int, int] | None = None
 
 
-def decode_message(msg: ImageMessage, index: int) -> SourceFrame:
-    """ImageMessage -> SourceFrame (decoded, or with the reason it could not be)."""
+def decode_message(msg: ImageMessage, index: int, short_side: int | None = None) -> SourceFrame:
+    """ImageMessage -> SourceFrame (decoded, or with the reason it could not be); short_side
+    as in decode_into."""
     t0 = time.perf_counter()
     frame = SourceFrame(index, msg.topic, f"{msg.topic}#{index}", msg.stamp_ns, msg.log_time_ns, None, message=msg)
     if msg.compressed:
         frame.encoded = msg.data
         frame.media_type = media_type_of(msg.data, msg.format)
         try:
-            frame.image = decode_encoded(msg.data)
+            decode_into(frame, msg.data, short_side)
         except ValueError as e:
             frame.error = str(e)
         if frame.image is None and frame.error is None:
@@ -139,10 +151,16 @@ class ImageSource:
     cannot be decoded are still yielded (image None, `error` set) so that the consumer
     counts them; after iteration `skipped` counts messages that never became a frame
     (malformed, no decoder) by reason and `notes` holds warnings (e.g. a cut-off
-    recording). Frames outside the window or dropped by `every` are not decoded."""
+    recording). Frames outside the window or dropped by `every` are not decoded.
+    short_side: the network input's short side, when known (it may be set after construction):
+    JPEGs from logs and folders are then decoded at reduced size where the network input is
+    2x or more smaller (SourceFrame.reduction)."""
 
-    def __init__(self, path: str | Path, topics: Sequence[str] | None = None, every: int = 1, start_s: float | None = None, end_s: float | None = None):
+    def __init__(
+        self, path: str | Path, topics: Sequence[str] | None = None, every: int = 1, start_s: float | None = None, end_s: float | None = None, short_side: int | None = None
+    ):
         self.path = Path(path)
+        self.short_side = short_side
         if every < 1:
             raise ImageSourceError(f"every must be >= 1, got {every}")
         if start_s is not None and end_s is not None and end_s < start_s:
@@ -205,7 +223,7 @@ class ImageSource:
                 first_log = msg.log_time_ns if first_log is None else first_log
                 if index % self.every or not self._in_window(msg.log_time_ns - first_log):
                     continue
-                yield decode_message(msg, index)
+                yield decode_message(msg, index, self.short_side)
         finally:
             self.skipped.update(self.log.skipped)
             if self.log.lost:
@@ -218,13 +236,13 @@ class ImageSource:
             t0 = time.perf_counter()
             data = file.read_bytes()
             error = None
-            try:
-                image = decode_encoded(data)
-            except ValueError as e:
-                image, error = None, f"{file.name}: {e}"
             media_type = media_type_of(data)
-            frame = SourceFrame(index, DEFAULT_TOPIC, file.name, None, None, image, data if media_type else None, media_type)
-            if image is None:
+            frame = SourceFrame(index, DEFAULT_TOPIC, file.name, None, None, None, data if media_type else None, media_type)
+            try:
+                decode_into(frame, data, self.short_side)
+            except ValueError as e:
+                error = f"{file.name}: {e}"
+            if frame.image is None:
                 frame.error = error or f"corrupt image file {file.suffix.lower()}"
             frame.decode_ms = (time.perf_counter() - t0) * 1e3
             yield frame

@@ -33,7 +33,7 @@ from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import check_outputs, staged
-from unified_net.core.preprocess import prepare
+from unified_net.core.preprocess import fit_size, prepare
 from unified_net.core.results import Frame
 from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.io.image_sources import ImageSource, SourceFrame
@@ -204,7 +204,12 @@ class Pipeline:
         summary.decoded += 1
         t0 = time.perf_counter()
         try:
-            x, lb = prepare(sf.image, short_side=self.short_side)
+            if sf.reduction > 1:  # decoded smaller: the input size and the mapping are the original image's
+                h, w = sf.original_hw
+                x, lb = prepare(sf.image, net_hw=fit_size(h, w, self.short_side))
+                lb = lb.of_original(h, w, sf.reduction)
+            else:
+                x, lb = prepare(sf.image, short_side=self.short_side)
         except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
             summary.skipped[str(err)] += 1
             return None
@@ -380,6 +385,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
     projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
     runner, parser, short_side = runner_from_args(args)
+    source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
     from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
     from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
 
