@@ -7,8 +7,9 @@ Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pix
 missing; robot score), best first. The parser maps them to original-image pixels.
 
 Steps: the keypoint maps are fused on the stride-2 grid (the s4 map resized bilinearly onto it
-and averaged with s2); 3x3 NMS, threshold, top-k candidates per keypoint type with sub-cell
-refinement; every
+and averaged with s2); NMS (peak_nms_kernel cells square: a weak, broad blob has several 3x3
+maxima, and each would start a jumbled skeleton of the same robot), threshold, top-k candidates
+per keypoint type with sub-cell refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
 of the field with the unit vector src -> dst, OpenPose style) with the long-limb penalty and
 the 80 % rule, sampling the stride-4 limb maps bilinearly at input coordinates; greedy
@@ -39,7 +40,6 @@ from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 MAX_LINE_SAMPLES = 20
-NMS_KERNEL = 3
 
 class GroupingSettings(Protocol):
     """What grouping reads of the robot_pose task's options (tasks.robot_pose.RobotPoseOptions
@@ -52,6 +52,7 @@ class GroupingSettings(Protocol):
     max_robots: int
     limb_min_share: float
     limb_min_value: float
+    peak_nms_kernel: int
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> 
 def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingSettings) -> list[np.ndarray]:
     """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
     (input coordinates), peak value (n <= top_k)."""
-    out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=NMS_KERNEL)
+    out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=opts.peak_nms_kernel)
     for peaks in out:
         peaks[:, :2] = cell_to_input(peaks[:, :2], stride)
     return out

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
@@ -18,6 +18,9 @@ from tasks.base import Task, TaskOptions
 from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
+
+# The grouping options that `tune` chooses on validation data and the metadata lists.
+POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel")
 
 
 class RobotPoseOptions(TaskOptions):
@@ -40,6 +43,14 @@ class RobotPoseOptions(TaskOptions):
     max_robots: int = Field(10, ge=1)
     limb_min_share: float = Field(0.8, ge=0, le=1)
     limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
+    peak_nms_kernel: int = Field(3, ge=1)  # keypoint peaks: NMS window in cells of the fused map (odd)
+
+    @field_validator("peak_nms_kernel")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"must be odd (a window centred on the peak), got {v}")
+        return v
 
 
 class RobotPoseTask(Task):
@@ -92,7 +103,7 @@ class RobotPoseTask(Task):
         maps = [MapSpec("s4", limb_channels(o.limb_encoding) + k + 1)]
         if o.multi_scale:
             maps.append(MapSpec("s2", k + 1, stride=2, optional=True))
-        points = tuple((name, getattr(o, name)) for name in ("peak_threshold", "limb_min_share", "limb_min_value"))
+        points = tuple((name, getattr(o, name)) for name in POSE_OPERATING_POINTS)
         return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=FLIP_ORDER, operating_points=points)
 
     def decode(self, maps, lb):

@@ -9,7 +9,7 @@ from test_recipe import tiny_tree
 from toy_data import make_toy_samples
 
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_THRESHOLDS, choose_operating_points
+from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
 from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
@@ -48,7 +48,10 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
     assert set(thresholds) == {"ball", "goalpost", "robot"}
     assert thresholds["ball"] in BLOB_THRESHOLDS and thresholds["robot"] in BLOB_THRESHOLDS
     assert thresholds["goalpost"] == cfg.tasks["ball_goal"]["threshold"]  # no goal posts in the toy scenes: kept
-    assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS
+    assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS
+    # The pose sweep: the threshold grid at the current window, then every other window.
+    pose_rows = report[report.index(next(line for line in report if "best AP" in line)) + 3 :]
+    assert len([r for r in pose_rows if r.startswith("| ")]) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1
     assert any("best F1" in line for line in report) and any("best AP" in line for line in report)
     # The chosen threshold is at least as good as any other on the same data, class by class.
     best = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": thresholds}}, samples, cfg.model.input.test_short_side)

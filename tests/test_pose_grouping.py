@@ -157,3 +157,22 @@ def test_all_limbs_at_once_score_as_each_limb_alone(encoding):
         assert together == alone
         found += sum(map(len, together))
     assert found > 20  # the comparison covered real matches, not only empty lists
+
+
+def test_a_wider_peak_nms_window_joins_the_maxima_of_one_blurred_robot():
+    # Two copies of one robot 6 px apart: the blurred blobs of a weakly seen robot have two
+    # 3x3 maxima each, and every pair starts a skeleton of its own.
+    truth = np.stack([robot((250, 200)), robot((256, 203))])
+    outputs = pose_outputs(truth, INPUT_HW)
+    assert len(decode(outputs, peak_nms_kernel=3)) == 2
+    assert len(decode(outputs, peak_nms_kernel=5)) == 1
+    # Robots that overlap but stand apart stay two robots with the wider window.
+    truth = np.stack([robot((200, 150)), robot((235, 175))])
+    assert_same_robots(decode(pose_outputs(truth, INPUT_HW), peak_nms_kernel=7), truth)
+
+
+def test_the_peak_nms_window_must_be_odd():
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="must be odd"):
+        RobotPoseOptions(peak_nms_kernel=4)

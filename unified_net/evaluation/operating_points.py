@@ -5,7 +5,8 @@ In: a runner, the checkpoint's task options, labelled samples, the test size. Th
 once per image; the decoding options are swept over its cached outputs:
 - ball_goal: one blob threshold per class, the one with the best F1 on that class;
 - robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
-  combination with the best keypoint AP.
+  combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window, again
+  by AP (a second stage, not the full product: each evaluation decodes every image).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
 """
 
@@ -23,6 +24,7 @@ BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05)
 PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
 LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
 LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
+PEAK_NMS_KERNELS = (3, 5, 7)
 
 
 def _fmt(value: float | None) -> str:
@@ -51,16 +53,27 @@ def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> t
 
 
 def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
-    """Grid over the grouping thresholds -> the combination with the best AP (ties: the
-    first, i.e. the lowest thresholds)."""
-    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | AP | AP50 | AR |", "|---|---|---|---|---|---|"]
-    for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
-        trial = {"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value}
+    """Grid over the grouping thresholds at the options' NMS window, then over the window at the
+    best thresholds -> the options with the best AP (ties: the first, i.e. the lowest
+    thresholds, then the window first tried)."""
+    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | AP | AP50 | AR |", "|---|---|---|---|---|---|---|"]
+
+    def trial_of(trial: dict) -> None:
+        nonlocal best, best_ap
         result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
         ap = result["AP"] if result["AP"] is not None else -1.0
-        lines.append(f"| {peak} | {share} | {value} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
+        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel"))
+        lines.append(f"| {cells} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
         if ap > best_ap:
             best, best_ap = trial, ap
+
+    kernel = options.get("peak_nms_kernel", 3)
+    for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
+        trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, "peak_nms_kernel": kernel})
+    thresholds = dict(best)
+    for k in PEAK_NMS_KERNELS:
+        if k != kernel:
+            trial_of({**thresholds, "peak_nms_kernel": k})
     return best, lines
 
 
