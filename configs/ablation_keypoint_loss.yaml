@@ -1,5 +1,5 @@
 # Equal-steps comparison of the keypoint-map losses (README, model card): the shipped model's
-# encoder and decoder with a fresh pose head, trained on HRP alone for 300 steps, then `eval`
+# encoder and decoder with a fresh pose head, trained on HRP alone for 150 steps, then `eval`
 # on HRP validation at the same decoding options. One run per loss:
 #   unified-net train --config configs/ablation_keypoint_loss.yaml --out runs/kp-focal
 #   unified-net train --config configs/ablation_keypoint_loss.yaml --out runs/kp-wmse --set tasks.robot_pose.keypoint_loss=weighted_mse
@@ -20,12 +20,12 @@ data:
   augment: {scale_reference: inference, whole_share: 0.35, flip: 0.5, scale: [0.6, 1.4], rotation: 15, translation: 0.1}
 train:
   epochs: 100
-  max_steps: 300
+  max_steps: 150
   batch_size: 8
   lr: 1.0e-3
   weight_decay: 1.0e-4
   schedule: cosine
-  warmup_steps: 30
+  warmup_steps: 15
   seed: 0
   val_every: 1000            # no validation during the run: `eval` afterwards, the same for every loss
   checkpoint_every_steps: 50
