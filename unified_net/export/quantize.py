@@ -92,7 +92,8 @@ def _reader(frames: list[CalibrationFrame], input_name: str):
 
 
 def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print) -> Path:
-    """Static QDQ quantization calibrated (min/max) on `frames`; metadata copied, graph "int8"."""
+    """Static QDQ quantization calibrated (min/max) on `frames`, every conv padded to the fast
+    INT8 kernel's shape and the bilinear resizes in uint8 (int8_graph); metadata copied, graph "int8"."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
@@ -114,9 +115,14 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
         except Exception as err:  # the pre-processing is an optimisation, not a requirement
             log(f"quantization pre-processing skipped ({type(err).__name__}: {str(err)[:120]})")
             pre = fp32_path
+        # Every conv in the shape of the fast INT8 kernel (int8_graph): exact, FP32 stays as exported.
+        from unified_net.export.int8_graph import integer_resizes, pad_convs_for_int8
+
+        padded = Path(tmp) / "padded.onnx"
+        onnx.save(pad_convs_for_int8(onnx.load(str(pre)))[0], str(padded))
         quantized = Path(tmp) / "int8.onnx"
         quantize_static(
-            str(pre), str(quantized), _reader(frames, input_name),
+            str(padded), str(quantized), _reader(frames, input_name),
             quant_format=QuantFormat.QDQ, per_channel=True,
             activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,  # U8S8: the VNNI kernels
             calibrate_method=CalibrationMethod.MinMax,
@@ -124,6 +130,8 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
             op_types_to_quantize=["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"],
             extra_options={"WeightSymmetric": True, "ActivationSymmetric": False},
         )
+        # Bilinear resizes on the uint8 tensors (ORT keeps DQ -> Resize -> Q in float).
+        onnx.save(integer_resizes(onnx.load(str(quantized)))[0], str(quantized))
         write_metadata(quantized, props, dest=final)  # one self-contained file, renamed over `out` last
     return out
 

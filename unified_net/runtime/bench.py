@@ -6,7 +6,7 @@ counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency rat
 the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
 graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
 pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
-as many calls of the network alone), then the targets with
+as many calls of the network alone; with the FP32 and with the INT8 model), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
 """
 
@@ -48,6 +48,8 @@ BACKEND_LABELS = {
     "onnx-int8": "ORT INT8",
     "pipeline": "log pipeline (ORT FP32)",
     "network-alone": "ORT FP32, between pipeline runs",
+    "pipeline-int8": "log pipeline (ORT INT8)",
+    "network-alone-int8": "ORT INT8, between pipeline runs",
 }
 
 
@@ -218,12 +220,17 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
                 for backend in ("torch", "onnx", "onnx-int8"):
                     if (m.name, backend) in ms:
                         rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
-                if log is not None and not m.baseline:
-                    per_frame, alone, stages = pipeline_ms(m.fp32, m.cfg, log, size, t, workdir)
+                if log is None or m.baseline:
+                    continue
+                # The FP32 pipeline, then the same with the INT8 model (`infer --model X.int8.onnx`).
+                for graph, suffix in ((m.fp32, ""), (m.int8, "-int8")):
+                    if graph is None:
+                        continue
+                    per_frame, alone, stages = pipeline_ms(graph, m.cfg, log, size, t, workdir)
                     if per_frame is not None:
-                        rows.append(_row(m.name, size, "pipeline", t, m.params, gmacs[m.name], per_frame))
-                        rows.append(_row(m.name, size, "network-alone", t, m.params, gmacs[m.name], alone))
-                        say(f"{m.name} pipeline {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame (network alone {alone:.1f}); mean ms per stage: {stages}")
+                        rows.append(_row(m.name, size, "pipeline" + suffix, t, m.params, gmacs[m.name], per_frame))
+                        rows.append(_row(m.name, size, "network-alone" + suffix, t, m.params, gmacs[m.name], alone))
+                        say(f"{m.name} pipeline{suffix} {size[0]}x{size[1]}, {t} threads: {per_frame:.1f} ms/frame (network alone {alone:.1f}); mean ms per stage: {stages}")
             say(f"measured {size[0]}x{size[1]}, {t} threads")
     return rows
 
@@ -275,6 +282,9 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
         check(f"{m} ORT FP32 share of {FP32_CEILING_GFLOPS:g} GFLOP/s", util, 60, True, " %")
         pipe_r, alone_r = _find(rows, m, "pipeline", size, threads), _find(rows, m, "network-alone", size, threads)
         check(f"{m} log pipeline throughput / network alone", alone_r.latency_ms / pipe_r.latency_ms if alone_r and pipe_r else None, 0.9, True)
+        pipe_q, alone_q = _find(rows, m, "pipeline-int8", size, threads), _find(rows, m, "network-alone-int8", size, threads)
+        if pipe_q and alone_q:  # no target of its own: the side work per frame weighs more beside a faster network
+            lines.append(f"- {m} INT8 log pipeline throughput / INT8 network alone: {alone_q.latency_ms / pipe_q.latency_ms:.2f}x (information, no target)")
     return lines
 
 

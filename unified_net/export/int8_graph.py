@@ -1,0 +1,139 @@
+"""INT8-friendly rewrite of an FP32 ONNX graph, applied just before static quantization.
+
+In: an onnx.ModelProto (the CPU-friendly FP32 export). Out: an equivalent ModelProto (the same
+inputs, outputs and values, up to float rounding) whose convs all fit ONNX Runtime's fast
+symmetric INT8 conv kernel (MlasConvSym on AVX2/AVX-512/VNNI), which needs per group
+input channels % 4 == 0 and output channels >= 16 and % 4 == 0. A conv that misses it falls
+back to im2col + QGEMM, which at stride 4/2 costs about as much as a 128-channel conv: the
+heads' 2-7 channel output convs and the 3-channel stem conv were over half the INT8 time.
+
+- a conv with fewer than 16 (or not a multiple of 4) output channels computes extra zero
+  channels (zero weights and bias) and a Slice keeps the real ones;
+- a conv whose input channels are not a multiple of 4 reads its input through a zero Pad
+  of the channel axis, the extra input channels having zero weights (the RGB stem: kept in
+  FP32 instead, with its ReLU and max-pool, it measured slower);
+- after quantization, DequantizeLinear -> bilinear Resize -> QuantizeLinear with one scale
+  becomes a uint8 Resize (integer_resizes).
+
+Only the INT8 graph is rewritten: the FP32 export stays the graph checked against torch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from onnx import ModelProto, helper, numpy_helper
+
+MIN_OUT_CHANNELS = 16  # MlasConvSym's output channel pack
+CHANNEL_ALIGN = 4  # its input and output channel alignment
+
+
+def _ceil(n: int, k: int) -> int:
+    return -(-n // k) * k
+
+
+def _attr(node, name: str, default):
+    a = next((a for a in node.attribute if a.name == name), None)
+    return default if a is None else helper.get_attribute_value(a)
+
+
+def conv_fits_int8_kernel(out_channels: int, in_channels_per_group: int, group: int) -> bool:
+    """Whether an ungrouped conv of these sizes runs in the fast INT8 kernel (grouped convs
+    other than depthwise never do; depthwise ones are left as they are)."""
+    if group != 1:
+        return True  # nothing to pad here: depthwise convs have their own kernel
+    return out_channels >= MIN_OUT_CHANNELS and out_channels % CHANNEL_ALIGN == 0 and in_channels_per_group % CHANNEL_ALIGN == 0
+
+
+def pad_convs_for_int8(model: ModelProto) -> tuple[ModelProto, list[str]]:
+    """Rewrite (in place) every ungrouped Conv with constant weights that misses the fast
+    INT8 kernel; -> (the model, names of the rewritten convs)."""
+    graph = model.graph
+    inits = {t.name: t for t in graph.initializer}
+    opset = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), 0)
+    if opset < 13:  # Slice and Pad take their parameters as inputs from opset 13 on
+        raise ValueError(f"INT8 conv padding needs ONNX opset >= 13, the graph has {opset}")
+    changed: list[str] = []
+    new_nodes = []
+    for node in graph.node:
+        if node.op_type != "Conv" or node.input[1] not in inits or _attr(node, "group", 1) != 1:
+            new_nodes.append(node)
+            continue
+        w = numpy_helper.to_array(inits[node.input[1]])
+        m, c = w.shape[:2]
+        if conv_fits_int8_kernel(m, c, 1):
+            new_nodes.append(node)
+            continue
+        m2, c2 = max(MIN_OUT_CHANNELS, _ceil(m, CHANNEL_ALIGN)), _ceil(c, CHANNEL_ALIGN)
+        padded = np.zeros((m2, c2, *w.shape[2:]), w.dtype)
+        padded[:m, :c] = w
+        name = node.name or node.output[0]
+        inits[node.input[1]].CopyFrom(numpy_helper.from_array(padded, node.input[1]))
+        if len(node.input) > 2 and node.input[2]:
+            b = numpy_helper.to_array(inits[node.input[2]])
+            inits[node.input[2]].CopyFrom(numpy_helper.from_array(np.pad(b, (0, m2 - m)), node.input[2]))
+        if c2 != c:
+            pads = numpy_helper.from_array(np.array([0, 0, 0, 0, 0, c2 - c, 0, 0], np.int64), f"{name}_channel_pads")
+            graph.initializer.append(pads)
+            padded_input = f"{name}_channel_padded_input"
+            new_nodes.append(helper.make_node("Pad", [node.input[0], pads.name], [padded_input], name=f"{name}_channel_pad", mode="constant"))
+            node.input[0] = padded_input
+        if m2 != m:
+            out = node.output[0]
+            node.output[0] = f"{out}_channel_padded"
+            new_nodes.append(node)
+            consts = [numpy_helper.from_array(np.array([v], np.int64), f"{name}_slice_{k}") for k, v in (("starts", 0), ("ends", m), ("axes", 1))]
+            graph.initializer.extend(consts)
+            new_nodes.append(helper.make_node("Slice", [node.output[0], *(t.name for t in consts)], [out], name=f"{name}_channel_slice"))
+        else:
+            new_nodes.append(node)
+        changed.append(name)
+    del graph.node[:]
+    graph.node.extend(new_nodes)
+    # The exporter records initializer shapes as value_info too: those of padded weights are stale.
+    resized = {i for n in new_nodes if n.op_type == "Conv" and (n.name or n.output[0]) in changed for i in n.input[1:]}
+    keep = [v for v in graph.value_info if v.name not in resized]
+    del graph.value_info[:]
+    graph.value_info.extend(keep)
+    return model, changed
+
+
+def integer_resizes(model: ModelProto) -> tuple[ModelProto, list[str]]:
+    """Rewrite (in place) every DequantizeLinear -> Resize -> QuantizeLinear chain whose Q and DQ
+    share one scale and zero point into a Resize of the quantized tensor; -> (the model, names
+    of the Resize nodes rewritten). ONNX Runtime keeps such a chain in float for a linear Resize
+    (it would round differently from float): three passes over the tensor in float instead of
+    one in uint8. The interpolation weights sum to 1, so with one scale and zero point both
+    compute the same interpolation, and the integer one differs by its rounding (at most one
+    quantization step, the size of the step Q rounds to anyway)."""
+    graph = model.graph
+    inits = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    consumers: dict[str, list] = {}
+    for n in graph.node:
+        for i in n.input:
+            consumers.setdefault(i, []).append(n)
+    outputs = {o.name for o in graph.output}
+
+    def same_params(a, b) -> bool:
+        return all(x in inits and y in inits and np.array_equal(inits[x], inits[y]) for x, y in zip(a.input[1:3], b.input[1:3]))
+
+    drop, changed = set(), []
+    for node in graph.node:
+        if node.op_type != "Resize":
+            continue
+        dq, users = producer.get(node.input[0]), consumers.get(node.output[0], [])
+        if dq is None or dq.op_type != "DequantizeLinear" or len(consumers.get(dq.output[0], [])) != 1 or dq.output[0] in outputs:
+            continue
+        if len(users) != 1 or users[0].op_type != "QuantizeLinear" or node.output[0] in outputs or len(dq.input) < 3 or len(users[0].input) < 3:
+            continue
+        q = users[0]
+        if not same_params(dq, q) or _attr(dq, "axis", 1) != _attr(q, "axis", 1) or inits[dq.input[1]].size != 1:
+            continue
+        node.input[0] = dq.input[0]
+        node.output[0] = q.output[0]
+        drop.update((id(dq), id(q)))
+        changed.append(node.name or node.output[0])
+    keep = [n for n in graph.node if id(n) not in drop]
+    del graph.node[:]
+    graph.node.extend(keep)
+    return model, changed
