@@ -22,7 +22,7 @@ import numpy as np
 from unified_net.core.preprocess import fit_scale
 from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced, encoded_size
 from unified_net.io.log_files import is_log, open_log
-from unified_net.io.log_reader import ImageMessage, LogReader
+from unified_net.io.log_reader import LOG_SUFFIXES, ImageMessage, LogReader
 
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg"}
 DEFAULT_TOPIC = "camera"  # topic name of frames from a folder or a video
@@ -181,7 +181,7 @@ class ImageSource:
             self.kind = "folder"
             self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
             if not self._files:
-                bags = sorted(p.name for p in self.path.iterdir() if p.suffix.lower() in (".mcap", ".db3"))
+                bags = sorted(p.name for p in self.path.iterdir() if p.suffix.lower() in LOG_SUFFIXES)
                 hint = f"; it holds {', '.join(bags)} but no metadata.yaml (not a rosbag2 folder): pass the file instead" if bags else ""
                 raise ImageSourceError(f"{self.path}: no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in this folder{hint}")
             if start_s is not None or end_s is not None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from unified_net.io.log_reader import MCAP_MAGIC, SQLITE_MAGIC, LogReader
+from unified_net.io.log_reader import LOG_SUFFIXES, MCAP_MAGIC, SQLITE_MAGIC, LogReader
 
 
 def _magic(path: Path, n: int) -> bytes:
@@ -23,7 +23,7 @@ def is_log(path: str | Path) -> bool:
     p = Path(path)
     if p.is_dir():
         return (p / "metadata.yaml").is_file()
-    if p.suffix.lower() in (".mcap", ".db3"):
+    if p.suffix.lower() in LOG_SUFFIXES:
         return True
     head = _magic(p, 16) if p.is_file() else b""
     return head.startswith(MCAP_MAGIC) or head == SQLITE_MAGIC

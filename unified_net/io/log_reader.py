@@ -29,6 +29,7 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 GEOMETRY_SCHEMAS = (CAMERA_INFO, TF_MESSAGE)
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
+LOG_SUFFIXES = (".mcap", ".db3")  # file names that are logs by name alone (lower case)
 NS_PER_S = 1_000_000_000
 
 

@@ -16,7 +16,7 @@ from pathlib import Path, PurePath
 import yaml
 from mcap.records import Channel, Message, Schema
 
-from unified_net.io.log_reader import SQLITE_MAGIC, LogReader, LogReadError, LogRecord
+from unified_net.io.log_reader import LOG_SUFFIXES, SQLITE_MAGIC, LogReader, LogReadError, LogRecord
 from unified_net.io.mcap_io import ROS2_SCHEMAS, McapImageReader
 
 
@@ -120,7 +120,7 @@ def open_rosbag2_folder(path: Path, topics: Sequence[str] | None = None) -> LogR
     problem (no or unreadable metadata.yaml, unknown storage, storage files missing)."""
     meta = path / "metadata.yaml"
     if not meta.is_file():
-        found = sorted(p.name for p in path.iterdir() if p.suffix.lower() in (".mcap", ".db3"))
+        found = sorted(p.name for p in path.iterdir() if p.suffix.lower() in LOG_SUFFIXES)
         hint = f"; it holds {', '.join(found)}: pass that file instead" if found else ""
         raise LogReadError(f"{path}: not a rosbag2 folder (no metadata.yaml){hint}")
     try:
