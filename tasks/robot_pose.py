@@ -120,6 +120,7 @@ class RobotPoseTask(Task):
             "robot pose (COCO keypoint AP, OKS sigma 0.4, maxDets 20):",
             "  " + " ".join(f"{m:>5}" for m in METRICS),
             "  " + " ".join(pct(result[m]) for m in METRICS),
+            f"  matched robots with a keypoint nearer a neighbour's: {pct(result.get('borrowing_robots')).strip()} % ({pct(result.get('borrowed_keypoints')).strip()} % of their keypoints)",
         ]
 
     def headline(self, result):

@@ -15,7 +15,7 @@ from unified_net.core.config import SourceConfig, load_config
 from unified_net.core.preprocess import letterbox
 from unified_net.core.results import Detection, RobotPose
 from unified_net.evaluation import EvaluationError
-from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, keypoint_ap, normalise_coco_ground_truth
+from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth
 from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
@@ -341,7 +341,7 @@ def test_eval_cli_writes_every_metric_as_a_fraction(tiny_checkpoint, shared_data
     assert rc == 0
     result = json.loads(out.read_text())
     assert result["num_images"] == 4
-    assert set(result["robot_pose"]) == set(METRICS)
+    assert set(result["robot_pose"]) == set(METRICS) | {"borrowed_keypoints", "borrowing_robots"}
     assert {"precision", "recall", "F1", "box_AP50", "per_class"} <= set(result["ball_goal"])
     assert set(result["field_lines"]["IoU"]) == {"background", "field", "lines"}
 
@@ -389,3 +389,20 @@ def test_eval_cli_picks_named_validation_sources_of_the_checkpoint(shared_data, 
     assert set(result["ball_goal"]["per_class"]) >= {"ball"}
     assert main(["eval", "--checkpoint", str(path), "--source", "nope", "--no-progress"]) == 2
     assert "bonn_ball, hrp" in capsys.readouterr().err
+
+
+def test_borrowed_keypoints_count_a_hand_taken_from_the_neighbour():
+    def pose(x, y):  # head, trunk, hands, feet of a 40x80 robot at (x, y)
+        return np.array([[x, y, 2], [x, y + 20, 2], [x - 15, y + 30, 2], [x + 15, y + 30, 2], [x - 8, y + 80, 2], [x + 8, y + 80, 2]], np.float64)
+
+    a, b = pose(100, 50), pose(150, 50)
+    evaluator = PoseEvaluator()
+    evaluator.add(640, 480, np.stack([a, b]), [])
+    gt = evaluator.ground_truth()
+    thief = a.copy()
+    thief[3, :2] = b[3, :2] + 1  # A's left hand on B's: grouping joined the wrong candidate
+    dets = [{"image_id": 1, "category_id": 1, "keypoints": thief.ravel().tolist(), "score": 0.9},
+            {"image_id": 1, "category_id": 1, "keypoints": b.ravel().tolist(), "score": 0.8}]
+    assert borrowed_keypoints(gt, dets) == {"borrowed_keypoints": 1 / 12, "borrowing_robots": 0.5}
+    assert borrowed_keypoints(gt, dets[1:]) == {"borrowed_keypoints": 0.0, "borrowing_robots": 0.0}
+    assert borrowed_keypoints(gt, []) == {"borrowed_keypoints": None, "borrowing_robots": None}

@@ -171,6 +171,59 @@ def keypoint_ap(gt: dict, detections: list[dict], backend: str = "faster", sigma
     raise ValueError(f"unknown COCO backend {backend!r}; use 'faster' or 'pycocotools'")
 
 
+def _oks(pred: np.ndarray, gt: np.ndarray, area: float, sigma: float = SIGMA) -> float:
+    """OKS of a (6, 3) prediction with a (6, 3) GT (labelled v > 0), as COCO computes it."""
+    labelled = gt[:, 2] > 0
+    if not labelled.any():
+        return 0.0
+    d2 = ((pred[labelled, :2] - gt[labelled, :2]) ** 2).sum(1)
+    return float(np.exp(-d2 / (2 * max(area, 1e-9) * (2 * sigma) ** 2)).mean())
+
+
+def borrowed_keypoints(gt: dict, detections: list[dict], min_oks: float = 0.5) -> dict[str, float | None]:
+    """How often a skeleton takes keypoints from a neighbour. Each image's detections, best
+    first, are matched one-to-one to the GT robot of highest OKS (at least min_oks); a keypoint
+    of a matched detection is borrowed when it lies closer to the same keypoint of another
+    labelled robot of the image than to its own robot's. Out: "borrowed_keypoints" (share of
+    the matched keypoints) and "borrowing_robots" (share of matched detections with any), None
+    when nothing matched."""
+    k = len(KEYPOINT_NAMES)
+    gts: dict[int, list[dict]] = {}
+    for a in gt["annotations"]:
+        if not a.get("iscrowd"):
+            gts.setdefault(a["image_id"], []).append(a)
+    dets: dict[int, list[dict]] = {}
+    for d in detections:
+        dets.setdefault(d["image_id"], []).append(d)
+    kept = borrowed = robots = borrowing = 0
+    for image_id, image_dets in dets.items():
+        truth = gts.get(image_id, [])
+        if not truth:
+            continue
+        gt_kps = [np.asarray(a["keypoints"], np.float64).reshape(k, 3) for a in truth]
+        taken: set[int] = set()
+        for d in sorted(image_dets, key=lambda d: -d["score"]):
+            pred = np.asarray(d["keypoints"], np.float64).reshape(k, 3)
+            scores = [(-1.0 if g in taken else _oks(pred, gt_kps[g], truth[g]["area"])) for g in range(len(truth))]
+            g = int(np.argmax(scores))
+            if scores[g] < min_oks:
+                continue
+            taken.add(g)
+            own = gt_kps[g]
+            here = (pred[:, 2] > 0) & (own[:, 2] > 0)
+            d_own = np.hypot(*(pred[:, :2] - own[:, :2]).T)
+            d_other = np.full(k, np.inf)
+            for h, other in enumerate(gt_kps):
+                if h != g:
+                    d_other = np.where(other[:, 2] > 0, np.minimum(d_other, np.hypot(*(pred[:, :2] - other[:, :2]).T)), d_other)
+            took = here & (d_other < d_own)
+            kept += int(here.sum())
+            borrowed += int(took.sum())
+            robots += 1
+            borrowing += int(took.any())
+    return {"borrowed_keypoints": borrowed / kept if kept else None, "borrowing_robots": borrowing / robots if robots else None}
+
+
 class PoseEvaluator:
     """Collects GT and decoded robots image by image, then computes keypoint AP once."""
 
@@ -194,4 +247,6 @@ class PoseEvaluator:
         return {"images": self.images, "annotations": self.annotations, "categories": [CATEGORY]}
 
     def result(self, backend: str = "faster") -> dict[str, float | None]:
-        return keypoint_ap(self.ground_truth(), self.detections, backend=backend, source="pose evaluation")
+        """The COCO metrics (METRICS) and the neighbour-borrowing shares (borrowed_keypoints)."""
+        gt = self.ground_truth()
+        return keypoint_ap(gt, self.detections, backend=backend, source="pose evaluation") | borrowed_keypoints(gt, self.detections)
