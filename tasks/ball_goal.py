@@ -112,7 +112,8 @@ class BallGoalTask(Task):
         return detection_report(result)
 
     def headline(self, result):
-        return {} if result.get("F1") is None else {"detection F1": result["F1"]}
+        out = {} if result.get("F1") is None else {"detection F1": result["F1"]}
+        return out | {f"F1 {c}": m["F1"] for c, m in result.get("per_class", {}).items() if m.get("F1") is not None}
 
 
 class BlobEvaluator:

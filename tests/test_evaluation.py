@@ -192,8 +192,6 @@ def _old_points_closest_first(ref, got, radius):
 
 
 def test_greedy_match_gives_what_the_three_old_matchers_gave():
-    from unified_net.export.quantize import _match_points
-
     rng = np.random.default_rng(0)
     for _ in range(400):
         n, m = rng.integers(0, 7, size=2)
@@ -210,7 +208,8 @@ def test_greedy_match_gives_what_the_three_old_matchers_gave():
         assert [(int(i), bool(match[i] >= 0)) for i in np.argsort(-scores, kind="stable")] == _old_boxes_by_score(boxes, list(scores), gt_boxes)
         ref = [tuple(p) for p in pred.astype(np.float32)]  # keypoints arrive as float32
         got = [tuple(p) for p in gt.astype(np.float32)]
-        assert _match_points(ref, got, radius) == _old_points_closest_first(ref, got, radius)
+        closest_first = int((greedy_match(point_distances(np.array(ref).reshape(-1, 2), np.array(got).reshape(-1, 2)), radius) >= 0).sum()) if ref and got else 0
+        assert closest_first == _old_points_closest_first(ref, got, radius)
 
 
 def test_detection_counts_and_unlabelled_classes():

@@ -183,25 +183,22 @@ def test_metadata_makes_the_onnx_file_self_contained(tiny, exported):
 
 
 def test_int8_quantization_close_to_fp32(tiny, exported, tmp_path):
-    from unified_net.export.quantize import CalibrationFrame, compare_int8, quantize_int8, split_holdout
+    from unified_net.export.onnx_export import relative_error
+    from unified_net.export.quantize import CalibrationFrame, compare_int8, quantize_int8
 
     _, cfg = tiny
-    frames = []
-    for s in make_toy_samples(12, seed=5):
-        x, lb = prepare(s.image, net_hw=HW)
-        frames.append(CalibrationFrame(s.image_id, x, lb, s))
-    calib, held = split_holdout(frames)
-    assert len(held) == 3 and len(calib) == 9
-    q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", calib)
-    int8 = OnnxRunner(q)
-    assert read_metadata(q)["graph"] == "int8" and int8.output_names == OnnxRunner(exported).output_names
-    result = compare_int8(OnnxRunner(exported), int8, held, cfg)
-    assert set(result.raw_relative_error) == set(int8.output_names)
-    assert max(result.raw_relative_error.values()) < 0.15, result.raw_relative_error
-    assert 0 < min(result.raw_relative_error.values())  # really quantized
-    assert result.agreement["detection_f1"] > 0.5
-    assert {"pose AP", "detection F1", "IoU field"} <= set(result.labelled)  # toy samples carry labels
-    assert any("on labels" in line for line in result.lines())
+    frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(9, seed=5)]
+    q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", frames)
+    fp32, int8 = OnnxRunner(exported), OnnxRunner(q)
+    assert read_metadata(q)["graph"] == "int8" and int8.output_names == fp32.output_names
+    x = prepare(make_toy_samples(1, seed=6)[0].image, net_hw=HW)[0]
+    errors = [relative_error(b, a) for a, b in zip(fp32(x).values(), int8(x).values())]
+    assert 0 < min(errors) and max(errors) < 0.15, errors  # really quantized, and close
+    result = compare_int8(fp32, int8, make_toy_samples(3, seed=6), cfg, "toy")
+    assert result.images == 3 and {"pose AP", "detection F1", "IoU field"} <= set(result.metrics)  # toy samples carry every label
+    lines = result.lines()
+    assert lines[0].startswith("INT8 vs FP32 on 3 labelled images (toy)") and len(lines) == 2 + len(result.metrics)
+    assert all(line.split()[-1] in ("PASS", "MISS") for line in lines[2:])
 
 
 def test_export_cli_with_int8(tiny, tmp_path, capsys):
@@ -215,10 +212,12 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
     parser = argparse.ArgumentParser()
     export_cli.add_arguments(parser)
     out = tmp_path / "model.onnx"
-    args = parser.parse_args(["--checkpoint", str(ckpt), "--out", str(out), "--height", "96", "--width", "128", "--int8", "--calib", str(folder)])
+    args = parser.parse_args(["--checkpoint", str(ckpt), "--out", str(out), "--height", "96", "--width", "128", "--int8", "--calib", str(folder),
+                              "--calib", "synthetic:generate", "--calib-frames", "10", "--compare", "synthetic:generate", "--compare-limit", "3"])
     assert export_cli.run(args) == 0
     text = capsys.readouterr().out
-    assert "INT8 vs FP32 on 2 held-out frames" in text and "agreement with FP32" in text
+    assert "calibrated on 10 frames" in text  # 5 from each --calib
+    assert "INT8 vs FP32 on 3 labelled images (synthetic:generate)" in text and "pose AP" in text and "F1 ball" in text
     assert read_metadata(out)["input"]["height"] == 96
     _, loaded, _ = load_runner(export_cli.int8_path(out))
     assert json.dumps(loaded.tasks, sort_keys=True) == json.dumps(cfg.tasks, sort_keys=True)
@@ -227,8 +226,8 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
 def test_export_cli_errors(tmp_path):
     parser = argparse.ArgumentParser()
     export_cli.add_arguments(parser)
-    with pytest.raises(ValueError, match="--calib"):
-        export_cli.run(parser.parse_args(["--checkpoint", "x.pt", "--out", str(tmp_path / "m.onnx"), "--int8"]))
+    with pytest.raises(ValueError, match="--calib and --compare belong to --int8"):
+        export_cli.run(parser.parse_args(["--checkpoint", "x.pt", "--out", str(tmp_path / "m.onnx"), "--calib", "synthetic:generate"]))
     with pytest.raises(CheckpointError, match="not found"):
         export_cli.run(parser.parse_args(["--checkpoint", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "m.onnx")]))
     bad = tmp_path / "bad.onnx"

@@ -13,6 +13,7 @@ from toy_data import make_toy_samples
 
 from unified_net.core.preprocess import prepare
 from unified_net.export.int8_graph import conv_fits_int8_kernel, pad_convs_for_int8
+from unified_net.export.onnx_export import read_metadata
 
 # Ops other than QLinear*/Nhwc* allowed in the optimised INT8 graph: layout and Q/DQ glue, the
 # heads' output slices and sigmoid, the stem's channel pad and the (uint8) Resize.
@@ -64,7 +65,8 @@ def test_quantized_graph_runs_in_int8(tiny, exported, tmp_path):  # noqa: F811
     q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", frames)
     _session(q, tmp_path / "optimized.onnx")
     opt = onnx.load(str(tmp_path / "optimized.onnx"))
-    ops = [n.op_type for n in opt.graph.node]
+    kept = set(read_metadata(q)["float_nodes"])  # the mixed-range concats and their convs, float by choice
+    ops = [n.op_type for n in opt.graph.node if n.name not in kept]
     assert "Conv" not in ops and "Concat" not in ops and "Add" not in ops and "MaxPool" not in ops and "Relu" not in ops, sorted(set(ops))
     others = {op for op in ops if not op.startswith(("QLinear", "Nhwc"))}
     assert others <= OTHER_OPS_ALLOWED, others - OTHER_OPS_ALLOWED
@@ -78,6 +80,44 @@ def test_quantized_graph_runs_in_int8(tiny, exported, tmp_path):  # noqa: F811
     resizes = [n for n in qdq.graph.node if n.op_type == "Resize"]
     assert resizes and all(producer.get(n.input[0]) != "DequantizeLinear" for n in resizes)
     assert ops.count("Resize") == len(resizes) and ops.count("DequantizeLinear") <= len(int8_outputs(opt)) + 2
+
+
+def test_concat_equalization_is_exact_and_evens_the_ranges(exported, tmp_path):  # noqa: F811
+    from unified_net.export.int8_graph import equalize_concats
+    from unified_net.export.quantize import CalibrationFrame, concat_channel_ranges
+
+    model = pad_convs_for_int8(onnx.load(str(exported)))[0]
+    frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(3, seed=5)]
+    ranges = concat_channel_ranges(model, frames)
+    assert ranges and all(r.ndim == 1 and (r >= 0).all() for r in ranges.values())
+    wide = {k: np.where(np.arange(len(r)) % 7 == 0, r * 100, r) for k, r in ranges.items()}  # every 7th channel 100x wider
+    model, changed = equalize_concats(model, wide)
+    assert changed, "the tiny decoder has conv -> [resize ->] concat -> conv chains"
+    onnx.save(model, str(tmp_path / "equalized.onnx"))
+    after = concat_channel_ranges(model, frames)
+    for name in changed:  # the wide channels now at most the median: no channel 100x the others
+        cat = next(n.output[0] for n in model.graph.node if (n.name or n.output[0]) == name)
+        assert after[cat].max() <= 2 * np.median(wide[cat]), cat
+    x = np.random.default_rng(0).standard_normal((1, 3, *HW)).astype(np.float32)
+    for u, v in zip(_session(exported).run(None, {"image": x}), _session(tmp_path / "equalized.onnx").run(None, {"image": x})):
+        np.testing.assert_allclose(v, u, rtol=0, atol=1e-4 * max(1.0, float(np.abs(u).max())))
+
+
+def test_mixed_range_concats_stay_float():
+    from onnx import TensorProto, helper
+    from onnxruntime.quantization.calibrate import CalibrationMethod, TensorsData
+
+    from unified_net.export.quantize import mixed_range_concats
+
+    w = numpy_helper.from_array(np.ones((4, 4, 1, 1), np.float32), "w")
+    nodes = [helper.make_node("Concat", ["wide", "narrow"], ["cat"], name="cat", axis=1), helper.make_node("Conv", ["cat", "w"], ["y"], name="conv"),
+             helper.make_node("Concat", ["wide", "wide2"], ["cat2"], name="cat2", axis=1), helper.make_node("Conv", ["cat2", "w"], ["y2"], name="conv2")]
+    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 2, 4, 4]) for n in ("wide", "narrow", "wide2")],
+                              [helper.make_tensor_value_info(n, TensorProto.FLOAT, None) for n in ("y", "y2")], [w])
+    span = {"wide": (-50.0, 60.0), "narrow": (0.0, 1.2), "wide2": (-10.0, 12.0), "cat": (-50.0, 60.0), "cat2": (-50.0, 60.0)}
+    ranges = TensorsData(CalibrationMethod.MinMax, {k: (np.float32(lo), np.float32(hi)) for k, (lo, hi) in span.items()})
+    # "narrow" would get 3 of the 255 levels: its concat and the conv reading it stay float; 10-12 x 2 of 110 is enough.
+    assert mixed_range_concats(helper.make_model(graph), ranges) == ["cat", "conv"]
 
 
 def int8_outputs(model: onnx.ModelProto) -> list[str]:

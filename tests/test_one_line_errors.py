@@ -89,6 +89,22 @@ def test_outputs_that_cannot_be_written_are_one_line(tmp_path, tiny_ckpt, capsys
     assert blocker.read_text() == "in the way"
 
 
+def test_bad_int8_data_fails_in_one_line_before_the_export(tmp_path, tiny_ckpt, capsys):
+    bad_log = tmp_path / "broken.mcap"
+    bad_log.write_bytes(b"\x89MCAP")  # 5 bytes: the start of a magic, nothing else
+    out = tmp_path / "m.onnx"
+    assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--int8", "--calib", str(bad_log), "--compare", "synthetic:generate"]) == 2
+    assert str(bad_log) in one_line(capsys)
+    # Comparison data without labels of the model's tasks is refused before the export too.
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(2):
+        cv2.imwrite(str(frames / f"{i}.png"), np.full((96, 128, 3), 90, np.uint8))
+    assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--int8", "--calib", str(frames), "--compare", f"images:{frames}"]) == 2
+    assert "carries no pose, detection or segmentation labels" in one_line(capsys)
+    assert sorted(tmp_path.iterdir()) == sorted([bad_log, frames])  # no output written
+
+
 def test_nan_weights_are_named_in_a_warning(tmp_path, repo_root, capsys):
     cfg = load_config(repo_root / "configs" / "tiny.yaml")
     model = UnifiedNet(cfg)

@@ -1,8 +1,9 @@
 """`unified-net export`: checkpoint -> ONNX (CPU-friendly FP32, optionally INT8).
 
 In: --checkpoint (.pt or .safetensors; default: the shipped model), --out MODEL.onnx, optional --height/--width (the
-recorded input size; the graph accepts any multiple of 32), --int8 --calib SRC.
-Out: MODEL.onnx (and MODEL.int8.onnx with --int8); prints the parity and INT8 accuracy checks.
+recorded input size; the graph accepts any multiple of 32), --int8 [--calib SRC ...] [--compare KIND:PATH ...].
+Out: MODEL.onnx (and MODEL.int8.onnx with --int8); prints the parity check and the table of
+INT8 against FP32 on labelled data.
 """
 
 from __future__ import annotations
@@ -21,8 +22,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=positive_int, help="input width recorded in the model (multiple of 32)")
     parser.add_argument("--published", action="store_true", help="export the graph as built (no BN folding / ConvT rewrite / channel padding)")
     parser.add_argument("--int8", action="store_true", help="also write an INT8 (static QDQ) model next to --out as NAME.int8.onnx")
-    parser.add_argument("--calib", help="calibration frames for --int8: KIND:PATH data spec (as eval --data), image folder, MCAP log or video")
-    parser.add_argument("--calib-frames", type=positive_int, default=64, help="at most this many calibration frames (every 4th is held out for the accuracy check)")
+    parser.add_argument(
+        "--calib", action="append", default=None, metavar="SRC",
+        help="calibration frames for --int8: KIND:PATH data spec (as eval --data), image folder, MCAP log or video (repeatable, an equal share "
+        "from each; default: the checkpoint config's data.train sources)",
+    )
+    parser.add_argument("--calib-frames", type=positive_int, default=128, help="at most this many calibration frames in all")
+    parser.add_argument(
+        "--compare", action="append", default=None, metavar="KIND:PATH",
+        help="labelled data on which --int8 compares INT8 with FP32 (repeatable; default: the checkpoint config's data.val sources)",
+    )
+    parser.add_argument("--compare-limit", type=positive_int, default=None, help="compare on at most this many images per --compare source")
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
@@ -30,31 +40,56 @@ def int8_path(out: Path) -> Path:
     return out.with_name(out.stem + ".int8.onnx")
 
 
+def _int8_data(args: argparse.Namespace, cfg, hw: tuple[int, int]):
+    """The calibration frames and the labelled comparison samples, read before any export
+    work so that bad data fails at once -> (frames, samples, where)."""
+    from unified_net.core.config import SourceConfig
+    from unified_net.decode.parser import FrameParser
+    from unified_net.evaluation.run import load_samples, tasks_to_evaluate
+    from unified_net.export.quantize import QuantizeError, as_source, calibration_frames
+
+    calib = args.calib or list(cfg.data.train)
+    if not calib:
+        raise QuantizeError(f"{args.checkpoint}: its config names no training sources (data.train); pass --calib SRC")
+    frames = calibration_frames(calib, hw, args.calib_frames)
+    limit = args.compare_limit or 100  # a count for synthetic:generate only; real sources give all unless limited
+    sources = [as_source(SourceConfig.parse_spec(s), limit) for s in args.compare] if args.compare else [as_source(s, limit) for s in cfg.data.val]
+    if not sources:
+        raise QuantizeError(f"{args.checkpoint}: its config names no validation sources (data.val); pass --compare KIND:PATH")
+    samples = []
+    for src in sources:  # each source capped on its own: every kind of label is compared
+        samples += load_samples([src], progress=False, limit=args.compare_limit)
+    where = ", ".join(src.name or f"{src.kind}:{src.path}" for src in sources)
+    tasks_to_evaluate(FrameParser(cfg.tasks), samples, where)  # data without labels of the model's tasks: refused now
+    return frames, samples, where
+
+
 def run(args: argparse.Namespace) -> int:
     from unified_net.export.onnx_export import default_input_size, export_onnx
     from unified_net.model.checkpoint import default_model_path, load_model
 
-    if args.int8 and not args.calib:
-        raise ValueError("--int8 needs --calib SRC (a KIND:PATH data spec, an image folder, an MCAP log or a video)")
+    if (args.calib or args.compare) and not args.int8:
+        raise ValueError("--calib and --compare belong to --int8")
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise ValueError(f"--out {out}: the file name must end in .onnx")
     args.checkpoint = args.checkpoint or str(default_model_path())
     outputs = {"--out": out} | ({"--int8 output": int8_path(out)} if args.int8 else {})
-    check_outputs(outputs, [args.checkpoint, args.calib], overwrite=args.overwrite)
+    check_outputs(outputs, [args.checkpoint, *(args.calib or [])], overwrite=args.overwrite)
     model, cfg = load_model(args.checkpoint)
     hw = default_input_size(cfg)
     if args.height or args.width:
         hw = (args.height or hw[0], args.width or hw[1])
+    data = _int8_data(args, cfg, hw) if args.int8 else None  # before the export: bad data costs no export work
     export_onnx(model, cfg, out, hw, fast=not args.published)
     print(f"wrote {out} ({'published' if args.published else 'CPU-friendly'} graph, recorded input {hw[1]}x{hw[0]}, ONNX Runtime matches torch)")
-    if args.int8:
-        from unified_net.export.quantize import calibration_frames, compare_int8, quantize_int8, split_holdout
+    if data is not None:
+        from unified_net.export.quantize import compare_int8, quantize_int8
         from unified_net.runtime.onnx_runner import OnnxRunner
 
-        calib, held = split_holdout(calibration_frames(args.calib, hw, args.calib_frames))
-        q = quantize_int8(out, int8_path(out), calib)
-        print(f"wrote {q} (INT8 QDQ, calibrated on {len(calib)} frames)")
-        for line in compare_int8(OnnxRunner(out), OnnxRunner(q), held, cfg).lines():
+        frames, samples, where = data
+        q = quantize_int8(out, int8_path(out), frames)
+        print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames)")
+        for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where).lines():
             print(line)
     return 0

@@ -12,6 +12,10 @@ heads' 2-7 channel output convs and the 3-channel stem conv were over half the I
 - a conv whose input channels are not a multiple of 4 reads its input through a zero Pad
   of the channel axis, the extra input channels having zero weights (the RGB stem: kept in
   FP32 instead, with its ReLU and max-pool, it measured slower);
+- a decoder Concat whose channels span very different ranges (up to 50x the median on real
+  frames) has them equalized: the widest channels divided in their producing convs, multiplied
+  back in the weights of the convs reading them (equalize_concats), so one per-tensor uint8
+  scale fits them all;
 - after quantization, DequantizeLinear -> bilinear Resize -> QuantizeLinear with one scale
   becomes a uint8 Resize (integer_resizes).
 
@@ -34,6 +38,16 @@ def _ceil(n: int, k: int) -> int:
 def _attr(node, name: str, default):
     a = next((a for a in node.attribute if a.name == name), None)
     return default if a is None else helper.get_attribute_value(a)
+
+
+def _index(graph) -> tuple[dict, dict[str, list], set[str]]:
+    """A graph -> (tensor -> its producing node, tensor -> the nodes reading it, graph output names)."""
+    producer = {o: n for n in graph.node for o in n.output}
+    readers: dict[str, list] = {}
+    for n in graph.node:
+        for i in n.input:
+            readers.setdefault(i, []).append(n)
+    return producer, readers, {o.name for o in graph.output}
 
 
 def conv_fits_int8_kernel(out_channels: int, in_channels_per_group: int, group: int) -> bool:
@@ -107,12 +121,7 @@ def integer_resizes(model: ModelProto) -> tuple[ModelProto, list[str]]:
     quantization step, the size of the step Q rounds to anyway)."""
     graph = model.graph
     inits = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
-    producer = {o: n for n in graph.node for o in n.output}
-    consumers: dict[str, list] = {}
-    for n in graph.node:
-        for i in n.input:
-            consumers.setdefault(i, []).append(n)
-    outputs = {o.name for o in graph.output}
+    producer, consumers, outputs = _index(graph)
 
     def same_params(a, b) -> bool:
         return all(x in inits and y in inits and np.array_equal(inits[x], inits[y]) for x, y in zip(a.input[1:3], b.input[1:3]))
@@ -136,4 +145,85 @@ def integer_resizes(model: ModelProto) -> tuple[ModelProto, list[str]]:
     keep = [n for n in graph.node if id(n) not in drop]
     del graph.node[:]
     graph.node.extend(keep)
+    return model, changed
+
+
+def _scale_readers(tensor: str, offset: int, scale: np.ndarray, inits: dict, users: dict, outputs: set, channels: dict[str, int], apply: bool) -> bool:
+    """Multiply, in every conv that reads `tensor` (directly or through Concats), the weights of
+    input channels offset.. by `scale`, so that the conv computes the same from the tensor
+    divided by `scale`; -> whether every reader could be (with apply=False: only checks)."""
+    if tensor in outputs or not users.get(tensor):
+        return False
+    for node in users[tensor]:
+        if node.op_type == "Concat" and _attr(node, "axis", 1) == 1:
+            start = offset
+            for i in node.input:  # channels of the inputs before this one (their sizes from the weights)
+                if i == tensor:
+                    break
+                start += channels.get(i, -(10**9))  # an input of unknown size: no offset, refused below
+            if start < 0 or not _scale_readers(node.output[0], start, scale, inits, users, outputs, channels, apply):
+                return False
+        elif node.op_type == "Relu":  # relu(x / s) = relu(x) / s for s > 0
+            if not _scale_readers(node.output[0], offset, scale, inits, users, outputs, channels, apply):
+                return False
+        elif node.op_type == "Conv" and node.input[0] == tensor and node.input[1] in inits:
+            w = numpy_helper.to_array(inits[node.input[1]])
+            group = _attr(node, "group", 1)
+            if group not in (1, w.shape[0]) or (group != 1 and w.shape[1] != 1):
+                return False
+            if apply:
+                w = w.copy()
+                sl = slice(offset, offset + len(scale))
+                if group == 1:
+                    w[:, sl] *= scale[None, :, None, None]
+                else:  # depthwise: output channel c reads input channel c
+                    w[sl] *= scale[:, None, None, None]
+                inits[node.input[1]].CopyFrom(numpy_helper.from_array(w, node.input[1]))
+        else:
+            return False
+    return True
+
+
+def equalize_concats(model: ModelProto, channel_ranges: dict[str, np.ndarray], alpha: float = 1.0) -> tuple[ModelProto, list[str]]:
+    """Rewrite (in place) every channel Concat whose inputs are convs (or bilinear Resizes of
+    convs) read by nothing else, and whose readers are convs (also through ReLUs and further Concats),
+    so that its channels span similar ranges: channel c of the producing conv is divided by
+    s_c = (r_c / median r) ** alpha where r_c > median (r_c its calibrated max |value|, from
+    `channel_ranges`: tensor -> per-channel range), and the readers' weights of that channel
+    multiplied by s_c. Exact in float; in INT8 the concat's one per-tensor scale then fits all
+    its channels (the decoder's widest channels reached -1570 on real frames beside laterals
+    of +-11). -> (the model, names of the Concats rewritten)."""
+    graph = model.graph
+    inits = {t.name: t for t in graph.initializer}
+    producer, users, outputs = _index(graph)
+    channels: dict[str, int] = {}  # tensor -> channel count, for the concat inputs walked
+    changed = []
+    for node in graph.node:
+        if node.op_type != "Concat" or _attr(node, "axis", 1) != 1 or node.output[0] not in channel_ranges:
+            continue
+        convs = []
+        for i in node.input:  # each input: Conv -> [Resize ->] this concat, nothing else reading them
+            src = producer.get(i)
+            if src is not None and src.op_type == "Resize" and len(users.get(src.input[0], [])) == 1:
+                src = producer.get(src.input[0])
+            ok = src is not None and src.op_type == "Conv" and src.input[1] in inits and _attr(src, "group", 1) == 1 and len(users.get(src.output[0], [])) == 1
+            convs.append(src if ok else None)
+            channels[i] = int(inits[src.input[1]].dims[0]) if ok else -(10**9)
+        if any(c is None for c in convs):
+            continue
+        r = np.maximum(np.asarray(channel_ranges[node.output[0]], np.float64), 1e-6)
+        if len(r) != sum(channels[i] for i in node.input):
+            continue
+        s = np.where(r > np.median(r), (r / np.median(r)) ** alpha, 1.0).astype(np.float32)
+        if s.max() < 2 or not _scale_readers(node.output[0], 0, s, inits, users, outputs, channels, apply=False):
+            continue  # nothing worth it, or a reader the channel scale cannot pass
+        _scale_readers(node.output[0], 0, s, inits, users, outputs, channels, apply=True)
+        start = 0
+        for i, conv in zip(node.input, convs):
+            part = s[start : start + channels[i]]
+            start += channels[i]
+            for name, shape in ((conv.input[1], (-1, 1, 1, 1)), *(((conv.input[2], (-1,)),) if len(conv.input) > 2 and conv.input[2] else ())):
+                v = numpy_helper.to_array(inits[name]) / part.reshape(shape)
+                inits[name].CopyFrom(numpy_helper.from_array(v.astype(np.float32), name))
+        changed.append(node.name or node.output[0])
     return model, changed

@@ -1,27 +1,27 @@
 """INT8 static quantization (QDQ) of an exported FP32 ONNX model, and its accuracy check.
 
-In: an FP32 .onnx from unified_net.export.onnx_export, calibration frames from a data spec
-("KIND:PATH" as in `eval --data`, e.g. `synthetic:generate`, `coco_keypoints:ann.json`) or an
-image folder / MCAP log / video. Out: an INT8 .onnx (weights per channel int8, activations
-uint8, QDQ format) with the same inputs, outputs and metadata, plus a comparison with FP32
-on the held-out part of the frames (every 4th frame; the rest calibrates).
+In: an FP32 .onnx from unified_net.export.onnx_export, calibration frames from data specs
+("KIND:PATH" as in `eval --data`, e.g. `synthetic:generate`, `coco_keypoints:ann.json`), image
+folders / MCAP logs / videos, or a config's sources (SourceConfig: its options and split), and
+labelled samples to compare on. Out: an INT8 .onnx (weights per channel int8, activations
+uint8, QDQ format) with the same inputs, outputs and metadata, and a table of the change of
+each headline metric (pose AP, detection F1 per class, IoU per class) against FP32.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from unified_net.core.config import Config
+from unified_net.core.config import Config, SourceConfig
 from unified_net.core.outputs import staged
 from unified_net.core.preprocess import Letterbox, prepare
-
-HOLDOUT_EVERY = 4  # every 4th frame is held out for the accuracy check
 
 
 class QuantizeError(ValueError):
@@ -38,46 +38,66 @@ class CalibrationFrame:
     sample: object | None = None
 
 
-def _iter_images(spec: str) -> Iterator[tuple[str, np.ndarray, object | None]]:
-    """(image id, BGR image, Sample or None) from a data spec or an image folder/log/video."""
-    path = Path(spec)
-    if path.exists():
+def as_source(spec: str | SourceConfig, count: int) -> str | SourceConfig:
+    """A --calib / --compare value -> an existing path (image folder, log, video) or a SourceConfig;
+    `synthetic:generate` without a count renders `count` scenes (what the caller takes)."""
+    if isinstance(spec, str):
+        if Path(spec).exists():
+            return spec
+        if ":" not in spec:
+            raise FileNotFoundError(f"{spec}: data not found (give an image folder, an MCAP log, a video or KIND:PATH)")
+        spec = SourceConfig.parse_spec(spec)
+    if spec.kind == "synthetic" and spec.path == "generate" and "count" not in spec.options:
+        spec = spec.model_copy(update={"options": {**spec.options, "count": count}})
+    return spec
+
+
+def _iter_images(source: str | SourceConfig, limit: int) -> Iterator[tuple[str, np.ndarray, object | None]]:
+    """(image id, BGR image, Sample or None): at most `limit` from one source (as_source)."""
+    if isinstance(source, str):
         from unified_net.io.image_sources import ImageSource
 
-        for frame in ImageSource(path):
+        for frame in ImageSource(Path(source)):
             if frame.image is not None:
                 yield frame.image_id, frame.image, None
         return
-    if ":" not in spec:
-        raise FileNotFoundError(f"{spec}: calibration data not found (give an image folder, an MCAP log, a video or KIND:PATH)")
-    from unified_net.core.config import SourceConfig
     from unified_net.data.sources import load_source
 
-    for sample in load_source(SourceConfig.parse_spec(spec), progress=False):
+    update = {"limit": limit if source.limit is None else min(limit, source.limit)}
+    for sample in load_source(source.model_copy(update=update), progress=False):
         yield sample.image_id, sample.image, sample
 
 
-def calibration_frames(spec: str, hw: tuple[int, int], limit: int = 64) -> list[CalibrationFrame]:
-    """Up to `limit` frames letterboxed to `hw` = (H, W) and normalised like the runners."""
+def _label(source: str | SourceConfig) -> str:
+    return source if isinstance(source, str) else f"{source.kind}:{source.path}"
+
+
+def calibration_frames(sources: Sequence[str | SourceConfig] | str, hw: tuple[int, int], limit: int = 128) -> list[CalibrationFrame]:
+    """Up to `limit` frames letterboxed to `hw` = (H, W) and normalised like the runners, an
+    equal share from each source (the first frames of each; a source with fewer gives what it has)."""
+    sources = [sources] if isinstance(sources, (str, SourceConfig)) else list(sources)
+    if not sources:
+        raise QuantizeError("no calibration sources given")
+    share = math.ceil(limit / len(sources))
+    resolved = [as_source(s, share) for s in sources]  # every spec checked before any frame is read
     frames = []
-    for image_id, image, sample in _iter_images(spec):
-        batch, lb = prepare(image, net_hw=hw)
-        frames.append(CalibrationFrame(image_id, batch, lb, sample))
-        if len(frames) >= limit:
-            break
+    for source in resolved:
+        got = 0
+        for image_id, image, sample in _iter_images(source, share):
+            batch, lb = prepare(image, net_hw=hw)
+            frames.append(CalibrationFrame(image_id, batch, lb, sample))
+            got += 1
+            if got >= share or len(frames) >= limit:
+                break
+        if got == 0:
+            raise QuantizeError(f"{_label(source)}: no usable frames for calibration")
     if len(frames) < 2:
-        raise QuantizeError(f"{spec}: {len(frames)} usable frames; calibration needs at least 2")
+        raise QuantizeError(f"{', '.join(map(_label, resolved))}: {len(frames)} usable frames; calibration needs at least 2")
     return frames
 
 
-def split_holdout(frames: list) -> tuple[list, list]:
-    """(calibration, held-out): every HOLDOUT_EVERY-th frame is held out, spread over the set."""
-    held = frames[HOLDOUT_EVERY - 1 :: HOLDOUT_EVERY] or frames[-1:]
-    calib = [f for f in frames if all(f is not h for h in held)]
-    return calib, held
-
-
 def _reader(frames: list[CalibrationFrame], input_name: str):
+    """The frames as ONNX Runtime's calibration data reader."""
     from onnxruntime.quantization import CalibrationDataReader
 
     class FrameReader(CalibrationDataReader):
@@ -91,11 +111,64 @@ def _reader(frames: list[CalibrationFrame], input_name: str):
     return FrameReader()
 
 
+def concat_channel_ranges(model, frames: list[CalibrationFrame]) -> dict[str, np.ndarray]:
+    """An ONNX model (ModelProto) and frames -> per channel max |value| of every channel Concat's
+    output over the frames (FP32), for int8_graph.equalize_concats."""
+    import onnx
+    import onnxruntime as ort
+
+    probe = onnx.ModelProto()
+    probe.CopyFrom(model)
+    names = [n.output[0] for n in probe.graph.node if n.op_type == "Concat" and n.output[0] not in {o.name for o in probe.graph.output}]
+    probe.graph.output.extend(onnx.helper.make_tensor_value_info(n, onnx.TensorProto.FLOAT, None) for n in names)
+    session = ort.InferenceSession(probe.SerializeToString(), providers=["CPUExecutionProvider"])
+    ranges: dict[str, np.ndarray] = {}
+    for f in frames:
+        for name, value in zip(names, session.run(names, {probe.graph.input[0].name: f.batch})):
+            if value.ndim == 4:
+                r = np.abs(value).max(axis=(0, 2, 3))
+                ranges[name] = r if name not in ranges else np.maximum(ranges[name], r)
+    return ranges
+
+
+CALIBRATION_CHUNK = 8  # frames per calibration pass: ORT holds all their intermediate tensors (tens of MB each)
+# The ops quantized (a BatchNormalization left standing, before a ReLU, not foldable, stays FP32).
+OP_TYPES = ["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"]
+# A Concat input whose calibrated range is under this share of the output's would get fewer than
+# about 255 * share uint8 levels in the shared per-tensor scale (the fed-back pose maps, 0..1.2,
+# beside decoder features of +-60 got 3 levels): such a Concat and its conv consumers stay float.
+MIN_RANGE_SHARE = 1 / 16
+
+
+def _span(ranges, name: str) -> float | None:
+    r = ranges.data.get(name) if name in ranges else None
+    return None if r is None else float(np.max(r.range_value[1]) - np.min(r.range_value[0]))
+
+
+def mixed_range_concats(model, ranges) -> list[str]:
+    """An ONNX model and its calibrated ranges (TensorsData) -> names of the Concats with an
+    input far narrower than the output (MIN_RANGE_SHARE) and of the Convs that read them: the
+    nodes to keep in float."""
+    keep = []
+    for node in model.graph.node:
+        if node.op_type != "Concat":
+            continue
+        out = _span(ranges, node.output[0])
+        spans = [_span(ranges, i) for i in node.input]
+        if out and any(s is not None and s < out * MIN_RANGE_SHARE for s in spans):
+            keep.append(node.name)
+            keep += [n.name for n in model.graph.node if n.op_type == "Conv" and node.output[0] in n.input]
+    return keep
+
+
 def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print) -> Path:
     """Static QDQ quantization calibrated (min/max) on `frames`, every conv padded to the fast
-    INT8 kernel's shape and the bilinear resizes in uint8 (int8_graph); metadata copied, graph "int8"."""
+    INT8 kernel's shape, the concats' channel ranges equalized and the bilinear resizes in uint8
+    (int8_graph), the concats still mixing ranges in float (mixed_range_concats); metadata
+    copied, graph "int8"."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization.calibrate import create_calibrator, save_tensors_data
 
     from unified_net.export.onnx_export import METADATA_PREFIX, write_metadata
 
@@ -116,18 +189,32 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
             log(f"quantization pre-processing skipped ({type(err).__name__}: {str(err)[:120]})")
             pre = fp32_path
         # Every conv in the shape of the fast INT8 kernel (int8_graph): exact, FP32 stays as exported.
-        from unified_net.export.int8_graph import integer_resizes, pad_convs_for_int8
+        from unified_net.export.int8_graph import equalize_concats, integer_resizes, pad_convs_for_int8
 
         padded = Path(tmp) / "padded.onnx"
-        onnx.save(pad_convs_for_int8(onnx.load(str(pre)))[0], str(padded))
+        padded_model = pad_convs_for_int8(onnx.load(str(pre)))[0]
+        # The decoder concats' channels on one scale (exact in float): their widest channels reach
+        # 50x the median on real frames, which a per-tensor uint8 scale cannot hold beside the rest.
+        padded_model = equalize_concats(padded_model, concat_channel_ranges(padded_model, frames))[0]
+        onnx.save(padded_model, str(padded))
+        # Calibrate once, choose the float nodes from the ranges, quantize with those ranges.
+        method = CalibrationMethod.MinMax
+        calibrator = create_calibrator(padded, OP_TYPES, augmented_model_path=str(Path(tmp) / "augmented.onnx"), calibrate_method=method)
+        for start in range(0, len(frames), CALIBRATION_CHUNK):  # ORT keeps every tensor of the frames of one call
+            calibrator.collect_data(_reader(frames[start : start + CALIBRATION_CHUNK], input_name))
+        ranges = calibrator.compute_data()
+        del calibrator
+        cache = Path(tmp) / "ranges.json"
+        save_tensors_data(ranges, cache)
+        keep_float = mixed_range_concats(padded_model, ranges)
+        props[METADATA_PREFIX + "float_nodes"] = json.dumps(keep_float)
         quantized = Path(tmp) / "int8.onnx"
         quantize_static(
-            str(padded), str(quantized), _reader(frames, input_name),
+            str(padded), str(quantized), None,
             quant_format=QuantFormat.QDQ, per_channel=True,
             activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,  # U8S8: the VNNI kernels
-            calibrate_method=CalibrationMethod.MinMax,
-            # A BatchNormalization left standing (before a ReLU, not foldable) stays FP32.
-            op_types_to_quantize=["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"],
+            calibrate_method=method, calibration_cache_path=str(cache),
+            op_types_to_quantize=OP_TYPES, nodes_to_exclude=keep_float,
             extra_options={"WeightSymmetric": True, "ActivationSymmetric": False},
         )
         # Bilinear resizes on the uint8 tensors (ORT keeps DQ -> Resize -> Q in float).
@@ -145,103 +232,29 @@ MAX_DROP = 0.01
 
 
 @dataclass
-class Agreement:
-    """INT8 against FP32 on the held-out frames. `agreement`: FP32's parsed results serve as
-    the reference (detection F1, segmentation IoU per class, the share of FP32 keypoints INT8
-    reproduces within the match distance). `labelled`: metric -> (FP32, INT8) from
-    unified_net.evaluation on the held-out frames that carry labels (empty without labels)."""
+class Comparison:
+    """INT8 against FP32 on labelled samples: metric -> (FP32, INT8), the headline numbers of
+    unified_net.evaluation (pose AP, detection F1 overall and per class, IoU per class)."""
 
-    frames: int
-    raw_relative_error: dict[str, float] = field(default_factory=dict)
-    agreement: dict[str, float] = field(default_factory=dict)
-    labelled: dict[str, tuple[float, float]] = field(default_factory=dict)
+    images: int
+    where: str
+    metrics: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
-        out = [f"INT8 vs FP32 on {self.frames} held-out frames"]
-        out += [f"  raw max relative error {k}: {v:.4f}" for k, v in self.raw_relative_error.items()]
-        out += [f"  agreement with FP32 results, {k}: {v:.4f}" for k, v in self.agreement.items()]
-        for k, (a, b) in self.labelled.items():
-            verdict = "PASS" if a - b <= MAX_DROP else "MISS"
-            out.append(f"  {k} on labels: FP32 {a:.4f}, INT8 {b:.4f} (change {b - a:+.4f}, allowed drop {MAX_DROP}) {verdict}")
-        if not self.labelled:
-            out.append("  (no labelled held-out frames: accuracy on labels not measured)")
+        """One table: a row per metric with both values, the change and PASS/MISS (drop <= MAX_DROP)."""
+        width = max([len(k) for k in self.metrics] + [6])
+        out = [f"INT8 vs FP32 on {self.images} labelled images ({self.where}); allowed drop {MAX_DROP}", f"  {'metric':<{width}}  FP32    INT8    change"]
+        for k, (a, b) in self.metrics.items():
+            out.append(f"  {k:<{width}}  {a:.4f}  {b:.4f}  {b - a:+.4f}  {'PASS' if a - b <= MAX_DROP else 'MISS'}")
         return out
 
 
-def _match_points(ref: list[tuple[float, float]], got: list[tuple[float, float]], radius: float) -> int:
-    """Reference and candidate points, radius -> the number of one-to-one matches within it (closest pairs first)."""
-    from unified_net.evaluation.detection import greedy_match
+def compare_int8(fp32_runner, int8_runner, samples: Sequence, cfg: Config, where: str = "comparison data") -> Comparison:
+    """Evaluate both runners on the labelled `samples` as `unified-net eval` does (test size
+    cfg.model.input.test_short_side) -> a Comparison of their headline numbers."""
+    from unified_net.evaluation.run import evaluate_samples, headline_numbers
 
-    if not ref or not got:
-        return 0
-    d = np.hypot(np.subtract.outer([p[0] for p in ref], [p[0] for p in got]), np.subtract.outer([p[1] for p in ref], [p[1] for p in got]))
-    return int((greedy_match(d, radius) >= 0).sum())
-
-
-def frame_agreement(ref_frames: list, got_frames: list, match_distance: float = 10.0) -> dict[str, float]:
-    """Parsed Frames (reference, candidate) -> detection F1, per-class IoU, keypoint recall
-    and robot-count agreement; a metric whose reference is empty on every frame is omitted."""
-    tp = n_ref = n_got = 0
-    kp_hit = kp_ref = robots_same = 0
-    inter: dict[int, int] = {}
-    union: dict[int, int] = {}
-    for ref, got in zip(ref_frames, got_frames):
-        for cls in {d.cls for d in ref.detections} | {d.cls for d in got.detections}:
-            r = [(d.x, d.y) for d in ref.detections if d.cls == cls]
-            g = [(d.x, d.y) for d in got.detections if d.cls == cls]
-            tp += _match_points(r, g, match_distance)
-            n_ref, n_got = n_ref + len(r), n_got + len(g)
-        for k in range(6):
-            r = [tuple(p.keypoints[k, :2]) for p in ref.robots if p.keypoints[k, 2] > 0]
-            g = [tuple(p.keypoints[k, :2]) for p in got.robots if p.keypoints[k, 2] > 0]
-            kp_hit += _match_points(r, g, match_distance)
-            kp_ref += len(r)
-        robots_same += len(ref.robots) == len(got.robots)
-        if ref.segmentation is not None and got.segmentation is not None:
-            for c in np.union1d(np.unique(ref.segmentation), np.unique(got.segmentation)):
-                a, b = ref.segmentation == c, got.segmentation == c
-                inter[int(c)] = inter.get(int(c), 0) + int((a & b).sum())
-                union[int(c)] = union.get(int(c), 0) + int((a | b).sum())
-    metrics: dict[str, float] = {}
-    if n_ref or n_got:
-        metrics["detection_f1"] = 2 * tp / max(1, n_ref + n_got)
-    if kp_ref:
-        metrics["keypoint_recall"] = kp_hit / kp_ref
-    if ref_frames and any(f.robots for f in ref_frames):
-        metrics["robot_count_agreement"] = robots_same / len(ref_frames)
-    from unified_net.core.vocab import SEGMENTATION_CLASSES
-
-    for c in sorted(union):
-        if union[c]:
-            metrics[f"iou_{SEGMENTATION_CLASSES[c]}"] = inter[c] / union[c]
-    return metrics
-
-
-def compare_int8(fp32_runner, int8_runner, frames: list[CalibrationFrame], cfg: Config, match_distance: float | None = None) -> Agreement:
-    """Run both runners on `frames` (the held-out part), compare raw maps and parsed frames."""
-    from unified_net.decode.parser import FrameParser
-    from unified_net.export.onnx_export import relative_error
-
-    parser = FrameParser(cfg.tasks)
-    if match_distance is None:
-        match_distance = float(cfg.tasks.get("ball_goal", {}).get("match_distance", 10.0))
-    errors: dict[str, float] = {}
-    ref_frames, got_frames = [], []
-    for f in frames:
-        a, b = fp32_runner(f.batch), int8_runner(f.batch)
-        for k in a:
-            errors[k] = max(errors.get(k, 0.0), relative_error(b[k], a[k]))
-        ref_frames += parser.parse(a, [f.letterbox])
-        got_frames += parser.parse(b, [f.letterbox])
-    result = Agreement(len(frames), errors, frame_agreement(ref_frames, got_frames, match_distance))
-    samples = [f.sample for f in frames if f.sample is not None]
-    if samples:
-        from unified_net.evaluation import EvaluationError
-        from unified_net.evaluation.run import evaluate_samples, headline_numbers
-
-        try:
-            a, b = (headline_numbers(evaluate_samples(r, cfg.tasks, samples, min(frames[0].batch.shape[2:]), "calibration hold-out"), cfg.tasks) for r in (fp32_runner, int8_runner))
-        except EvaluationError:  # held-out samples without labels of the model's tasks
-            a, b = {}, {}
-        result.labelled = {k: (a[k], b[k]) for k in a if k in b}
-    return result
+    size = cfg.model.input.test_short_side
+    a, b = (evaluate_samples(r, cfg.tasks, samples, size, where) for r in (fp32_runner, int8_runner))
+    ha, hb = headline_numbers(a, cfg.tasks), headline_numbers(b, cfg.tasks)
+    return Comparison(a["num_images"], where, {k: (ha[k], hb[k]) for k in ha if k in hb})
