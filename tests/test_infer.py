@@ -18,7 +18,6 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
 from unified_net.cli import main as cli
-from unified_net.core.preprocess import prepare
 from unified_net.decode.parser import FrameParser
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.mcap_io import NoImageTopicError, Ros2ImageWriter
@@ -81,9 +80,10 @@ def test_infer_writes_rrd_jsonl_and_mcap(tmp_path, tiny_ckpt, log_mcap, capsys):
 
     # The JSON results are the parser's on the same image: the pipeline only plumbs them.
     model, cfg = load_model(tiny_ckpt)
-    jpeg = next(make_reader(open(log_mcap, "rb")).iter_messages(topics=[CAM]))[2].data
-    image = cv2.imdecode(np.frombuffer(jpeg[jpeg.find(b"\xff\xd8"):], np.uint8), cv2.IMREAD_COLOR)
-    x, lb = prepare(image, short_side=cfg.model.input.test_short_side)
+    short = cfg.model.input.test_short_side
+    sf = next(iter(ImageSource(log_mcap, topics=[CAM], short_side=short)))
+    assert (sf.reduction, sf.image.shape) == (2, (180, 320, 3))  # 640x360 onto a 256x128 input: decoded at half size, as infer does
+    x, lb = infer.network_input(sf, short)
     direct = FrameParser(cfg.tasks).parse(TorchRunner(model)(x), [lb])[0]
     assert lines[0]["detections"] == [d.to_dict() for d in direct.detections]
 

@@ -33,7 +33,7 @@ from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import check_outputs, staged
-from unified_net.core.preprocess import fit_size, prepare
+from unified_net.core.preprocess import Letterbox, fit_size, prepare
 from unified_net.core.results import Frame
 from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.io.image_sources import ImageSource, SourceFrame
@@ -137,6 +137,16 @@ def all_finite(maps: dict) -> bool:
     return True
 
 
+def network_input(sf: SourceFrame, short_side: int) -> tuple[np.ndarray, Letterbox]:
+    """A decoded source frame -> ((1, 3, H, W) network input, Letterbox to its original
+    pixels); a frame decoded at reduced size gets the input size and mapping of the original."""
+    if sf.reduction > 1:
+        h, w = sf.original_hw
+        x, lb = prepare(sf.image, net_hw=fit_size(h, w, short_side))
+        return x, lb.of_original(h, w, sf.reduction)
+    return prepare(sf.image, short_side=short_side)
+
+
 class Pipeline:
     """Decode + preprocess (thread "decode") -> runner (this thread) -> parse + write (thread "write").
 
@@ -204,12 +214,7 @@ class Pipeline:
         summary.decoded += 1
         t0 = time.perf_counter()
         try:
-            if sf.reduction > 1:  # decoded smaller: the input size and the mapping are the original image's
-                h, w = sf.original_hw
-                x, lb = prepare(sf.image, net_hw=fit_size(h, w, self.short_side))
-                lb = lb.of_original(h, w, sf.reduction)
-            else:
-                x, lb = prepare(sf.image, short_side=self.short_side)
+            x, lb = network_input(sf, self.short_side)
         except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
             summary.skipped[str(err)] += 1
             return None
