@@ -9,9 +9,9 @@
 # - focal loss on the blob and keypoint heatmaps (sigmoid maps), limb MSE per target mass;
 # - started from the weights of the previous shipped model (train.init). Shipped model history:
 #   run 1 (MSE, 1248 steps from scratch), run 2 (this recipe with limb_weight 1, HRP weight 0.36,
-#   2186 steps from run 1, heatmap readouts fresh), run 3 (this file: limb_weight 3 and more HRP
+#   2186 steps from run 1, heatmap readouts fresh), run 3 (limb_weight 3 and more HRP
 #   samples, since pose is the weakest task and its limb maps stayed faint; 2200 steps from run 2),
-#   run 4 (this file: HRP share 0.50 and synthetic 0.15, lr 6e-4; 2400 steps from run 3).
+#   run 4 (this file: HRP share 0.50 and synthetic 0.15, lr 6e-4; stopped at 2203 of 2400 steps, from run 3).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
