@@ -60,10 +60,13 @@ def encoded_size(data: bytes) -> tuple[int, int] | None:
 _REDUCED_COLOR = {8: cv2.IMREAD_REDUCED_COLOR_8, 4: cv2.IMREAD_REDUCED_COLOR_4, 2: cv2.IMREAD_REDUCED_COLOR_2}
 
 
-def check_size(data: bytes, factor: int = 1) -> None:
-    """ImageTooLarge when the header declares more than MAX_PIXELS pixels (after dividing
-    each side by `factor`, the reduction it will be decoded at)."""
-    size = encoded_size(data)
+def check_size(data: bytes) -> None:
+    """ImageTooLarge when the header declares more than MAX_PIXELS pixels."""
+    _check_pixels(encoded_size(data), 1)
+
+
+def _check_pixels(size: tuple[int, int] | None, factor: int) -> None:
+    """ImageTooLarge when an image of `size` (w, h; None: unknown), decoded at 1/factor, has more than MAX_PIXELS."""
     if size is None:
         return
     decoded = -(-size[0] // factor) * -(-size[1] // factor)
@@ -88,19 +91,19 @@ def reduction(width: int, height: int, fit: Callable[[int, int], float]) -> int:
     return next((k for k in _REDUCED_COLOR if k * scale <= 1.0), 1)
 
 
-def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tuple[np.ndarray | None, int]:
-    """Encoded bytes -> (BGR image, reduction k): a JPEG is decoded at 1/k of its size (pixel
-    (x, y) of the result covers original pixels k*x .. k*x + k) where `fit` (original (h, w)
-    -> the scale the consumer resizes it by) allows; other formats and fit None at k = 1.
-    ImageTooLarge when even the reduced image is above the limit."""
+def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tuple[np.ndarray | None, int, tuple[int, int] | None]:
+    """Encoded bytes -> (BGR image, reduction k, original (w, h) when k > 1): a JPEG is decoded
+    at 1/k of its size (pixel (x, y) of the result covers original pixels k*x .. k*x + k) where
+    `fit` (original (h, w) -> the scale the consumer resizes it by) allows; other formats and
+    fit None at k = 1. ImageTooLarge when even the reduced image is above the limit."""
     if not data:
-        return None, 1
+        return None, 1, None
     size = encoded_size(data) if fit is not None and is_jpeg(data) else None
     factor = 1 if size is None else reduction(size[0], size[1], fit)
     if factor == 1:
-        return decode(data), 1
-    check_size(data, factor)
-    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _REDUCED_COLOR[factor]), factor
+        return decode(data), 1, None
+    _check_pixels(size, factor)
+    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _REDUCED_COLOR[factor]), factor, size
 
 
 def decode(data: bytes, flags: int = cv2.IMREAD_COLOR) -> np.ndarray | None:

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from unified_net.core.preprocess import fit_scale
-from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced, encoded_size
+from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced
 from unified_net.io.log_files import is_log, open_log
 from unified_net.io.log_reader import LOG_SUFFIXES, ImageMessage, LogReader
 
@@ -91,9 +91,8 @@ def decode_into(frame: SourceFrame, data: bytes, short_side: int | None) -> None
     would shrink by 2x or more is decoded at 1/2, 1/4 or 1/8 (frame.reduction) and
     frame.original_hw keeps its size. ImageTooLarge (a ValueError) above the pixel limit."""
     fit = None if short_side is None else (lambda h, w: fit_scale(h, w, short_side))
-    frame.image, frame.reduction = decode_reduced(data, fit)
-    if frame.reduction > 1:
-        size = encoded_size(data)
+    frame.image, frame.reduction, size = decode_reduced(data, fit)
+    if size is not None:
         frame.original_hw = (size[1], size[0])
 
 
