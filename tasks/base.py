@@ -74,6 +74,10 @@ class Task:
         """Whether the sample carries this task's labels (evaluation counts it)."""
         raise NotImplementedError
 
+    def evaluation_options(self) -> dict[str, Any]:
+        """The options evaluation decodes with (default: the task's own)."""
+        return self.opts.model_dump()
+
     def evaluator(self) -> TaskEvaluator:
         raise NotImplementedError
 

@@ -19,8 +19,8 @@ from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
 
-# The grouping options that `tune` chooses on validation data and the metadata lists.
-POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel")
+# The decoding options that `tune` chooses on validation data and the metadata lists.
+POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "min_score")
 
 
 class RobotPoseOptions(TaskOptions):
@@ -44,6 +44,9 @@ class RobotPoseOptions(TaskOptions):
     limb_min_share: float = Field(0.8, ge=0, le=1)
     limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
     peak_nms_kernel: int = Field(3, ge=1)  # keypoint peaks: NMS window in cells of the fused map (odd)
+    # Robots scored below this are not output. Evaluation decodes all of them for the AP (which
+    # ranks by score) and reports precision/recall/F1 at this threshold.
+    min_score: float = Field(0.0, ge=0, le=1)
 
     @field_validator("peak_nms_kernel")
     @classmethod
@@ -107,19 +110,25 @@ class RobotPoseTask(Task):
         return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=FLIP_ORDER, operating_points=points)
 
     def decode(self, maps, lb):
-        return self.codec.decode(maps, lb)
+        decoded = self.codec.decode(maps, lb)
+        return {"robots": tuple(r for r in decoded["robots"] if r.score >= self.opts.min_score)}
+
+    def evaluation_options(self):
+        return self.opts.model_dump() | {"min_score": 0.0}  # the AP ranks all robots; the evaluator applies min_score
 
     def is_labelled(self, sample):
         return sample.keypoints is not None
 
     def evaluator(self):
-        return KeypointEvaluator()
+        return KeypointEvaluator(self.opts.min_score)
 
     def report_lines(self, result):
         return [
             "robot pose (COCO keypoint AP, OKS sigma 0.4, maxDets 20):",
             "  " + " ".join(f"{m:>5}" for m in METRICS),
             "  " + " ".join(pct(result[m]) for m in METRICS),
+            f"  robots scored >= {result.get('min_score', 0.0):.2f} (OKS >= 0.5): "
+            + " ".join(f"{m} {pct(result.get(m)).strip()}" for m in ("precision", "recall", "F1")),
             f"  matched robots with a keypoint nearer a neighbour's: {pct(result.get('borrowing_robots')).strip()} % ({pct(result.get('borrowed_keypoints')).strip()} % of their keypoints)",
         ]
 
@@ -130,8 +139,8 @@ class RobotPoseTask(Task):
 class KeypointEvaluator:
     """COCO keypoint AP; crowd regions (valid == 0) are ignored regions of the ground truth."""
 
-    def __init__(self):
-        self.metrics = PoseEvaluator()
+    def __init__(self, min_score: float = 0.0):
+        self.metrics = PoseEvaluator(min_score)
 
     def add(self, sample, frame, lb):
         crowd = None if sample.valid is None else (sample.valid == 0)

@@ -15,7 +15,7 @@ from unified_net.core.config import SourceConfig, load_config
 from unified_net.core.preprocess import letterbox
 from unified_net.core.results import Detection, RobotPose
 from unified_net.evaluation import EvaluationError
-from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth
+from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth, robot_f1
 from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.evaluation.segmentation import ConfusionMatrix
@@ -340,7 +340,7 @@ def test_eval_cli_writes_every_metric_as_a_fraction(tiny_checkpoint, shared_data
     assert rc == 0
     result = json.loads(out.read_text())
     assert result["num_images"] == 4
-    assert set(result["robot_pose"]) == set(METRICS) | {"borrowed_keypoints", "borrowing_robots"}
+    assert set(result["robot_pose"]) == set(METRICS) | {"borrowed_keypoints", "borrowing_robots", "precision", "recall", "F1", "min_score"}
     assert {"precision", "recall", "F1", "box_AP50", "per_class"} <= set(result["ball_goal"])
     assert set(result["field_lines"]["IoU"]) == {"background", "field", "lines"}
 
@@ -390,10 +390,12 @@ def test_eval_cli_picks_named_validation_sources_of_the_checkpoint(shared_data, 
     assert "bonn_ball, hrp" in capsys.readouterr().err
 
 
-def test_borrowed_keypoints_count_a_hand_taken_from_the_neighbour():
-    def pose(x, y):  # head, trunk, hands, feet of a 40x80 robot at (x, y)
-        return np.array([[x, y, 2], [x, y + 20, 2], [x - 15, y + 30, 2], [x + 15, y + 30, 2], [x - 8, y + 80, 2], [x + 8, y + 80, 2]], np.float64)
+def pose(x, y):
+    """Head, trunk, hands, feet of a 40x80 robot at (x, y): (6, 3) x, y, v."""
+    return np.array([[x, y, 2], [x, y + 20, 2], [x - 15, y + 30, 2], [x + 15, y + 30, 2], [x - 8, y + 80, 2], [x + 8, y + 80, 2]], np.float64)
 
+
+def test_borrowed_keypoints_count_a_hand_taken_from_the_neighbour():
     a, b = pose(100, 50), pose(150, 50)
     evaluator = PoseEvaluator()
     evaluator.add(640, 480, np.stack([a, b]), [])
@@ -405,3 +407,24 @@ def test_borrowed_keypoints_count_a_hand_taken_from_the_neighbour():
     assert borrowed_keypoints(gt, dets) == {"borrowed_keypoints": 1 / 12, "borrowing_robots": 0.5}
     assert borrowed_keypoints(gt, dets[1:]) == {"borrowed_keypoints": 0.0, "borrowing_robots": 0.0}
     assert borrowed_keypoints(gt, []) == {"borrowed_keypoints": None, "borrowing_robots": None}
+
+
+def test_robot_f1_counts_matches_above_the_score_threshold_and_ignores_crowds():
+    a, b, ghost, in_crowd = pose(100, 50), pose(300, 50), pose(500, 300), pose(100, 300)
+    evaluator = PoseEvaluator()
+    crowd = np.zeros((480, 640), np.uint8)
+    crowd[280:400, 60:140] = 1  # an unlabelled robot around in_crowd
+    evaluator.add(640, 480, np.stack([a, b]), [], crowd)
+    gt = evaluator.ground_truth()
+
+    def det(kps, score):
+        return {"image_id": 1, "category_id": 1, "keypoints": kps.ravel().tolist(), "score": score}
+
+    dets = [det(a, 0.9), det(b + [3, 2, 0], 0.6), det(ghost, 0.3), det(in_crowd, 0.2)]
+    assert robot_f1(gt, dets, 0.0) == {"precision": 2 / 3, "recall": 1.0, "F1": 0.8, "min_score": 0.0}  # the crowd's robot counts neither way
+    assert robot_f1(gt, dets, 0.5) == {"precision": 1.0, "recall": 1.0, "F1": 1.0, "min_score": 0.5}
+    assert robot_f1(gt, dets, 0.7) == {"precision": 1.0, "recall": 0.5, "F1": 2 / 3, "min_score": 0.7}
+    assert robot_f1(gt, [], 0.0)["recall"] == 0.0 and robot_f1(gt, [], 0.0)["precision"] is None
+    far = b.copy()
+    far[:, :2] += 60  # nowhere near B at OKS 0.5: a false robot and a missed one
+    assert robot_f1(gt, [det(a, 0.9), det(far, 0.8)], 0.0)["F1"] == 0.5

@@ -9,7 +9,7 @@ from test_recipe import tiny_tree
 from toy_data import make_toy_samples
 
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points
+from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
 from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
@@ -51,7 +51,12 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
     assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS
     # The pose sweep: the threshold grid at the current window, then every other window.
     pose_rows = report[report.index(next(line for line in report if "best AP" in line)) + 3 :]
-    assert len([r for r in pose_rows if r.startswith("| ")]) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1
+    grid_rows = pose_rows[: pose_rows.index("")]
+    assert len(grid_rows) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1
+    # Then the robot min score by F1, one row per value.
+    score_rows = pose_rows[pose_rows.index("") + 3 :]
+    assert len([r for r in score_rows if r.startswith("| 0.")]) == len(MIN_SCORES)
+    assert chosen["robot_pose"]["min_score"] in MIN_SCORES
     assert any("best F1" in line for line in report) and any("best AP" in line for line in report)
     # The chosen threshold is at least as good as any other on the same data, class by class.
     best = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": thresholds}}, samples, cfg.model.input.test_short_side)
@@ -59,6 +64,28 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
         other = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": t}}, samples, cfg.model.input.test_short_side)
         for c in ("ball", "robot"):
             assert (best["ball_goal"]["per_class"][c]["F1"] or 0) >= (other["ball_goal"]["per_class"][c]["F1"] or 0) - 1e-9
+
+
+def test_min_score_drops_robots_from_the_output_but_not_from_the_ap(trained):
+    model, cfg = load_model(trained)
+    samples = make_toy_samples(6, seed=11)
+    runner, size = TorchRunner(model), cfg.model.input.test_short_side
+    results = {t: evaluate_samples(runner, {"robot_pose": {**cfg.tasks["robot_pose"], "peak_threshold": 0.05, "min_score": t}}, samples, size)["robot_pose"] for t in (0.0, 0.3, 1.0)}
+    assert results[0.0]["AP"] == results[0.3]["AP"] == results[1.0]["AP"]  # the AP ranks all robots
+    assert results[1.0]["precision"] is None and results[1.0]["recall"] == 0.0  # no robot scores 1.0
+    assert results[0.0]["recall"] > 0.0
+
+    from unified_net.core.preprocess import prepare
+    from unified_net.decode.parser import FrameParser
+
+    batch, lb = prepare(samples[0].image, short_side=size)
+    outputs = runner(batch)
+    every = FrameParser({"robot_pose": {**cfg.tasks["robot_pose"], "peak_threshold": 0.05}}).parse(outputs, [lb])[0].robots
+    assert every, "the toy model finds robots"
+    cut = sorted(r.score for r in every)[len(every) // 2]
+    kept = FrameParser({"robot_pose": {**cfg.tasks["robot_pose"], "peak_threshold": 0.05, "min_score": cut}}).parse(outputs, [lb])[0].robots
+    assert [r.score for r in kept] == [r.score for r in every if r.score >= cut]
+    assert len(kept) < len(every) or min(r.score for r in every) >= cut
 
 
 @pytest.mark.parametrize("suffix", [".pt", ".safetensors"])

@@ -4,7 +4,8 @@ In: ground truth as a COCO keypoint dict (images, annotations with keypoints (18
 x, y, v for vocab.KEYPOINT_NAMES), iscrowd, area) and detections as COCO result dicts
 (image_id, category_id, keypoints, score), both in original-image pixels.
 Out: {"AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L"} as
-fractions, None where undefined. OKS with sigma 0.4 for all 6 keypoints, maxDets 20, GT area =
+fractions, None where undefined (and from PoseEvaluator the borrowing shares and the robots'
+precision/recall/F1 at a score threshold). OKS with sigma 0.4 for all 6 keypoints, maxDets 20, GT area =
 the tight box around the labelled keypoints; crowd regions are ignored (dets on them count
 neither way). faster-coco-eval computes the numbers; pycocotools is the second implementation
 (backend="pycocotools") that a test holds it to.
@@ -180,54 +181,97 @@ def _oks(pred: np.ndarray, gt: np.ndarray, area: float, sigma: float = SIGMA) ->
     return float(np.exp(-d2 / (2 * max(area, 1e-9) * (2 * sigma) ** 2)).mean())
 
 
-def borrowed_keypoints(gt: dict, detections: list[dict], min_oks: float = 0.5) -> dict[str, float | None]:
-    """How often a skeleton takes keypoints from a neighbour. Each image's detections, best
-    first, are matched one-to-one to the GT robot of highest OKS (at least min_oks); a keypoint
-    of a matched detection is borrowed when it lies closer to the same keypoint of another
-    labelled robot of the image than to its own robot's. Out: "borrowed_keypoints" (share of
-    the matched keypoints) and "borrowing_robots" (share of matched detections with any), None
-    when nothing matched."""
+def greedy_matches(gt: dict, detections: list[dict], min_oks: float = 0.5):
+    """Each image's detections, best first, matched one-to-one to the free GT robot of highest
+    OKS (at least min_oks). Yields (detection, (6, 3) keypoints, the image's GT robots (list of
+    (6, 3)), matched GT index or None, the image's crowd boxes [x, y, w, h]). Best first, so a
+    score threshold keeps the matches of the detections above it."""
     k = len(KEYPOINT_NAMES)
     gts: dict[int, list[dict]] = {}
+    crowds: dict[int, list[list[float]]] = {}
     for a in gt["annotations"]:
-        if not a.get("iscrowd"):
+        if a.get("iscrowd"):
+            crowds.setdefault(a["image_id"], []).append(a["bbox"])
+        else:
             gts.setdefault(a["image_id"], []).append(a)
     dets: dict[int, list[dict]] = {}
     for d in detections:
         dets.setdefault(d["image_id"], []).append(d)
-    kept = borrowed = robots = borrowing = 0
     for image_id, image_dets in dets.items():
         truth = gts.get(image_id, [])
-        if not truth:
-            continue
         gt_kps = [np.asarray(a["keypoints"], np.float64).reshape(k, 3) for a in truth]
         taken: set[int] = set()
         for d in sorted(image_dets, key=lambda d: -d["score"]):
             pred = np.asarray(d["keypoints"], np.float64).reshape(k, 3)
             scores = [(-1.0 if g in taken else _oks(pred, gt_kps[g], truth[g]["area"])) for g in range(len(truth))]
-            g = int(np.argmax(scores))
-            if scores[g] < min_oks:
+            g = int(np.argmax(scores)) if scores else None
+            if g is None or scores[g] < min_oks:
+                yield d, pred, gt_kps, None, crowds.get(image_id, [])
                 continue
             taken.add(g)
-            own = gt_kps[g]
-            here = (pred[:, 2] > 0) & (own[:, 2] > 0)
-            d_own = np.hypot(*(pred[:, :2] - own[:, :2]).T)
-            d_other = np.full(k, np.inf)
-            for h, other in enumerate(gt_kps):
-                if h != g:
-                    d_other = np.where(other[:, 2] > 0, np.minimum(d_other, np.hypot(*(pred[:, :2] - other[:, :2]).T)), d_other)
-            took = here & (d_other < d_own)
-            kept += int(here.sum())
-            borrowed += int(took.sum())
-            robots += 1
-            borrowing += int(took.any())
+            yield d, pred, gt_kps, g, crowds.get(image_id, [])
+
+
+def borrowed_keypoints(gt: dict, detections: list[dict], min_oks: float = 0.5) -> dict[str, float | None]:
+    """How often a skeleton takes keypoints from a neighbour. Of the detections matched by
+    `greedy_matches`, a keypoint is borrowed when it lies closer to the same keypoint of another
+    labelled robot of the image than to its own robot's. Out: "borrowed_keypoints" (share of
+    the matched keypoints) and "borrowing_robots" (share of matched detections with any), None
+    when nothing matched."""
+    k = len(KEYPOINT_NAMES)
+    kept = borrowed = robots = borrowing = 0
+    for _, pred, gt_kps, g, _ in greedy_matches(gt, detections, min_oks):
+        if g is None:
+            continue
+        own = gt_kps[g]
+        here = (pred[:, 2] > 0) & (own[:, 2] > 0)
+        d_own = np.hypot(*(pred[:, :2] - own[:, :2]).T)
+        d_other = np.full(k, np.inf)
+        for h, other in enumerate(gt_kps):
+            if h != g:
+                d_other = np.where(other[:, 2] > 0, np.minimum(d_other, np.hypot(*(pred[:, :2] - other[:, :2]).T)), d_other)
+        took = here & (d_other < d_own)
+        kept += int(here.sum())
+        borrowed += int(took.sum())
+        robots += 1
+        borrowing += int(took.any())
     return {"borrowed_keypoints": borrowed / kept if kept else None, "borrowing_robots": borrowing / robots if robots else None}
+
+
+def _in_boxes(pred: np.ndarray, boxes: list[list[float]]) -> bool:
+    """Whether the centroid of a (6, 3) prediction's present keypoints lies in one of the boxes."""
+    present = pred[:, 2] > 0
+    if not present.any() or not boxes:
+        return False
+    x, y = pred[present, :2].mean(0)
+    return any(bx <= x <= bx + bw and by <= y <= by + bh for bx, by, bw, bh in boxes)
+
+
+def robot_f1(gt: dict, detections: list[dict], min_score: float, min_oks: float = 0.5) -> dict[str, float | None]:
+    """Robots as detections at a score threshold: the detections with score >= min_score,
+    matched by `greedy_matches` (OKS >= min_oks); unmatched ones on a crowd box count neither
+    way, labelled GT robots left unmatched are misses. Out: "precision", "recall", "F1" (None
+    where undefined) and "min_score"."""
+    tp = fp = 0
+    for d, pred, _, g, crowd in greedy_matches(gt, detections, min_oks):
+        if d["score"] < min_score:
+            continue
+        if g is not None:
+            tp += 1
+        elif not _in_boxes(pred, crowd):
+            fp += 1
+    labelled = sum(1 for a in gt["annotations"] if not a.get("iscrowd") and a.get("num_keypoints", 0) > 0)
+    precision = tp / (tp + fp) if tp + fp else None
+    recall = tp / labelled if labelled else None
+    f1 = 2 * tp / (2 * tp + fp + labelled - tp) if (tp + fp + labelled) else None
+    return {"precision": precision, "recall": recall, "F1": f1, "min_score": float(min_score)}
 
 
 class PoseEvaluator:
     """Collects GT and decoded robots image by image, then computes keypoint AP once."""
 
-    def __init__(self) -> None:
+    def __init__(self, min_score: float = 0.0) -> None:
+        self.min_score = min_score  # the F1 counts the robots scored at least this
         self.images: list[dict] = []
         self.annotations: list[dict] = []
         self.detections: list[dict] = []
@@ -247,6 +291,8 @@ class PoseEvaluator:
         return {"images": self.images, "annotations": self.annotations, "categories": [CATEGORY]}
 
     def result(self, backend: str = "faster") -> dict[str, float | None]:
-        """The COCO metrics (METRICS) and the neighbour-borrowing shares (borrowed_keypoints)."""
+        """The COCO metrics (METRICS) over all robots, the neighbour-borrowing shares
+        (borrowed_keypoints) and precision/recall/F1 of the robots at min_score (robot_f1)."""
         gt = self.ground_truth()
-        return keypoint_ap(gt, self.detections, backend=backend, source="pose evaluation") | borrowed_keypoints(gt, self.detections)
+        ap = keypoint_ap(gt, self.detections, backend=backend, source="pose evaluation")
+        return ap | borrowed_keypoints(gt, self.detections) | robot_f1(gt, self.detections, self.min_score)

@@ -6,7 +6,9 @@ once per image; the decoding options are swept over its cached outputs:
 - ball_goal: one blob threshold per class, the one with the best F1 on that class;
 - robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
   combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window, again
-  by AP (a second stage, not the full product: each evaluation decodes every image).
+  by AP (a second stage, not the full product: each evaluation decodes every image); last the
+  robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which ranks all
+  robots, does not depend on it: `infer` users see the robots above it).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
 """
 
@@ -25,6 +27,7 @@ PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
 LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
 LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
 PEAK_NMS_KERNELS = (3, 5, 7)
+MIN_SCORES = tuple(round(float(t), 2) for t in np.arange(0.0, 0.601, 0.05))
 
 
 def _fmt(value: float | None) -> str:
@@ -55,7 +58,7 @@ def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> t
 def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
     """Grid over the grouping thresholds at the options' NMS window, then over the window at the
     best thresholds -> the options with the best AP (ties: the first, i.e. the lowest
-    thresholds, then the window first tried)."""
+    thresholds, then the window first tried); then the robot min score with the best F1."""
     best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | AP | AP50 | AR |", "|---|---|---|---|---|---|---|"]
 
     def trial_of(trial: dict) -> None:
@@ -74,7 +77,16 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
     for k in PEAK_NMS_KERNELS:
         if k != kernel and thresholds is not None:  # None: no AP anywhere, nothing to refine
             trial_of({**thresholds, "peak_nms_kernel": k})
-    return best, lines
+    if best is None:
+        return best, lines
+    lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
+    rows = []
+    for t in MIN_SCORES:
+        r = evaluate({"robot_pose": {**options, **best, "min_score": t}})["robot_pose"]
+        rows.append((t, r["F1"]))
+        lines.append(f"| {t:.2f} | {_fmt(r['precision'])} | {_fmt(r['recall'])} | {_fmt(r['F1'])} |")
+    t, f1 = max(rows, key=lambda row: (row[1] or 0.0, row[0]))  # ties: the higher threshold
+    return {**best, "min_score": t if f1 is not None else float(options.get("min_score", 0.0))}, lines
 
 
 def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation") -> tuple[dict[str, dict], list[str]]:
@@ -95,5 +107,5 @@ def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequ
     if "robot_pose" in baseline:
         options, lines = choose_pose_options(evaluate, task_options["robot_pose"])
         chosen["robot_pose"] = options
-        report += [f"robot_pose: grouping thresholds (best AP): {options}", *lines, ""]
+        report += [f"robot_pose: grouping thresholds (best AP) and robot min score (best F1): {options}", *lines, ""]
     return chosen, report

@@ -55,8 +55,8 @@ def evaluate_samples(
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
     tasks = tasks_to_evaluate(FrameParser(task_options), samples, where, only)
-    parser = FrameParser({t.name: task_options[t.name] for t in tasks})
-    evaluators = {t.name: t.evaluator() for t in parser.tasks}
+    parser = FrameParser({t.name: t.evaluation_options() for t in tasks})
+    evaluators = {t.name: t.evaluator() for t in tasks}
     counted = 0
     for index, sample in enumerate(tqdm(samples, desc="eval", disable=not progress, dynamic_ncols=True)):
         wanted = [t.name for t in parser.tasks if t.is_labelled(sample)]
