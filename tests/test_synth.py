@@ -17,7 +17,7 @@ from unified_net.cli.main import main as cli_main
 from unified_net.core.config import SourceConfig
 from unified_net.core.vocab import KEYPOINT_NAMES
 from unified_net.synth.camera import Camera
-from unified_net.synth.dataset import SyntheticSource, load_synthetic, write_dataset
+from unified_net.synth.dataset import DEFAULT_SCENES, SyntheticSource, load_synthetic, write_dataset
 from unified_net.synth.field import SynthError
 from unified_net.synth.ground import ground_and_walls
 from unified_net.synth.match import GROUND_TRUTH_TOPIC, IMAGE_TOPIC, render_match
@@ -252,7 +252,10 @@ def test_generate_source_is_lazy_and_reproducible():
     with pytest.raises(SynthError, match="unknown option"):
         load_synthetic(SourceConfig(kind="synthetic", path="generate", options={"count": 2, "colour": "red"}))
     with pytest.raises(SynthError, match="count"):
-        load_synthetic(SourceConfig(kind="synthetic", path="generate", options={}))
+        load_synthetic(SourceConfig(kind="synthetic", path="generate", options={"count": "many"}))
+    # Without a count (`eval --data synthetic:generate`): the limit, else DEFAULT_SCENES.
+    assert len(load_synthetic(SourceConfig(kind="synthetic", path="generate", limit=7))) == 7
+    assert len(load_synthetic(SourceConfig(kind="synthetic", path="generate"))) == DEFAULT_SCENES
 
 
 def _read_match(path):

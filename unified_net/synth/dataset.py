@@ -125,14 +125,18 @@ def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, 
     return out / ANNOTATIONS_FILE
 
 
+DEFAULT_SCENES = 100
+
+
 def _generate_options(cfg: SourceConfig) -> dict:
     allowed = {"count", "seed", "width", "height", "league"}
     unknown = sorted(set(cfg.options) - allowed)
     if unknown:
         raise SynthError(f"source synthetic:{cfg.path}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(allowed))})")
-    if "count" not in cfg.options:
-        raise SynthError(f"source synthetic:{cfg.path}: options.count (how many scenes) is required")
     opts = dict(cfg.options)
+    # Without a count (e.g. `eval --data synthetic:generate`): the source's limit, else as many
+    # scenes as configs/unified.yaml validates on.
+    opts.setdefault("count", cfg.limit if cfg.limit is not None else DEFAULT_SCENES)
     for key in ("count", "seed", "width", "height"):
         if key in opts and not isinstance(opts[key], int):
             raise SynthError(f"source synthetic:{cfg.path}: options.{key} must be an integer, got {opts[key]!r}")
@@ -141,7 +145,7 @@ def _generate_options(cfg: SourceConfig) -> dict:
 
 def load_synthetic(cfg: SourceConfig) -> Sequence[Sample]:
     """A synthetic source. cfg.path "generate": scenes rendered on the fly, options count
-    (required), seed, width, height, league -> a lazy SyntheticSource. Otherwise cfg.path
+    (default: cfg.limit, else DEFAULT_SCENES), seed, width, height, league -> a lazy SyntheticSource. Otherwise cfg.path
     is a folder written by write_dataset -> the decoded samples (cfg.limit applies)."""
     if cfg.path == "generate":
         source = SyntheticSource(**_generate_options(cfg))

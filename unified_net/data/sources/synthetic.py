@@ -4,8 +4,8 @@ Reads: nothing (cfg.path "generate": scenes rendered on the fly) or a folder wri
 unified_net.synth.dataset.write_dataset (COCO JSON, images/, masks/).
 Yields: the renderer's samples (detection boxes, keypoints, seg); split and limit apply like
 to any source. With split all and path generate the lazy scene list comes back as is.
-Options (checked by unified_net.synth.dataset): count (required), seed, width, height, league
-for "generate"; none for a folder.
+Options (checked by unified_net.synth.dataset): count (default: the source's
+limit, else 100), seed, width, height, league for "generate"; none for a folder.
 """
 
 from __future__ import annotations
