@@ -226,7 +226,7 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
 def test_export_cli_errors(tmp_path):
     parser = argparse.ArgumentParser()
     export_cli.add_arguments(parser)
-    with pytest.raises(ValueError, match="--calib and --compare belong to --int8"):
+    with pytest.raises(ValueError, match="--calib, --compare and --int8-float belong to --int8"):
         export_cli.run(parser.parse_args(["--checkpoint", "x.pt", "--out", str(tmp_path / "m.onnx"), "--calib", "synthetic:generate"]))
     with pytest.raises(CheckpointError, match="not found"):
         export_cli.run(parser.parse_args(["--checkpoint", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "m.onnx")]))

@@ -139,3 +139,32 @@ def test_padded_weights_are_zero_beyond_the_original(exported):  # noqa: F811
             w0, w1 = shapes[n.input[1]], new[n.input[1]]
             m, c = w0.shape[:2]
             assert np.array_equal(w1[:m, :c], w0) and not w1[m:].any() and not w1[:, c:].any()
+
+
+def test_float_modules_keep_their_tensors_float(tiny, exported, tmp_path):  # noqa: F811
+    from unified_net.export.quantize import CalibrationFrame, QuantizeError, module_float_nodes, quantize_int8
+
+    with pytest.raises(QuantizeError, match="heads.pose: no layer"):
+        module_float_nodes(onnx.load(str(exported)), ["heads.pose"])
+
+    frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(4, seed=5)]
+    plain = onnx.load(str(quantize_int8(exported, tmp_path / "plain.int8.onnx", frames, log=lambda *_: None)))
+    mixed = onnx.load(str(quantize_int8(exported, tmp_path / "mixed.int8.onnx", frames, log=lambda *_: None, float_modules=["decoder"])))
+
+    def decoder_convs(model):  # decoder conv -> (its weight straight from an initializer, its output quantized)
+        producer = {o: n for n in model.graph.node for o in n.output}
+        readers = {}
+        for n in model.graph.node:
+            for i in n.input:
+                readers.setdefault(i, []).append(n.op_type)
+        out = {}
+        for n in (n for n in model.graph.node if n.op_type == "Conv"):
+            w = producer.get(n.input[1])  # a DequantizeLinear of the int8 weights, or none: float weights
+            if (n.input[1] if w is None else w.input[0]).startswith("decoder."):
+                out[n.name] = (w is None, "QuantizeLinear" in readers.get(n.output[0], []))
+        return out
+
+    assert decoder_convs(plain) and all(not float_w and quantized for float_w, quantized in decoder_convs(plain).values())
+    assert decoder_convs(mixed).keys() == decoder_convs(plain).keys()
+    assert all(float_w and not quantized for float_w, quantized in decoder_convs(mixed).values()), decoder_convs(mixed)
+    assert set(decoder_convs(mixed)) <= set(read_metadata(tmp_path / "mixed.int8.onnx")["float_nodes"])

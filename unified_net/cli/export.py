@@ -33,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="labelled data on which --int8 compares INT8 with FP32 (repeatable; default: the checkpoint config's data.val sources)",
     )
     parser.add_argument("--compare-limit", type=positive_int, default=None, help="compare on at most this many images per --compare source")
+    parser.add_argument(
+        "--int8-float", action="append", default=None, metavar="MODULE",
+        help="keep this model module in float in the --int8 model (repeatable; e.g. decoder, heads, heads.robot_pose: its layers and the "
+        "ops between them); --int8-float decoder --int8-float heads: pose AP within 1 point of FP32, at 1.2x FP32's speed instead of 1.9x (README)",
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
@@ -68,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.export.onnx_export import default_input_size, export_onnx
     from unified_net.model.checkpoint import default_model_path, load_model
 
-    if (args.calib or args.compare) and not args.int8:
-        raise ValueError("--calib and --compare belong to --int8")
+    if (args.calib or args.compare or args.int8_float) and not args.int8:
+        raise ValueError("--calib, --compare and --int8-float belong to --int8")
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise ValueError(f"--out {out}: the file name must end in .onnx")
@@ -88,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         from unified_net.runtime.onnx_runner import OnnxRunner
 
         frames, samples, where = data
-        q = quantize_int8(out, int8_path(out), frames)
+        q = quantize_int8(out, int8_path(out), frames, float_modules=args.int8_float or ())
         print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames)")
         for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where).lines():
             print(line)

@@ -161,11 +161,40 @@ def mixed_range_concats(model, ranges) -> list[str]:
     return keep
 
 
-def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print) -> Path:
+def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
+    """An ONNX model and model-module prefixes (e.g. "decoder", "heads.robot_pose": the start of
+    the weights' names) -> names of the quantizable nodes to keep in float: every node with a
+    weight of such a module, and every weightless node (ReLU, Concat, Resize, ...) all of whose
+    tensor inputs come from nodes kept in float. Keeping a tensor in float needs its producer
+    and all its readers float: ONNX Runtime puts one Q/DQ pair on a tensor as soon as one
+    reader is quantized (the heads share the decoder output)."""
+    prefixes = tuple(p.rstrip(".") + "." for p in prefixes)
+    inits = {t.name for t in model.graph.initializer}
+    for p in prefixes:
+        if not any(i.startswith(p) for i in inits):
+            modules = sorted({i.split(".")[0] for i in inits if i.endswith((".weight", ".bias"))})
+            raise QuantizeError(f"--int8-float {p[:-1]}: no layer of the model is named so (its modules: {', '.join(modules)}; e.g. decoder, heads.robot_pose)")
+    float_tensors: set[str] = set()
+    names = []
+    for node in model.graph.node:  # in topological order
+        params = [i for i in node.input if i in inits and i.endswith((".weight", ".bias"))]  # not a Resize's scales, a Slice's ends
+        activations = [i for i in node.input if i and i not in inits]
+        if params:
+            keep = any(p.startswith(prefixes) for p in params)
+        else:
+            keep = bool(activations) and all(i in float_tensors for i in activations)
+        if keep:
+            float_tensors.update(node.output)
+            if node.op_type in OP_TYPES:
+                names.append(node.name)
+    return names
+
+
+def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] = ()) -> Path:
     """Static QDQ quantization calibrated (min/max) on `frames`, every conv padded to the fast
     INT8 kernel's shape, the concats' channel ranges equalized and the bilinear resizes in uint8
-    (int8_graph), the concats still mixing ranges in float (mixed_range_concats); metadata
-    copied, graph "int8"."""
+    (int8_graph), the concats still mixing ranges in float (mixed_range_concats), and the nodes of
+    `float_modules` (module_float_nodes, e.g. ["decoder", "heads"]) in float; metadata copied, graph "int8"."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.calibrate import create_calibrator, save_tensors_data
@@ -206,7 +235,7 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
         del calibrator
         cache = Path(tmp) / "ranges.json"
         save_tensors_data(ranges, cache)
-        keep_float = mixed_range_concats(padded_model, ranges)
+        keep_float = list(dict.fromkeys(mixed_range_concats(padded_model, ranges) + module_float_nodes(padded_model, float_modules)))
         props[METADATA_PREFIX + "float_nodes"] = json.dumps(keep_float)
         quantized = Path(tmp) / "int8.onnx"
         quantize_static(
