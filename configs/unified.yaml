@@ -11,8 +11,7 @@
 #   run 1 (MSE, 1248 steps from scratch), run 2 (this recipe with limb_weight 1, HRP weight 0.36,
 #   2186 steps from run 1, heatmap readouts fresh), run 3 (limb_weight 3 and more HRP
 #   samples, since pose is the weakest task and its limb maps stayed faint; 2200 steps from run 2),
-#   run 4 (HRP share 0.50 and synthetic 0.15, lr 6e-4; stopped at 2203 of 2400 steps, from run 3),
-#   run 5 (this file: the same mix, lr 5e-4, 2400 steps from run 4; the losses were still falling).
+#   run 4 (this file: HRP share 0.50 and synthetic 0.15, lr 6e-4; stopped at 2203 of 2400 steps, from run 3).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -56,7 +55,7 @@ train:
   epochs: 100               # the schedule is max_steps long: about 2 epochs of 1093 steps
   max_steps: 2400
   batch_size: 16
-  lr: 5.0e-4
+  lr: 6.0e-4
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
