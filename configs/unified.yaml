@@ -13,7 +13,9 @@
 #   samples, since pose is the weakest task and its limb maps stayed faint; 2200 steps from run 2),
 #   run 4 (this file: HRP share 0.50 and synthetic 0.15, lr 6e-4; stopped at 2203 of 2400 steps, from run 3).
 #   Run 5, this recipe again from run 4 at lr 5e-4 (2381 steps), did not improve validation
-#   (HRP pose AP 53.8 vs 55.3) and was not shipped.
+#   (HRP pose AP 53.8 vs 55.3) and was not shipped. It replayed run 4's two epochs draw for draw (the same config and
+#   seed), and the augmentation then repeated within an epoch (fixed since). A run that continues
+#   from shipped weights should set a new train.seed, so that it does not replay the last one.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18

@@ -45,8 +45,10 @@ class RobotPoseOptions(TaskOptions):
     limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
     peak_nms_kernel: int = Field(3, ge=1)  # keypoint peaks: NMS window in cells of the fused map (odd)
     # Robots scored below this are not output. Evaluation decodes all of them for the AP (which
-    # ranks by score) and reports precision/recall/F1 at this threshold.
-    min_score: float = Field(0.0, ge=0, le=1)
+    # ranks by score) and reports precision/recall/F1 at this threshold; `tune` chooses it. The
+    # default: within 1 F1 point of the best on validation for the run-4 and run-5 models (best
+    # 0.25 and 0.15; at 0, half the output robots were false).
+    min_score: float = Field(0.2, ge=0, le=1)
 
     @field_validator("peak_nms_kernel")
     @classmethod

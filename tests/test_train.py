@@ -141,3 +141,21 @@ def test_validation_reports_task_metrics_and_keeps_the_best_by_ap(tmp_path):
     assert 0.0 <= val[-1]["val.robot_pose.AP"] <= 1.0
     assert (tmp_path / "best.pt").is_file()
     assert read_checkpoint(tmp_path / "best.pt")["best"] == pytest.approx(val[-1]["val.robot_pose.AP"])
+
+
+def test_repeats_of_an_oversampled_sample_get_fresh_augmentations(tmp_path):
+    tree = yaml.safe_load(yaml.safe_dump(TINY))
+    tree["data"]["augment"] = {"enabled": True}
+    cfg = validate_tree(tree)
+    one, seven = make_toy_samples(1, seed=3), make_toy_samples(7, seed=4)
+    # Equal weights over 1 + 7 samples: the single sample is drawn 4 times per epoch.
+    trainer = Trainer(cfg, tmp_path, train_sources=[one, seven], progress=False, log=lambda *a: None)
+    loader, _, _ = trainer.batches()
+    keys = [key for chunk in loader.batch_sampler for key in chunk if key[0] == 0]
+    assert len(keys) == 4 and len({draw for _, draw in keys}) == 4
+    images = [trainer.train_set[key][0] for key in keys]
+    for a in range(4):
+        for b in range(a + 1, 4):
+            assert not torch.equal(torch.as_tensor(images[a]), torch.as_tensor(images[b])), "two draws of one sample got the same augmentation"
+    # The same draw is the same augmentation (workers, ranks and resumed runs agree).
+    assert torch.equal(torch.as_tensor(trainer.train_set[keys[0]][0]), torch.as_tensor(images[0]))

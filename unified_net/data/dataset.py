@@ -1,8 +1,13 @@
 """Samples -> network-ready tensors: augmentation, per-task target encoding, collation.
 
-Item i of an epoch: (image (3, H, W) float32, {task: {target: ndarray}}), where (H, W) is the
-training canvas. The augmentation RNG is seeded by (seed, epoch, i), so any worker, any
-rank and a resumed run draw exactly the same augmentation for the same item.
+Item (i, d) of an epoch: sample i augmented for draw d, the draw's position in the epoch's
+global order -> (image (3, H, W) float32, {task: {target: ndarray}}), where (H, W) is the
+training canvas; item i alone means (i, i). The augmentation RNG is seeded by (seed, epoch, d),
+so any worker, any rank and a resumed run draw exactly the same augmentation for the same draw,
+and a sample drawn several times in one epoch (an oversampled source: HumanoidRobotPose about
+10 times per epoch in configs/unified.yaml) gets a fresh augmentation each time. Seeding by i
+gave its copies one augmentation per epoch, which the network learnt by heart: the training
+loss tripled at each new epoch.
 """
 
 from __future__ import annotations
@@ -54,15 +59,16 @@ class TaskDataset(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.samples)
 
-    def prepare(self, sample: Sample, index: int) -> Sample:
+    def prepare(self, sample: Sample, draw: int) -> Sample:
         from unified_net.data.augment import fit_sample
 
         if self.augmenter is None:
             return fit_sample(sample, self.hw)
-        return self.augmenter(sample, self.augmenter.rng(self.epoch, index))
+        return self.augmenter(sample, self.augmenter.rng(self.epoch, draw))
 
-    def __getitem__(self, index: int):
-        s = self.prepare(self.samples[index], index)
+    def __getitem__(self, key: int | tuple[int, int]):
+        index, draw = key if isinstance(key, tuple) else (key, key)
+        s = self.prepare(self.samples[index], draw)
         image = normalize(s.image)[0]
         targets = {name: task.encode(s, self.hw) for name, task in self.tasks.items()}
         return image, targets

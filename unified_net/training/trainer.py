@@ -279,7 +279,9 @@ class Trainer:
         self.sampler.set_epoch(self.epoch)
         self.train_set.set_epoch(self.epoch)
         self.consumed = self.sampler.position
-        order = list(iter(self.sampler))
+        # (sample, draw): the draw's place in the epoch's global order seeds its augmentation,
+        # so the repeats of an oversampled sample differ (see data.dataset).
+        order = [(int(i), (self.consumed + k) * self.world + self.rank) for k, i in enumerate(self.sampler)]
         bs = self.local_batch
         chunks = [order[i : i + bs] for i in range(0, len(order), bs)]
         if self.consumed == 0:
