@@ -200,16 +200,15 @@ def greedy_matches(gt: dict, detections: list[dict], min_oks: float = 0.5):
     for image_id, image_dets in dets.items():
         truth = gts.get(image_id, [])
         gt_kps = [np.asarray(a["keypoints"], np.float64).reshape(k, 3) for a in truth]
+        crowd = crowds.get(image_id, [])
         taken: set[int] = set()
         for d in sorted(image_dets, key=lambda d: -d["score"]):
             pred = np.asarray(d["keypoints"], np.float64).reshape(k, 3)
             scores = [(-1.0 if g in taken else _oks(pred, gt_kps[g], truth[g]["area"])) for g in range(len(truth))]
-            g = int(np.argmax(scores)) if scores else None
-            if g is None or scores[g] < min_oks:
-                yield d, pred, gt_kps, None, crowds.get(image_id, [])
-                continue
-            taken.add(g)
-            yield d, pred, gt_kps, g, crowds.get(image_id, [])
+            g = int(np.argmax(scores)) if scores and max(scores) >= min_oks else None
+            if g is not None:
+                taken.add(g)
+            yield d, pred, gt_kps, g, crowd
 
 
 def borrowed_keypoints(gt: dict, detections: list[dict], min_oks: float = 0.5) -> dict[str, float | None]:

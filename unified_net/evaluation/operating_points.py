@@ -73,12 +73,12 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
     kernel = options.get("peak_nms_kernel", 3)
     for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
         trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, "peak_nms_kernel": kernel})
+    if best is None:  # no AP anywhere: nothing to refine
+        return best, lines
     thresholds = best
     for k in PEAK_NMS_KERNELS:
-        if k != kernel and thresholds is not None:  # None: no AP anywhere, nothing to refine
+        if k != kernel:
             trial_of({**thresholds, "peak_nms_kernel": k})
-    if best is None:
-        return best, lines
     lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
     rows = []
     for t in MIN_SCORES:
