@@ -16,6 +16,7 @@
 #   (HRP pose AP 53.8 vs 55.3) and was not shipped. It replayed run 4's two epochs draw for draw (the same config and
 #   seed), and the augmentation then repeated within an epoch (fixed since). A run that continues
 #   from shipped weights should set a new train.seed, so that it does not replay the last one.
+#   Run 6: this recipe from run 4's weights with fresh augmentations per draw and seed 6.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -63,7 +64,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 0
+  seed: 6                   # run 6: a new seed, so that it does not replay run 4's draws
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
