@@ -91,3 +91,12 @@ def test_bench_train_rows_side_by_side(tmp_path, capsys):
         assert r["samples_per_s"] > 0 and 0 < r["share_of_ceiling"] == pytest.approx(r["gflops_per_s"] / 370, rel=0.02)
     printed = capsys.readouterr().out
     assert "whole training step vs network step alone" in printed and "train-network" in printed
+
+
+def test_interleaved_medians_time_blocks_after_an_untimed_call():
+    calls: list[str] = []
+    fns = {k: (lambda x, k=k: calls.append(k)) for k in ("a", "b")}
+    ms = bench.interleaved_medians(fns, None, runs=6, warmup=1, block=3)
+    assert set(ms) == {"a", "b"} and all(v >= 0 for v in ms.values())
+    # warm-up a, b; then per round and variant one untimed call and 3 timed ones, 2 rounds
+    assert calls == ["a", "b"] + (["a"] * 4 + ["b"] * 4) * 2

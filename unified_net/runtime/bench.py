@@ -147,18 +147,25 @@ def _random_frames(hw: tuple[int, int], n: int = 8):
     return frames
 
 
-def interleaved_medians(fns: dict[str, object], x: np.ndarray, runs: int, warmup: int) -> dict[str, float]:
-    """Median ms per callable, timed round-robin (one call of each per round) so that load
-    from other processes on a shared machine hits every variant alike."""
+def interleaved_medians(fns: dict[str, object], x: np.ndarray, runs: int, warmup: int, block: int = 5) -> dict[str, float]:
+    """Median ms per callable over `runs` timed calls, in rounds of `block` back-to-back
+    calls per callable, so that load from other processes on a shared machine hits every
+    variant alike. Each block starts with one untimed call: an ONNX Runtime session keeps its
+    workers spinning for a while after a call, and one call of each variant in turn (the old
+    protocol) made every call compete with the previous session's spinning workers, which
+    cost the short INT8 call most."""
     for fn in fns.values():
         for _ in range(warmup):
             fn(x)
     times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(runs):
+    block = max(1, min(block, runs))
+    for _ in range(-(-runs // block)):
         for k, fn in fns.items():
-            t0 = time.perf_counter()
-            fn(x)
-            times[k].append((time.perf_counter() - t0) * 1e3)
+            fn(x)  # untimed: the previous variant's workers wind down
+            for _ in range(block):
+                t0 = time.perf_counter()
+                fn(x)
+                times[k].append((time.perf_counter() - t0) * 1e3)
     return {k: statistics.median(v) for k, v in times.items()}
 
 
