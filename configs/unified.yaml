@@ -48,6 +48,8 @@ data:
     - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: val,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
     - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: val}
+    # hand-labelled ball / goal-post / robot boxes on bonn_seg's val images (real AdultSize goal posts)
+    - {kind: torso21, path: configs/labels/bonn_seg_val_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes}
     - {kind: synthetic, path: generate, name: synthetic_val, options: {count: 100, seed: 7, width: 640, height: 480}}
   augment:
     scale_reference: inference

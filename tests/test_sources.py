@@ -297,6 +297,19 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
     assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes
 
 
+def test_hand_labelled_bonn_seg_boxes_cover_its_val_split(shared_data, repo_root):
+    """configs/labels/bonn_seg_val_boxes.yaml (TORSO-21 format) loads on the real images, labels
+    exactly bonn_seg's validation images (no training image validated on) and every box lies
+    inside its image."""
+    labels = load("torso21", repo_root / "configs" / "labels" / "bonn_seg_val_boxes.yaml", images=str(shared_data / "bonn_seg" / "image"))
+    val = load("seg_masks", shared_data / "bonn_seg", split="val")
+    assert sorted(s.image_id for s in labels) == sorted(Path(s.image_id).name for s in val)
+    assert Counter(c for s in labels for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
+    for s in labels:
+        assert set(s.box_classes) <= s.det_labelled
+        assert (s.boxes[:, :2] >= 0).all() and (s.boxes[:, 2] <= s.width).all() and (s.boxes[:, 3] <= s.height).all()
+
+
 def test_malformed_yolo_label_names_file_and_line(shared_data, tmp_path):
     shutil.copytree(shared_data / "yoeo_custom", tmp_path / "yoeo", ignore=shutil.ignore_patterns("yoeo_segmentations"))
     label = next((tmp_path / "yoeo" / "labels").glob("*.txt"))
