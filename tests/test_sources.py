@@ -297,15 +297,25 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
     assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes
 
 
-def test_hand_labelled_bonn_seg_boxes_cover_its_val_split(shared_data, repo_root):
-    """configs/labels/bonn_seg_val_boxes.yaml (TORSO-21 format) loads on the real images, labels
-    exactly bonn_seg's validation images (no training image validated on) and every box lies
-    inside its image."""
-    labels = load("torso21", repo_root / "configs" / "labels" / "bonn_seg_val_boxes.yaml", images=str(shared_data / "bonn_seg" / "image"))
-    val = load("seg_masks", shared_data / "bonn_seg", split="val")
-    assert sorted(s.image_id for s in labels) == sorted(Path(s.image_id).name for s in val)
-    assert Counter(c for s in labels for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
-    for s in labels:
+def test_hand_labelled_bonn_seg_boxes(shared_data, repo_root):
+    """configs/labels/bonn_seg_{val,train}_boxes.yaml (TORSO-21 format) load on the real images;
+    the val file labels exactly bonn_seg's validation images, the train file only training
+    images recorded in another minute than any of them (no near-duplicate validated on), and
+    every box lies inside its image."""
+    def boxes(split):
+        path = repo_root / "configs" / "labels" / f"bonn_seg_{split}_boxes.yaml"
+        return load("torso21", path, images=str(shared_data / "bonn_seg" / "image"))
+
+    val, train = boxes("val"), boxes("train")
+    val_images = sorted(Path(s.image_id).name for s in load("seg_masks", shared_data / "bonn_seg", split="val"))
+    assert sorted(s.image_id for s in val) == val_images
+    def minute(name: str) -> str:  # 2019-07-05-01-22 of 2019-07-05-01-22-38-816.jpg
+        return name[:16]
+
+    assert not {minute(s.image_id) for s in train} & {minute(n) for n in val_images}
+    assert Counter(c for s in val for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
+    assert Counter(c for s in train for c in s.box_classes) == {"ball": 53, "goalpost": 29, "robot": 21}
+    for s in [*val, *train]:
         assert set(s.box_classes) <= s.det_labelled
         assert (s.boxes[:, :2] >= 0).all() and (s.boxes[:, 2] <= s.width).all() and (s.boxes[:, 3] <= s.height).all()
 
