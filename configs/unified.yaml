@@ -53,6 +53,8 @@ data:
     - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: val}
     # hand-labelled ball / goal-post / robot boxes on bonn_seg's val images (real AdultSize goal posts)
     - {kind: torso21, path: configs/labels/bonn_seg_val_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes}
+    # the same on ../shared/data/frames: other teams' KidSize robots (9 frames)
+    - {kind: torso21, path: configs/labels/frames_boxes.yaml, images: ../shared/data/frames, name: frames_boxes}
     - {kind: synthetic, path: generate, name: synthetic_val, options: {count: 100, seed: 7, width: 640, height: 480}}
   augment:
     scale_reference: inference

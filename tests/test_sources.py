@@ -297,11 +297,11 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
     assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes
 
 
-def test_hand_labelled_bonn_seg_boxes(shared_data, repo_root):
-    """configs/labels/bonn_seg_{val,train}_boxes.yaml (TORSO-21 format) load on the real images;
-    the val file labels exactly bonn_seg's validation images, the train file only training
-    images recorded in another minute than any of them (no near-duplicate validated on), and
-    every box lies inside its image."""
+def test_hand_labelled_boxes(shared_data, repo_root):
+    """The hand-labelled files in configs/labels (TORSO-21 format) load on the real images:
+    bonn_seg_val_boxes labels exactly bonn_seg's validation images, bonn_seg_train_boxes only
+    training images recorded in another minute than any of them (no near-duplicate validated
+    on), frames_boxes the 9 frames; every box lies inside its image."""
     def boxes(split):
         path = repo_root / "configs" / "labels" / f"bonn_seg_{split}_boxes.yaml"
         return load("torso21", path, images=str(shared_data / "bonn_seg" / "image"))
@@ -315,7 +315,9 @@ def test_hand_labelled_bonn_seg_boxes(shared_data, repo_root):
     assert not {minute(s.image_id) for s in train} & {minute(n) for n in val_images}
     assert Counter(c for s in val for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
     assert Counter(c for s in train for c in s.box_classes) == {"ball": 53, "goalpost": 29, "robot": 21}
-    for s in [*val, *train]:
+    frames = load("torso21", repo_root / "configs" / "labels" / "frames_boxes.yaml", images=str(shared_data / "frames"))
+    assert len(frames) == 9 and Counter(c for s in frames for c in s.box_classes) == {"ball": 9, "goalpost": 10, "robot": 14}
+    for s in [*val, *train, *frames]:
         assert set(s.box_classes) <= s.det_labelled
         assert (s.boxes[:, :2] >= 0).all() and (s.boxes[:, 2] <= s.width).all() and (s.boxes[:, 3] <= s.height).all()
 
