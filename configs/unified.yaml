@@ -17,7 +17,8 @@
 #   seed), and the augmentation then repeated within an epoch (fixed since). A run that continues
 #   from shipped weights should set a new train.seed, so that it does not replay the last one.
 #   Run 6: this recipe from run 4's weights with fresh augmentations per draw, seed 6, and 53
-#   hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04, taken from synthetic: 0.15 -> 0.12).
+#   hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP frames
+#   (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -43,7 +44,9 @@ data:
     # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100 steps.
     # hand-labelled AdultSize frames (bonn_seg's images): real goal posts, robots beside people
     - {kind: torso21, path: configs/labels/bonn_seg_train_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.04}
-    - {kind: synthetic, path: generate, name: synthetic, weight: 0.12, options: {count: 16000, seed: 1, width: 640, height: 480}}
+    # hand-labelled balls and goal posts on 59 HumanoidRobotPose training frames (many teams and halls)
+    - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.03}
+    - {kind: synthetic, path: generate, name: synthetic, weight: 0.10, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:
     - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
