@@ -54,6 +54,8 @@ data:
     - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: val,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
     - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: val}
+    # hand-labelled balls and goal posts on 16 of those HRP val frames (other halls' posts)
+    - {kind: torso21, path: configs/labels/hrp_val_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_val_boxes}
     # hand-labelled ball / goal-post / robot boxes on bonn_seg's val images (real AdultSize goal posts)
     - {kind: torso21, path: configs/labels/bonn_seg_val_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes}
     # the same on ../shared/data/frames: other teams' KidSize robots (9 frames)

@@ -301,8 +301,8 @@ def test_hand_labelled_boxes(shared_data, repo_root):
     """The hand-labelled files in configs/labels (TORSO-21 format) load on the real images:
     bonn_seg_val_boxes labels exactly bonn_seg's validation images, bonn_seg_train_boxes only
     training images recorded in another minute than any of them (no near-duplicate validated
-    on), frames_boxes the 9 frames, hrp_train_boxes only HumanoidRobotPose training videos (balls
-    and posts); every box lies inside its image."""
+    on), frames_boxes the 9 frames, hrp_{train,val}_boxes only HumanoidRobotPose training
+    (validation) videos, balls and posts; every box lies inside its image."""
     def boxes(split):
         path = repo_root / "configs" / "labels" / f"bonn_seg_{split}_boxes.yaml"
         return load("torso21", path, images=str(shared_data / "bonn_seg" / "image"))
@@ -318,12 +318,15 @@ def test_hand_labelled_boxes(shared_data, repo_root):
     assert Counter(c for s in train for c in s.box_classes) == {"ball": 53, "goalpost": 29, "robot": 21}
     frames = load("torso21", repo_root / "configs" / "labels" / "frames_boxes.yaml", images=str(shared_data / "frames"))
     hrp = load("torso21", repo_root / "configs" / "labels" / "hrp_train_boxes.yaml", images=str(shared_data / "hrp" / "images"))
-    hrp_val = load("coco_keypoints", shared_data / "hrp" / "robot_keypoints_train.json", split="val")
-    assert not {s.image_id for s in hrp} & {s.image_id for s in hrp_val}  # training videos only
+    hrp_labelled_val = load("torso21", repo_root / "configs" / "labels" / "hrp_val_boxes.yaml", images=str(shared_data / "hrp" / "images"))
+    hrp_val = {s.image_id for s in load("coco_keypoints", shared_data / "hrp" / "robot_keypoints_train.json", split="val")}
+    assert not {s.image_id for s in hrp} & hrp_val  # training videos only
+    assert {s.image_id for s in hrp_labelled_val} <= hrp_val
     assert Counter(c for s in hrp for c in s.box_classes) == {"ball": 34, "goalpost": 23}
-    assert all(s.det_labelled <= {"ball", "goalpost"} for s in hrp)
+    assert Counter(c for s in hrp_labelled_val for c in s.box_classes) == {"ball": 14, "goalpost": 8}
+    assert all(s.det_labelled <= {"ball", "goalpost"} for s in [*hrp, *hrp_labelled_val])
     assert len(frames) == 9 and Counter(c for s in frames for c in s.box_classes) == {"ball": 9, "goalpost": 10, "robot": 14}
-    for s in [*val, *train, *frames, *hrp]:
+    for s in [*val, *train, *frames, *hrp, *hrp_labelled_val]:
         assert set(s.box_classes) <= s.det_labelled
         assert (s.boxes[:, :2] >= 0).all() and (s.boxes[:, 2] <= s.width).all() and (s.boxes[:, 3] <= s.height).all()
 
