@@ -44,7 +44,8 @@ data:
     # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100 steps.
     # hand-labelled AdultSize frames (bonn_seg's images): real goal posts, robots beside people
     - {kind: torso21, path: configs/labels/bonn_seg_train_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.04}
-    # hand-labelled balls and goal posts on 59 HumanoidRobotPose training frames (many teams and halls)
+    # hand-labelled balls and goal posts on HumanoidRobotPose training frames (many teams and halls;
+    # run 6 had the first 59 of the 119)
     - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.03}
     - {kind: synthetic, path: generate, name: synthetic, weight: 0.10, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:

@@ -322,7 +322,7 @@ def test_hand_labelled_boxes(shared_data, repo_root):
     hrp_val = {s.image_id for s in load("coco_keypoints", shared_data / "hrp" / "robot_keypoints_train.json", split="val")}
     assert not {s.image_id for s in hrp} & hrp_val  # training videos only
     assert {s.image_id for s in hrp_labelled_val} <= hrp_val
-    assert Counter(c for s in hrp for c in s.box_classes) == {"ball": 34, "goalpost": 23}
+    assert Counter(c for s in hrp for c in s.box_classes) == {"ball": 70, "goalpost": 53}
     assert Counter(c for s in hrp_labelled_val for c in s.box_classes) == {"ball": 14, "goalpost": 8}
     assert all(s.det_labelled <= {"ball", "goalpost"} for s in [*hrp, *hrp_labelled_val])
     assert len(frames) == 9 and Counter(c for s in frames for c in s.box_classes) == {"ball": 9, "goalpost": 10, "robot": 14}
