@@ -16,9 +16,11 @@
 #   (HRP pose AP 53.8 vs 55.3) and was not shipped. It replayed run 4's two epochs draw for draw (the same config and
 #   seed), and the augmentation then repeated within an epoch (fixed since). A run that continues
 #   from shipped weights should set a new train.seed, so that it does not replay the last one.
-#   Run 6: this recipe from run 4's weights with fresh augmentations per draw, seed 6, and 53
-#   hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP frames
-#   (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10).
+#   Run 6 (shipped): this recipe from run 4's weights with fresh augmentations per draw, seed 6,
+#   and 53 hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP
+#   frames (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10); 2400 steps. Pose AP on HRP
+#   val flat (55.2), detection up on every real split (README model card). The next run continues
+#   from run 6's weights (train.init) with a new seed; hrp_boxes has 119 frames since.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
