@@ -18,6 +18,7 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
 from unified_net.cli import main as cli
+from unified_net.core.signals import interruptible
 from unified_net.decode.parser import FrameParser
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.mcap_io import NoImageTopicError, Ros2ImageWriter
@@ -172,7 +173,10 @@ def test_interrupt_keeps_valid_outputs_of_frames_done(tmp_path, tiny_ckpt, log_m
         if n == 2:  # a real SIGINT, as a terminal sends on Ctrl-C
             signal.raise_signal(signal.SIGINT)
 
-    summary = infer.infer(args, on_frame=ctrl_c)
+    # As the CLI runs it: inside interruptible(), so the SIGINT handler is set even where the
+    # test process started with SIGINT ignored (a shell's background job).
+    with interruptible():
+        summary = infer.infer(args, on_frame=ctrl_c)
     assert summary.interrupted and 2 <= summary.processed < 7
     assert sorted(p.name for p in out.iterdir()) == ["m.jsonl", "m.rrd"]
     lines = [json.loads(line) for line in (out / "m.jsonl").read_text().splitlines()]
