@@ -20,7 +20,7 @@
 #   and 53 hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP
 #   frames (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10); 2400 steps. Pose AP on HRP
 #   val flat (55.2), detection up on every real split (README model card). The next run continues
-#   from run 6's weights (train.init) with a new seed; hrp_boxes has 119 frames since.
+#   from run 6's weights (train.init) with seed 7 (set); hrp_boxes has 119 frames since.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -79,7 +79,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 6                   # run 6: a new seed, so that it does not replay run 4's draws
+  seed: 7                   # run 7 (next): a new seed, so that it does not replay run 6's draws (run 6: 6)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
