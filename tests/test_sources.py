@@ -303,22 +303,20 @@ def test_hand_labelled_boxes(shared_data, repo_root):
     training images recorded in another minute than any of them (no near-duplicate validated
     on), frames_boxes the 9 frames, hrp_{train,val}_boxes only HumanoidRobotPose training
     (validation) videos, balls and posts; every box lies inside its image."""
-    def boxes(split):
-        path = repo_root / "configs" / "labels" / f"bonn_seg_{split}_boxes.yaml"
-        return load("torso21", path, images=str(shared_data / "bonn_seg" / "image"))
+    def labelled(name: str, images: Path):
+        return load("torso21", repo_root / "configs" / "labels" / f"{name}.yaml", images=str(images))
 
-    val, train = boxes("val"), boxes("train")
-    val_images = sorted(Path(s.image_id).name for s in load("seg_masks", shared_data / "bonn_seg", split="val"))
-    assert sorted(s.image_id for s in val) == val_images
     def minute(name: str) -> str:  # 2019-07-05-01-22 of 2019-07-05-01-22-38-816.jpg
         return name[:16]
 
+    val, train = (labelled(f"bonn_seg_{split}_boxes", shared_data / "bonn_seg" / "image") for split in ("val", "train"))
+    val_images = sorted(Path(s.image_id).name for s in load("seg_masks", shared_data / "bonn_seg", split="val"))
+    assert sorted(s.image_id for s in val) == val_images
     assert not {minute(s.image_id) for s in train} & {minute(n) for n in val_images}
     assert Counter(c for s in val for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
     assert Counter(c for s in train for c in s.box_classes) == {"ball": 53, "goalpost": 29, "robot": 21}
-    frames = load("torso21", repo_root / "configs" / "labels" / "frames_boxes.yaml", images=str(shared_data / "frames"))
-    hrp = load("torso21", repo_root / "configs" / "labels" / "hrp_train_boxes.yaml", images=str(shared_data / "hrp" / "images"))
-    hrp_labelled_val = load("torso21", repo_root / "configs" / "labels" / "hrp_val_boxes.yaml", images=str(shared_data / "hrp" / "images"))
+    frames = labelled("frames_boxes", shared_data / "frames")
+    hrp, hrp_labelled_val = (labelled(f"hrp_{split}_boxes", shared_data / "hrp" / "images") for split in ("train", "val"))
     hrp_val = {s.image_id for s in load("coco_keypoints", shared_data / "hrp" / "robot_keypoints_train.json", split="val")}
     assert not {s.image_id for s in hrp} & hrp_val  # training videos only
     assert {s.image_id for s in hrp_labelled_val} <= hrp_val
