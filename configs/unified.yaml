@@ -19,8 +19,10 @@
 #   Run 6 (shipped): this recipe from run 4's weights with fresh augmentations per draw, seed 6,
 #   and 53 hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP
 #   frames (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10); 2400 steps. Pose AP on HRP
-#   val flat (55.2), detection up on every real split (README model card). The next run continues
-#   from run 6's weights (train.init) with seed 7 (set); hrp_boxes has 119 frames since.
+#   val flat (55.2), detection up on every real split (README model card).
+#   Run 7 (this file): from run 6's weights, seed 7, since pose is the miss a larger HRP share (0.58)
+#   and less synthetic (0.05), all 119 hrp_boxes frames, a lower peak lr (4e-4: the seventh
+#   continuation) and 2600 steps.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -32,15 +34,15 @@ tasks:
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.50,
+    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.58,
        options: {robot_boxes: true}}
-    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.13,
+    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.11,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.07,
+    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.05,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.08}
+    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.07}
     - {kind: seg_masks, path: ../shared/data/bonn_seg_extra, name: bonn_seg_extra, split: all, weight: 0.02}
-    - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.05,
+    - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.03,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
     - {kind: yolo, path: ../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.01}
     # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100 steps.
@@ -48,8 +50,8 @@ data:
     - {kind: torso21, path: configs/labels/bonn_seg_train_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.04}
     # hand-labelled balls and goal posts on HumanoidRobotPose training frames (many teams and halls;
     # run 6 had the first 59 of the 119)
-    - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.03}
-    - {kind: synthetic, path: generate, name: synthetic, weight: 0.10, options: {count: 16000, seed: 1, width: 640, height: 480}}
+    - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.04}
+    - {kind: synthetic, path: generate, name: synthetic, weight: 0.05, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:
     - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
     - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
@@ -72,14 +74,14 @@ data:
     rotation: 15
     translation: 0.1
 train:
-  epochs: 100               # the schedule is max_steps long: about 2 epochs of 1093 steps
-  max_steps: 2400
+  epochs: 100               # the schedule is max_steps long: about 2.4 epochs of 1093 steps
+  max_steps: 2600
   batch_size: 16
-  lr: 6.0e-4
+  lr: 4.0e-4
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 7                   # run 7 (next): a new seed, so that it does not replay run 6's draws (run 6: 6)
+  seed: 7                   # run 7: a new seed, so that it does not replay run 6's draws (run 6: 6)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
