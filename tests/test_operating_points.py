@@ -9,7 +9,7 @@ from test_recipe import tiny_tree
 from toy_data import make_toy_samples
 
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points
+from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points, choose_pose_options
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
 from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
@@ -49,10 +49,12 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
     assert thresholds["ball"] in BLOB_THRESHOLDS and thresholds["robot"] in BLOB_THRESHOLDS
     assert thresholds["goalpost"] == cfg.tasks["ball_goal"]["threshold"]  # no goal posts in the toy scenes: kept
     assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS
-    # The pose sweep: the threshold grid at the current window, then every other window.
+    # The pose sweep: the threshold grid at the current window, then every other window, then
+    # the grid again (less the row already tried) when another window won.
     pose_rows = report[report.index(next(line for line in report if "best AP" in line)) + 3 :]
     grid_rows = pose_rows[: pose_rows.index("")]
-    assert len(grid_rows) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1
+    moved = chosen["robot_pose"]["peak_nms_kernel"] != cfg.tasks["robot_pose"].get("peak_nms_kernel", 3)
+    assert len(grid_rows) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1 + (5 * 5 * 5 - 1 if moved else 0)
     # Then the robot min score by F1, one row per value.
     score_rows = pose_rows[pose_rows.index("") + 3 :]
     assert len([r for r in score_rows if r.startswith("| 0.")]) == len(MIN_SCORES)
@@ -64,6 +66,32 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
         other = evaluate_samples(runner, {"ball_goal": {**cfg.tasks["ball_goal"], "threshold": t}}, samples, cfg.model.input.test_short_side)
         for c in ("ball", "robot"):
             assert (best["ball_goal"]["per_class"][c]["F1"] or 0) >= (other["ball_goal"]["per_class"][c]["F1"] or 0) - 1e-9
+
+
+def test_pose_sweep_searches_the_thresholds_again_at_a_new_nms_window():
+    """The best peak threshold depends on the window (a wider window removes the duplicate
+    peaks a lower threshold lets in): after the window moves, the grid runs again there."""
+
+    def ap_of(o):
+        # best at window 3: peak 0.2; overall best: window 11 with peak 0.1 (not 0.2)
+        if o["peak_nms_kernel"] == 3:
+            return 0.5 - abs(o["peak_threshold"] - 0.2)
+        return 0.4 + 0.02 * o["peak_nms_kernel"] - abs(o["peak_threshold"] - 0.1) - (0.05 if o["peak_nms_kernel"] > 11 else 0.0)
+
+    seen = []
+
+    def evaluate(options):
+        o = options["robot_pose"]
+        seen.append(o)
+        ap = ap_of(o) - 0.01 * o["limb_min_share"] - 0.01 * o["limb_min_value"]
+        return {"robot_pose": {"AP": ap, "AP50": ap, "AR": ap, "precision": 1.0, "recall": 1.0, "F1": 1.0 - o.get("min_score", 0.0)}}
+
+    chosen, lines = choose_pose_options(evaluate, {"peak_threshold": 0.2, "peak_nms_kernel": 3, "limb_min_share": 0.8, "limb_min_value": 0.05})
+    assert (chosen["peak_nms_kernel"], chosen["peak_threshold"], chosen["limb_min_share"], chosen["limb_min_value"]) == (11, 0.1, 0.0, 0.0)
+    assert chosen["min_score"] == 0.0  # the F1 falls with the min score here
+    grids = [o for o in seen if "min_score" not in o]
+    assert len(grids) == 2 * 5 * 5 * 5 - 1 + len(PEAK_NMS_KERNELS) - 1  # no trial evaluated twice
+    assert len({tuple(sorted(o.items())) for o in grids}) == len(grids)
 
 
 def test_min_score_drops_robots_from_the_output_but_not_from_the_ap(trained):

@@ -6,9 +6,11 @@ once per image; the decoding options are swept over its cached outputs:
 - ball_goal: one blob threshold per class, the one with the best F1 on that class;
 - robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
   combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window, again
-  by AP (a second stage, not the full product: each evaluation decodes every image); last the
-  robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which ranks all
-  robots, does not depend on it: `infer` users see the robots above it).
+  by AP (coordinate descent, not the full product: each evaluation decodes every image); when
+  another window wins, the threshold grid once more at that window (the best thresholds move
+  with the window: run 6's model, HRP val, 55.2 AP at peaks 0.15 / window 7, 57.8 at 0.1 / 11);
+  last the robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which
+  ranks all robots, does not depend on it: `infer` users see the robots above it).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
 """
 
@@ -26,7 +28,7 @@ BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05)
 PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
 LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
 LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
-PEAK_NMS_KERNELS = (3, 5, 7)
+PEAK_NMS_KERNELS = (3, 5, 7, 9, 11, 13)  # up to 26 input px at stride 2: weak, broad blobs have several maxima
 MIN_SCORES = tuple(round(float(t), 2) for t in np.arange(0.0, 0.601, 0.05))
 
 
@@ -57,12 +59,18 @@ def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> t
 
 def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
     """Grid over the grouping thresholds at the options' NMS window, then over the window at the
-    best thresholds -> the options with the best AP (ties: the first, i.e. the lowest
-    thresholds, then the window first tried); then the robot min score with the best F1."""
+    best thresholds, then (if the window changed) the grid again at the new window -> the
+    options with the best AP (ties: the first tried); then the robot min score with the best F1."""
     best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | AP | AP50 | AR |", "|---|---|---|---|---|---|---|"]
+
+    tried: set[tuple] = set()
 
     def trial_of(trial: dict) -> None:
         nonlocal best, best_ap
+        key = tuple(sorted(trial.items()))
+        if key in tried:
+            return
+        tried.add(key)
         result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
         ap = result["AP"] if result["AP"] is not None else -1.0
         cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel"))
@@ -70,15 +78,20 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
         if ap > best_ap:
             best, best_ap = trial, ap
 
+    def grid_at(kernel: int) -> None:
+        for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
+            trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, "peak_nms_kernel": kernel})
+
     kernel = options.get("peak_nms_kernel", 3)
-    for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
-        trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, "peak_nms_kernel": kernel})
+    grid_at(kernel)
     if best is None:  # no AP anywhere: nothing to refine
         return best, lines
     thresholds = best
     for k in PEAK_NMS_KERNELS:
         if k != kernel:
             trial_of({**thresholds, "peak_nms_kernel": k})
+    if best["peak_nms_kernel"] != kernel:
+        grid_at(best["peak_nms_kernel"])
     lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
     rows = []
     for t in MIN_SCORES:
