@@ -7,7 +7,7 @@ Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pix
 missing; robot score), best first. The parser maps them to original-image pixels.
 
 Steps: the keypoint maps are fused on the stride-2 grid (the s4 map resized bilinearly onto it
-and averaged with s2); NMS (peak_nms_kernel cells square: a weak, broad blob has several 3x3
+and averaged with s2; with fuse_s2 False, or without s2, the s4 maps alone on their grid); NMS (peak_nms_kernel cells square: a weak, broad blob has several 3x3
 maxima, and each would start a jumbled skeleton of the same robot), threshold, top-k candidates
 per keypoint type with sub-cell refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
@@ -53,6 +53,7 @@ class GroupingSettings(Protocol):
     limb_min_share: float
     limb_min_value: float
     peak_nms_kernel: int
+    fuse_s2: bool
 
 
 @dataclass(frozen=True)
@@ -247,7 +248,7 @@ def assemble(
 
 def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> list[GroupedRobot]:
     """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
-    keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale else None, opts)
+    keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale and opts.fuse_s2 else None, opts)
     candidates = keypoint_candidates(keypoint_maps, stride, opts)
     connections = score_limbs(limb_maps, candidates, opts)
     robots = []

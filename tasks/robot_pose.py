@@ -20,7 +20,7 @@ from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
 
 # The decoding options that `tune` chooses on validation data and the metadata lists.
-POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "min_score")
+POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2", "min_score")
 
 
 class RobotPoseOptions(TaskOptions):
@@ -44,6 +44,10 @@ class RobotPoseOptions(TaskOptions):
     limb_min_share: float = Field(0.8, ge=0, le=1)
     limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
     peak_nms_kernel: int = Field(3, ge=1)  # keypoint peaks: NMS window in cells of the fused map (odd)
+    # Decoding with multi_scale: True averages the stride-2 keypoint maps into the stride-4 ones
+    # (the paper); False reads the stride-4 maps alone, on their grid, and `export` leaves the
+    # network's stride-2 branch out of the ONNX graph (it feeds nothing else). `tune` chooses.
+    fuse_s2: bool = True
     # Robots scored below this are not output. Evaluation decodes all of them for the AP (which
     # ranks by score) and reports precision/recall/F1 at this threshold; `tune` chooses it. The
     # default: within 1 F1 point of the best on validation for the run-4 and run-5 models (best

@@ -148,6 +148,35 @@ def test_onnx_matches_torch_through_the_parser(tiny, exported, batch):
         assert np.mean(a.segmentation == b.segmentation) > 0.999
 
 
+def test_export_leaves_out_the_stride2_branch_the_decoding_does_not_read(tiny, tmp_path):
+    """robot_pose.fuse_s2 False: the ONNX graph has no robot_pose.s2 (and fewer nodes), every
+    other map as torch computes it, and the parser gives the full torch model's robots."""
+    model, cfg = tiny
+    tree = cfg.model_dump(mode="json")
+    tree["tasks"]["robot_pose"] = {**tree["tasks"]["robot_pose"], "fuse_s2": False}
+    lean_cfg = validate_tree(tree)
+    path = export_onnx(model, lean_cfg, tmp_path / "lean.onnx", HW)
+    x, lbs = toy_batch(2)
+    ref = torch_outputs(model, x)
+    got = OnnxRunner(path, threads=2)(x)
+    assert "robot_pose.s2" in ref and list(got) == [k for k in ref if k != "robot_pose.s2"]
+    assert max(compare_outputs(got, {k: ref[k] for k in got}).values()) < 1e-4
+    import onnx
+
+    full = export_onnx(model, cfg, tmp_path / "full.onnx", HW)
+    assert len(onnx.load(str(path)).graph.node) < len(onnx.load(str(full)).graph.node)
+    parser = FrameParser(lean_cfg.tasks)
+    want, have = parser.parse(ref, lbs), parser.parse(got, lbs)
+    assert sum(len(f.robots) for f in want) > 0
+    for a, b in zip(want, have):
+        assert len(a.robots) == len(b.robots)
+        for ra, rb in zip(a.robots, b.robots):
+            assert np.abs(ra.keypoints - rb.keypoints).max() < 1e-3
+    # and the fused decoding does read s2: it finds other robots on the same maps
+    fused = FrameParser(cfg.tasks).parse(ref, lbs)
+    assert any(len(a.robots) != len(b.robots) or np.abs(np.stack([r.keypoints for r in a.robots]) - np.stack([r.keypoints for r in b.robots])).max() > 1e-3 for a, b in zip(fused, want) if a.robots and b.robots)
+
+
 def test_onnx_takes_other_sizes(tiny, exported):
     model, _ = tiny
     x = np.random.default_rng(0).standard_normal((2, 3, 96, 224)).astype(np.float32)

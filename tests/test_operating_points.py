@@ -48,13 +48,15 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
     assert set(thresholds) == {"ball", "goalpost", "robot"}
     assert thresholds["ball"] in BLOB_THRESHOLDS and thresholds["robot"] in BLOB_THRESHOLDS
     assert thresholds["goalpost"] == cfg.tasks["ball_goal"]["threshold"]  # no goal posts in the toy scenes: kept
-    assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS
+    assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS[chosen["robot_pose"]["fuse_s2"]]
     # The pose sweep: the threshold grid at the current window, then every other window, then
     # the grid again (less the row already tried) when another window won.
     pose_rows = report[report.index(next(line for line in report if "best AP" in line)) + 3 :]
     grid_rows = pose_rows[: pose_rows.index("")]
-    moved = chosen["robot_pose"]["peak_nms_kernel"] != cfg.tasks["robot_pose"].get("peak_nms_kernel", 3)
-    assert len(grid_rows) == 5 * 5 * 5 + len(PEAK_NMS_KERNELS) - 1 + (5 * 5 * 5 - 1 if moved else 0)
+    start = (cfg.tasks["robot_pose"].get("peak_nms_kernel", 3), cfg.tasks["robot_pose"].get("fuse_s2", True))
+    moved = (chosen["robot_pose"]["peak_nms_kernel"], chosen["robot_pose"]["fuse_s2"]) != start
+    windows = len(PEAK_NMS_KERNELS[True]) + len(PEAK_NMS_KERNELS[False])
+    assert len(grid_rows) == 5 * 5 * 5 + windows - 1 + (5 * 5 * 5 - 1 if moved else 0)
     # Then the robot min score by F1, one row per value.
     score_rows = pose_rows[pose_rows.index("") + 3 :]
     assert len([r for r in score_rows if r.startswith("| 0.")]) == len(MIN_SCORES)
@@ -70,13 +72,16 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
 
 def test_pose_sweep_searches_the_thresholds_again_at_a_new_nms_window():
     """The best peak threshold depends on the window (a wider window removes the duplicate
-    peaks a lower threshold lets in): after the window moves, the grid runs again there."""
+    peaks a lower threshold lets in): after the window (or the stride-2 fusion) moves, the
+    grid runs again there."""
 
     def ap_of(o):
-        # best at window 3: peak 0.2; overall best: window 11 with peak 0.1 (not 0.2)
-        if o["peak_nms_kernel"] == 3:
+        # best at the start (window 3, fused): peak 0.2; overall best: the stride-4 maps alone,
+        # window 11, with peak 0.1 (not 0.2)
+        if o["peak_nms_kernel"] == 3 and o["fuse_s2"]:
             return 0.5 - abs(o["peak_threshold"] - 0.2)
-        return 0.4 + 0.02 * o["peak_nms_kernel"] - abs(o["peak_threshold"] - 0.1) - (0.05 if o["peak_nms_kernel"] > 11 else 0.0)
+        window_px = o["peak_nms_kernel"] * (2 if o["fuse_s2"] else 4)  # best near 44 input px
+        return 0.7 - abs(window_px - 44) / 200 - abs(o["peak_threshold"] - 0.1) - (0.01 if o["fuse_s2"] else 0.0)
 
     seen = []
 
@@ -87,10 +92,11 @@ def test_pose_sweep_searches_the_thresholds_again_at_a_new_nms_window():
         return {"robot_pose": {"AP": ap, "AP50": ap, "AR": ap, "precision": 1.0, "recall": 1.0, "F1": 1.0 - o.get("min_score", 0.0)}}
 
     chosen, lines = choose_pose_options(evaluate, {"peak_threshold": 0.2, "peak_nms_kernel": 3, "limb_min_share": 0.8, "limb_min_value": 0.05})
-    assert (chosen["peak_nms_kernel"], chosen["peak_threshold"], chosen["limb_min_share"], chosen["limb_min_value"]) == (11, 0.1, 0.0, 0.0)
+    assert (chosen["fuse_s2"], chosen["peak_nms_kernel"], chosen["peak_threshold"], chosen["limb_min_share"], chosen["limb_min_value"]) == (False, 11, 0.1, 0.0, 0.0)
     assert chosen["min_score"] == 0.0  # the F1 falls with the min score here
     grids = [o for o in seen if "min_score" not in o]
-    assert len(grids) == 2 * 5 * 5 * 5 - 1 + len(PEAK_NMS_KERNELS) - 1  # no trial evaluated twice
+    windows = len(PEAK_NMS_KERNELS[True]) + len(PEAK_NMS_KERNELS[False])
+    assert len(grids) == 2 * 5 * 5 * 5 - 1 + windows - 1  # no trial evaluated twice
     assert len({tuple(sorted(o.items())) for o in grids}) == len(grids)
 
 

@@ -5,11 +5,10 @@ In: a runner, the checkpoint's task options, labelled samples, the test size. Th
 once per image; the decoding options are swept over its cached outputs:
 - ball_goal: one blob threshold per class, the one with the best F1 on that class;
 - robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
-  combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window, again
-  by AP (coordinate descent, not the full product: each evaluation decodes every image); when
-  another window wins, the threshold grid once more at that window (the best thresholds move
-  with the window: run 6's model, HRP val, 55.2 AP at peaks 0.15 / window 7, 57.8 at 0.1 / 11);
-  last the robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which
+  combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window with
+  the stride-2 maps fused or not (`fuse_s2`), again by AP (coordinate descent, not the full
+  product: each evaluation decodes every image); when another window wins, the threshold grid
+  once more at that window (the best thresholds move with it); last the robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which
   ranks all robots, does not depend on it: `infer` users see the robots above it).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
 """
@@ -28,7 +27,9 @@ BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05)
 PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
 LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
 LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
-PEAK_NMS_KERNELS = (3, 5, 7, 9, 11, 13)  # up to 26 input px at stride 2: weak, broad blobs have several maxima
+# NMS windows in cells of the grid the peaks are found on: stride 2 (s2 fused) or stride 4 (s4
+# alone). Up to about 45 input px: a robot's weak, broad blobs have several maxima that far apart.
+PEAK_NMS_KERNELS = {True: (3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23), False: (3, 5, 7, 9, 11, 13)}
 MIN_SCORES = tuple(round(float(t), 2) for t in np.arange(0.0, 0.601, 0.05))
 
 
@@ -58,10 +59,11 @@ def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> t
 
 
 def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
-    """Grid over the grouping thresholds at the options' NMS window, then over the window at the
-    best thresholds, then (if the window changed) the grid again at the new window -> the
-    options with the best AP (ties: the first tried); then the robot min score with the best F1."""
-    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | AP | AP50 | AR |", "|---|---|---|---|---|---|---|"]
+    """Grid over the grouping thresholds at the options' NMS window, then over the window (and
+    the stride-2 fusion, where the maps have a stride-2 scale) at the best thresholds, then (if
+    they changed) the grid again there -> the options with the best AP (ties: the first tried);
+    then the robot min score with the best F1."""
+    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | s2 fused | AP | AP50 | AR |", "|---|---|---|---|---|---|---|---|"]
 
     tried: set[tuple] = set()
 
@@ -73,25 +75,26 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
         tried.add(key)
         result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
         ap = result["AP"] if result["AP"] is not None else -1.0
-        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel"))
+        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2"))
         lines.append(f"| {cells} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
         if ap > best_ap:
             best, best_ap = trial, ap
 
-    def grid_at(kernel: int) -> None:
+    def grid_at(window: dict) -> None:
         for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
-            trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, "peak_nms_kernel": kernel})
+            trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, **window})
 
-    kernel = options.get("peak_nms_kernel", 3)
-    grid_at(kernel)
+    start = {"peak_nms_kernel": options.get("peak_nms_kernel", 3), "fuse_s2": options.get("fuse_s2", True)}
+    grid_at(start)
     if best is None:  # no AP anywhere: nothing to refine
         return best, lines
-    thresholds = best
-    for k in PEAK_NMS_KERNELS:
-        if k != kernel:
-            trial_of({**thresholds, "peak_nms_kernel": k})
-    if best["peak_nms_kernel"] != kernel:
-        grid_at(best["peak_nms_kernel"])
+    thresholds = {k: v for k, v in best.items() if k not in start}
+    for fuse in (True, False) if options.get("multi_scale", True) else (start["fuse_s2"],):
+        for k in PEAK_NMS_KERNELS[fuse and options.get("multi_scale", True)]:
+            trial_of({**thresholds, "peak_nms_kernel": k, "fuse_s2": fuse})
+    window = {k: best[k] for k in start}
+    if window != start:
+        grid_at(window)
     lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
     rows = []
     for t in MIN_SCORES:

@@ -34,7 +34,7 @@ from unified_net.core.outputs import staged
 from unified_net.core.preprocess import MEAN_RGB, STD_RGB, fit_size
 from unified_net.model.checkpoint import task_metadata
 from unified_net.model.neck import PyramidDecoder, up2
-from unified_net.model.network import UnifiedNet
+from unified_net.model.network import UnifiedNet, inference_model
 from unified_net.runtime.onnx_runner import METADATA_PREFIX, OnnxRunner
 
 INPUT_NAME = "image"
@@ -347,7 +347,8 @@ def export_onnx(
     check: bool = True,
     log=print,
 ) -> Path:
-    """Export `model` (the CPU-friendly rewrite when `fast`) to `out`; `hw` is the example and
+    """Export `model` (the CPU-friendly rewrite when `fast`, without the maps that the
+    config's decoding does not read: see `inference_model`) to `out`; `hw` is the example and
     recorded input size (default: the config's test size for 4:3 images). With `check`, ONNX
     Runtime outputs are compared with torch at batch 1 and 2 (ExportError beyond 1e-4)."""
     out = Path(out)
@@ -355,6 +356,8 @@ def export_onnx(
     if hw[0] % 32 or hw[1] % 32 or min(hw) <= 0:
         raise ExportError(f"input size {hw[1]}x{hw[0]}: height and width must be positive multiples of 32")
     model = model.eval()
+    if fast:  # without the outputs that the decoding does not read
+        model = inference_model(model, cfg)
     graph_model = model
     if fast:
         graph_model = cpu_friendly(model)

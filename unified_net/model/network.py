@@ -7,6 +7,8 @@ evaluation and the ONNX graph; no decoding in the module.
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
@@ -53,6 +55,19 @@ def build_model(cfg: Config, tasks: dict[str, Task] | None = None, log=print) ->
         for key in report["unexpected"][:10]:
             log(f"  unexpected: {key}")
     return model
+
+
+def inference_model(model: UnifiedNet, cfg: Config) -> UnifiedNet:
+    """The model as exported inference runs it: `model` itself, or, when the pose decoding
+    does not read the stride-2 maps (robot_pose: multi_scale with fuse_s2 False), an eval-mode
+    copy whose pose head skips its stride-2 branch (the same weights; the branch is 21 % of the
+    unified model's multiply-adds at 512x384 and feeds nothing else)."""
+    task = build_tasks(cfg).get("robot_pose")
+    if task is None or not (task.opts.multi_scale and not task.opts.fuse_s2):
+        return model
+    lean = copy.deepcopy(model).eval()
+    lean.heads["robot_pose"].multi_scale = False
+    return lean
 
 
 def split_outputs(outputs: dict[str, torch.Tensor], task: str) -> dict[str, torch.Tensor]:

@@ -185,9 +185,11 @@ class Prepared:
 def prepare_model(name: str, model, cfg, hw: tuple[int, int], workdir: Path, published: bool, int8: bool, calib: str | None, say=print) -> Prepared:
     """Export the FP32 graph (CPU-friendly, or as published for the baseline) and the INT8 one."""
     from unified_net.export.onnx_export import export_onnx
-    from unified_net.model.network import count_parameters
+    from unified_net.model.network import count_parameters, inference_model
 
-    model = model.eval()
+    # torch eager, the MAC count and ONNX run the same computation: without the maps that the
+    # decoding does not read (the export leaves them out too), except for the published graph
+    model = model.eval() if published else inference_model(model.eval(), cfg)
     fp32 = export_onnx(model, cfg, workdir / f"{name}.onnx", hw, fast=not published, log=say)
     int8_path = None
     if int8:
