@@ -172,6 +172,14 @@ def test_export_leaves_out_the_stride2_branch_the_decoding_does_not_read(tiny, t
         assert len(a.robots) == len(b.robots)
         for ra, rb in zip(a.robots, b.robots):
             assert np.abs(ra.keypoints - rb.keypoints).max() < 1e-3
+    # the INT8 graph quantizes the lean graph as it does the full one
+    from unified_net.export.onnx_export import relative_error
+    from unified_net.export.quantize import CalibrationFrame, quantize_int8
+
+    frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(9, seed=5)]
+    int8 = OnnxRunner(quantize_int8(path, tmp_path / "lean.int8.onnx", frames))
+    assert int8.output_names == list(got)
+    assert max(relative_error(int8(x)[k], got[k]) for k in got) < 0.15
     # and the fused decoding does read s2: it finds other robots on the same maps
     fused = FrameParser(cfg.tasks).parse(ref, lbs)
     assert any(len(a.robots) != len(b.robots) or np.abs(np.stack([r.keypoints for r in a.robots]) - np.stack([r.keypoints for r in b.robots])).max() > 1e-3 for a, b in zip(fused, want) if a.robots and b.robots)
