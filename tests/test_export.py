@@ -181,8 +181,11 @@ def test_export_leaves_out_the_stride2_branch_the_decoding_does_not_read(tiny, t
     assert int8.output_names == list(got)
     assert max(relative_error(int8(x)[k], got[k]) for k in got) < 0.15
     # and the fused decoding does read s2: it finds other robots on the same maps
+    def skeletons(frame):
+        return np.stack([r.keypoints for r in frame.robots]) if frame.robots else np.zeros((0, 6, 3))
+
     fused = FrameParser(cfg.tasks).parse(ref, lbs)
-    assert any(len(a.robots) != len(b.robots) or np.abs(np.stack([r.keypoints for r in a.robots]) - np.stack([r.keypoints for r in b.robots])).max() > 1e-3 for a, b in zip(fused, want) if a.robots and b.robots)
+    assert any(skeletons(a).shape != skeletons(b).shape or np.abs(skeletons(a) - skeletons(b)).max() > 1e-3 for a, b in zip(fused, want))
 
 
 def test_onnx_takes_other_sizes(tiny, exported):
