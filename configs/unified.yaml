@@ -16,20 +16,23 @@
 #   (HRP pose AP 53.8 vs 55.3) and was not shipped. It replayed run 4's two epochs draw for draw (the same config and
 #   seed), and the augmentation then repeated within an epoch (fixed since). A run that continues
 #   from shipped weights should set a new train.seed, so that it does not replay the last one.
-#   Run 6 (shipped): this recipe from run 4's weights with fresh augmentations per draw, seed 6,
+#   Run 6: this recipe from run 4's weights with fresh augmentations per draw, seed 6,
 #   and 53 hand-labelled AdultSize frames (bonn_seg_boxes, share 0.04) and balls/posts on 59 HRP
 #   frames (hrp_boxes, 0.03), both taken from synthetic (0.15 -> 0.10); 2400 steps. Pose AP on HRP
 #   val flat (55.2), detection up on every real split (README model card).
-#   Run 7 (this file): from run 6's weights, seed 7, since pose is the miss a larger HRP share (0.58)
-#   and less synthetic (0.05), all 119 hrp_boxes frames, a lower peak lr (4e-4: the seventh
-#   continuation) and 2600 steps.
+#   Run 7 (shipped, this file): from run 6's weights, seed 7, since pose was the miss a larger HRP
+#   share (0.58) and less synthetic (0.05), all 119 hrp_boxes frames, a lower peak lr (4e-4: the
+#   seventh continuation) and 2600 steps: HRP val pose AP 60.5 -> 62.6 against run 6 re-tuned,
+#   real detection splits up or level (README model card). The next run continues from run 7's
+#   weights (train.init) with seed 8 (set).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
   planes: 128
   input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 at inference
 tasks:
-  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2}
+  robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2,
+               fuse_s2: false, peak_nms_kernel: 9}   # decoding as tune chose for runs 6 and 7: stride-4 maps alone
   ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
@@ -81,7 +84,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 7                   # run 7: a new seed, so that it does not replay run 6's draws (run 6: 6)
+  seed: 8                   # the next run: a new seed, so that it does not replay run 7's draws (run 7: 7)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
