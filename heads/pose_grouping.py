@@ -7,8 +7,9 @@ Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pix
 missing; robot score), best first. The parser maps them to original-image pixels.
 
 Steps: the keypoint maps are fused on the stride-2 grid (the s4 map resized bilinearly onto it
-and averaged with s2; with fuse_s2 False, or without s2, the s4 maps alone on their grid); NMS (peak_nms_kernel cells square: a weak, broad blob has several 3x3
-maxima, and each would start a jumbled skeleton of the same robot), threshold, top-k candidates
+and averaged with s2; with fuse_s2 False, or without s2, the s4 maps alone on their grid); NMS
+(peak_nms_kernel cells square: a weak, broad blob has several maxima, and each would start a
+jumbled skeleton of the same robot), threshold, top-k candidates
 per keypoint type with sub-cell refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
 of the field with the unit vector src -> dst, OpenPose style) with the long-limb penalty and

@@ -8,8 +8,9 @@ once per image; the decoding options are swept over its cached outputs:
   combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window with
   the stride-2 maps fused or not (`fuse_s2`), again by AP (coordinate descent, not the full
   product: each evaluation decodes every image); when another window wins, the threshold grid
-  once more at that window (the best thresholds move with it); last the robots' minimum score, by the F1 of robots matched at OKS >= 0.5 (the AP, which
-  ranks all robots, does not depend on it: `infer` users see the robots above it).
+  once more at that window (the best thresholds move with it); last the robots' minimum score,
+  by the F1 of robots matched at OKS >= 0.5 (the AP, which ranks all robots, does not depend on
+  it: `infer` users see the robots above it).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
 """
 
@@ -89,8 +90,9 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
     if best is None:  # no AP anywhere: nothing to refine
         return best, lines
     thresholds = {k: v for k, v in best.items() if k not in start}
-    for fuse in (True, False) if options.get("multi_scale", True) else (start["fuse_s2"],):
-        for k in PEAK_NMS_KERNELS[fuse and options.get("multi_scale", True)]:
+    multi_scale = options.get("multi_scale", True)  # without stride-2 maps, fuse_s2 changes nothing
+    for fuse in (True, False) if multi_scale else (start["fuse_s2"],):
+        for k in PEAK_NMS_KERNELS[fuse and multi_scale]:
             trial_of({**thresholds, "peak_nms_kernel": k, "fuse_s2": fuse})
     window = {k: best[k] for k in start}
     if window != start:

@@ -356,10 +356,9 @@ def export_onnx(
     if hw[0] % 32 or hw[1] % 32 or min(hw) <= 0:
         raise ExportError(f"input size {hw[1]}x{hw[0]}: height and width must be positive multiples of 32")
     model = model.eval()
+    graph_model = model
     if fast:  # without the outputs that the decoding does not read
         model = inference_model(model, cfg)
-    graph_model = model
-    if fast:
         graph_model = cpu_friendly(model)
         check_cpu_friendly(model, graph_model, hw)
     with torch.no_grad():

@@ -61,9 +61,9 @@ def inference_model(model: UnifiedNet, cfg: Config) -> UnifiedNet:
     """The model as exported inference runs it: `model` itself, or, when the pose decoding
     does not read the stride-2 maps (robot_pose: multi_scale with fuse_s2 False), an eval-mode
     copy whose pose head skips its stride-2 branch (the same weights; the branch is 21 % of the
-    unified model's multiply-adds at 512x384 and feeds nothing else)."""
+    unified model's multiply-adds at 512x384 and feeds nothing else). Already lean: itself."""
     task = build_tasks(cfg).get("robot_pose")
-    if task is None or not (task.opts.multi_scale and not task.opts.fuse_s2):
+    if task is None or task.opts.fuse_s2 or not model.heads["robot_pose"].multi_scale:
         return model
     lean = copy.deepcopy(model).eval()
     lean.heads["robot_pose"].multi_scale = False

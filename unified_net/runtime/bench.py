@@ -148,9 +148,9 @@ def _random_frames(hw: tuple[int, int], n: int = 8):
 
 
 def interleaved_medians(fns: dict[str, object], x: np.ndarray, runs: int, warmup: int, block: int = 5) -> dict[str, float]:
-    """Median ms per callable over `runs` timed calls (rounded up to whole blocks), in rounds of `block` back-to-back
-    calls per callable, so that load from other processes on a shared machine hits every
-    variant alike. Each block starts with one untimed call: an ONNX Runtime session keeps its
+    """Median ms per callable over `runs` timed calls (rounded up to whole blocks), in rounds of
+    `block` back-to-back calls per callable, so that load from other processes on a shared
+    machine hits every variant alike. Each block starts with one untimed call: an ONNX Runtime session keeps its
     workers spinning for a while after a call, and one call of each variant in turn (the old
     protocol) made every call compete with the previous session's spinning workers, which
     cost the short INT8 call most."""
