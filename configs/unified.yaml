@@ -78,7 +78,7 @@ data:
     translation: 0.1
 train:
   epochs: 100               # the schedule is max_steps long: about 2.4 epochs of 1093 steps
-  max_steps: 2600
+  max_steps: 2400          # run 8: 2400 (the session's time); run 7: 2600
   batch_size: 16
   lr: 4.0e-4
   weight_decay: 1.0e-4
