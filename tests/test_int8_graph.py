@@ -168,3 +168,140 @@ def test_float_modules_keep_their_tensors_float(tiny, exported, tmp_path):  # no
     assert decoder_convs(mixed).keys() == decoder_convs(plain).keys()
     assert all(float_w and not quantized for float_w, quantized in decoder_convs(mixed).values()), decoder_convs(mixed)
     assert set(decoder_convs(mixed)) <= set(read_metadata(tmp_path / "mixed.int8.onnx")["float_nodes"])
+
+
+def _lean_model(top_slice_bns: bool = False):
+    """The tiny model as the shipped config builds and decodes it: focal (sigmoid) keypoint and
+    ball maps, robot_pose.fuse_s2 false (no stride-2 branch in the graph, so the decoder output is
+    read by the four heads' BNs alone). top_slice_bns: the heads' BNs pass only the top tenth of
+    each decoder channel on the toy frames, as the trained model's pose BN does."""
+    import torch
+
+    from unified_net.core.config import load_config, validate_tree
+    from unified_net.model.network import build_model
+
+    tree = load_config("configs/tiny.yaml").model_dump(mode="json")
+    tree["tasks"]["robot_pose"] = {**tree["tasks"]["robot_pose"], "fuse_s2": False, "keypoint_loss": "focal"}
+    tree["tasks"]["ball_goal"] = {**tree["tasks"]["ball_goal"], "heatmap_loss": "focal"}
+    cfg = validate_tree(tree)
+    torch.manual_seed(0)
+    model = lively(build_model(cfg, log=lambda *_: None)).eval()
+    if top_slice_bns:
+        with torch.no_grad():
+            f4 = torch.cat([model.decoder(model.backbone(torch.from_numpy(f.batch))) for f in _frames()]).transpose(0, 1).flatten(1)
+            top, spread = torch.quantile(f4, 0.9, dim=1), f4.std(1)
+            for head in model.heads.values():
+                for block in head.modules():
+                    if isinstance(block, torch.nn.Sequential) and isinstance(block[0], torch.nn.BatchNorm2d) and block[0].num_features == len(top):
+                        block[0].running_mean.copy_(top)
+                        block[0].running_var.copy_((spread / 4) ** 2)
+                        block[0].weight.fill_(1.0)
+                        block[0].bias.zero_()
+    return model, cfg
+
+
+@pytest.fixture(scope="module")
+def lean(tmp_path_factory):
+    from unified_net.export.onnx_export import export_onnx
+
+    model, cfg = _lean_model()
+    return export_onnx(model, cfg, tmp_path_factory.mktemp("lean") / "lean.onnx", HW)
+
+
+def _frames(n: int = 4, seed: int = 5):
+    from unified_net.export.quantize import CalibrationFrame
+
+    return [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(n, seed=seed)]
+
+
+def _outputs(model: onnx.ModelProto, frames) -> list[list[np.ndarray]]:
+    session = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    return [session.run(None, {"image": f.batch}) for f in frames]
+
+
+def test_head_input_clip_narrows_the_shared_tensor_and_keeps_the_outputs(lean, monkeypatch):  # noqa: F811
+    from unified_net.export import int8_graph
+    from unified_net.export.quantize import channel_min_max
+
+    frames = _frames()
+    base = pad_convs_for_int8(onnx.load(str(lean)))[0]
+    before = _outputs(base, frames)
+    concats = [n.output[0] for n in base.graph.node if n.op_type == "Concat"]
+    ranges = channel_min_max(base, frames, concats)
+
+    def rewritten(margin):
+        monkeypatch.setattr(int8_graph, "UPSAMPLED_MARGIN", margin)
+        model = onnx.ModelProto()
+        model.CopyFrom(base)
+        model, changed = int8_graph.clip_head_inputs(model, ranges)
+        assert changed == ["node_cat_2"], "the decoder output, read by the four heads' BNs"
+        error = np.mean([np.linalg.norm(b - a) / np.linalg.norm(a) for u, v in zip(before, _outputs(model, frames)) for a, b in zip(u, v)])
+        return model, error
+
+    model, error = rewritten(int8_graph.UPSAMPLED_MARGIN)
+    cat = next(n.output[0] for n in model.graph.node if n.name == "node_cat_2")
+    lo, hi = channel_min_max(model, frames, [cat])[cat]
+    assert lo.min() >= 0  # shifted onto [0, length]: the ReLUs before the concat
+    old_lo, old_hi = ranges[cat]
+    # one uint8 scale spans max(hi) - min(lo): at least twice finer than over the raw decoder output
+    assert hi.max() - lo.min() < (old_hi.max() - old_lo.min()) / 2
+    producer = {o: n for n in model.graph.node for o in n.output}
+    feeding = [producer[i] for i in producer[cat].input]
+    # a ReLU on the conv before the resize, and on the lateral conv (that had no bias) straight before the concat
+    assert [n.op_type for n in feeding] == ["Resize", "Relu"] and producer[feeding[0].input[0]].op_type == "Relu"
+    # exact but for the clip below the upsampled half (the random tiny model's maps are wilder than trained ones)
+    assert error < 1e-2, error
+    assert rewritten(0.0)[1] > 2 * error  # the margin is what keeps the interpolated cells near the thresholds
+
+
+def test_output_convs_normalised_onto_unit_range(lean):  # noqa: F811
+    from unified_net.export.int8_graph import SIGMOID_FLOOR, normalize_output_convs, output_conv_tensors
+    from unified_net.export.quantize import channel_min_max
+
+    frames = _frames()
+    model = pad_convs_for_int8(onnx.load(str(lean)))[0]
+    before = _outputs(model, frames)
+    heads = output_conv_tensors(model)
+    producer = {o: n for n in model.graph.node for o in n.output}
+    names = sorted(producer[t].input[1] for t in heads)
+    assert names == ["heads.ball_goal.heatmap.2.weight", "heads.ball_goal.size.2.weight", "heads.field_lines.logits.2.weight", "heads.robot_pose.s4.2.weight"]
+    # sigmoid maps (focal losses): the ball/goal/robot heatmap, the pose keypoints (after 5 limb maps, before the background)
+    sig = {producer[t].input[1]: m for t, m in heads.items()}
+    assert sig["heads.ball_goal.heatmap.2.weight"][:3].all() and not sig["heads.ball_goal.size.2.weight"][:2].any()
+    assert sig["heads.robot_pose.s4.2.weight"][:12].tolist() == [False] * 5 + [True] * 6 + [False]
+    assert not sig["heads.field_lines.logits.2.weight"][:3].any()
+    model, unit, float_nodes = normalize_output_convs(model, channel_min_max(model, frames, list(heads)))
+    assert len(unit) == 4 and {"Mul", "Add", "Sigmoid", "Slice"} <= {n.op_type for n in model.graph.node if n.name in float_nodes}
+    lo, hi = zip(*channel_min_max(model, frames, unit).values())
+    assert min(v.min() for v in lo) >= -1 - 1e-4 and max(v.max() for v in hi) <= 1 + 1e-4
+    assert SIGMOID_FLOOR < -4  # a floor that no decoder threshold reaches (p < 2 %)
+    for u, v in zip(before, _outputs(model, frames)):
+        for a, b in zip(u, v):
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-4 * max(1.0, float(np.abs(a).max())))
+
+
+def test_int8_ready_graph_quantizes_closer_to_fp32(tmp_path, monkeypatch):
+    """With heads' BNs that keep the top of each decoder channel (as trained ones do), the
+    rewrites cut the INT8 error of the maps against FP32."""
+    from unified_net.export import quantize
+    from unified_net.export.int8_graph import equalize_concats
+    from unified_net.export.onnx_export import export_onnx
+
+    float_modules = ["backbone", "decoder"]  # the heads and their shared input in INT8: where the rewrites act
+    top = export_onnx(*_lean_model(top_slice_bns=True), tmp_path / "top.onnx", HW)
+    frames = _frames(6)
+    fp32 = _outputs(onnx.load(str(top)), frames)
+
+    def error(path):
+        got = _outputs(onnx.load(str(path)), frames)
+        return float(np.mean([np.linalg.norm(b - a) / np.linalg.norm(a) for u, v in zip(fp32, got) for a, b in zip(u, v)]))
+
+    new = error(quantize.quantize_int8(top, tmp_path / "new.int8.onnx", frames, log=lambda *_: None, float_modules=float_modules))
+
+    def old_graph(model, frames):  # before: conv padding and concat equalization only
+        model = pad_convs_for_int8(model)[0]
+        return equalize_concats(model, quantize.concat_channel_ranges(model, frames))[0], [], []
+
+    monkeypatch.setattr(quantize, "int8_ready_graph", old_graph)
+    old = error(quantize.quantize_int8(top, tmp_path / "old.int8.onnx", frames, log=lambda *_: None, float_modules=float_modules))
+    assert new < 0.8 * old, (new, old)

@@ -111,24 +111,32 @@ def _reader(frames: list[CalibrationFrame], input_name: str):
     return FrameReader()
 
 
-def concat_channel_ranges(model, frames: list[CalibrationFrame]) -> dict[str, np.ndarray]:
-    """An ONNX model (ModelProto) and frames -> per channel max |value| of every channel Concat's
-    output over the frames (FP32), for int8_graph.equalize_concats."""
+def channel_min_max(model, frames: list[CalibrationFrame], names: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """An ONNX model (ModelProto), frames and names of its 4-D tensors -> per tensor the per-channel
+    minima and maxima over the frames (FP32)."""
     import onnx
     import onnxruntime as ort
 
     probe = onnx.ModelProto()
     probe.CopyFrom(model)
-    names = [n.output[0] for n in probe.graph.node if n.op_type == "Concat" and n.output[0] not in {o.name for o in probe.graph.output}]
-    probe.graph.output.extend(onnx.helper.make_tensor_value_info(n, onnx.TensorProto.FLOAT, None) for n in names)
+    outputs = {o.name for o in probe.graph.output}
+    probe.graph.output.extend(onnx.helper.make_tensor_value_info(n, onnx.TensorProto.FLOAT, None) for n in names if n not in outputs)
     session = ort.InferenceSession(probe.SerializeToString(), providers=["CPUExecutionProvider"])
-    ranges: dict[str, np.ndarray] = {}
+    ranges: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for f in frames:
-        for name, value in zip(names, session.run(names, {probe.graph.input[0].name: f.batch})):
+        for name, value in zip(names, session.run(list(names), {probe.graph.input[0].name: f.batch})):
             if value.ndim == 4:
-                r = np.abs(value).max(axis=(0, 2, 3))
-                ranges[name] = r if name not in ranges else np.maximum(ranges[name], r)
+                lo, hi = value.min(axis=(0, 2, 3)), value.max(axis=(0, 2, 3))
+                ranges[name] = (lo, hi) if name not in ranges else (np.minimum(ranges[name][0], lo), np.maximum(ranges[name][1], hi))
     return ranges
+
+
+def concat_channel_ranges(model, frames: list[CalibrationFrame]) -> dict[str, np.ndarray]:
+    """An ONNX model (ModelProto) and frames -> per channel max |value| of every channel Concat's
+    output over the frames (FP32), for int8_graph.equalize_concats."""
+    outputs = {o.name for o in model.graph.output}
+    names = [n.output[0] for n in model.graph.node if n.op_type == "Concat" and n.output[0] not in outputs]
+    return {k: np.maximum(-lo, hi) for k, (lo, hi) in channel_min_max(model, frames, names).items()}
 
 
 CALIBRATION_CHUNK = 8  # frames per calibration pass: ORT holds all their intermediate tensors (tens of MB each)
@@ -190,14 +198,39 @@ def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
     return names
 
 
+def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, list[str], list[str]]:
+    """An FP32 ONNX model (ModelProto, changed in place) and calibration frames -> (the same function
+    as a graph that quantizes well, the head output tensors whose calibrated range is to be [-1, 1],
+    the nodes to leave in float between them and the graph outputs). All rewrites are exact in
+    float (int8_graph; the clip before an upsampling within the calibrated ranges)."""
+    from unified_net.export import int8_graph as g
+
+    # Every conv in the shape of the fast INT8 kernel.
+    model = g.pad_convs_for_int8(model)[0]
+    # The decoder concats' channels on one scale: their widest channels reach 50x the median on
+    # real frames, which a per-tensor uint8 scale cannot hold beside the rest.
+    model = g.equalize_concats(model, concat_channel_ranges(model, frames))[0]
+    # The shared decoder output cut to what the heads' BN -> ReLU can see, each channel on one
+    # scale: the pose head's BN keeps the top twentieth of a channel's range.
+    concats = [n.output[0] for n in model.graph.node if n.op_type == "Concat"]
+    model = g.clip_head_inputs(model, channel_min_max(model, frames, concats))[0]
+    # The heads' BN -> ReLU outputs, the output convs' inputs, on one scale per channel.
+    relus = [n.output[0] for n in model.graph.node if n.op_type == "Relu"]
+    model = g.equalize_depthwise_relus(model, channel_min_max(model, frames, relus))[0]
+    # Each head output conv's channels on [-1, 1] (a float Mul and Add after it): limb maps of
+    # 0..1 beside keypoint logits of -24..6 got 9 levels of the shared scale.
+    heads_out = g.output_conv_tensors(model)
+    return g.normalize_output_convs(model, channel_min_max(model, frames, list(heads_out)))
+
+
 def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] = ()) -> Path:
-    """Static QDQ quantization calibrated (min/max) on `frames`, every conv padded to the fast
-    INT8 kernel's shape, the concats' channel ranges equalized and the bilinear resizes in uint8
-    (int8_graph), the concats still mixing ranges in float (mixed_range_concats), and the nodes of
-    `float_modules` (module_float_nodes, e.g. ["decoder", "heads"]) in float; metadata copied, graph "int8"."""
+    """Static QDQ quantization calibrated (min/max) on `frames` of the graph int8_ready_graph makes,
+    the bilinear resizes in uint8 (int8_graph), the concats still mixing ranges in float
+    (mixed_range_concats), and the nodes of `float_modules` (module_float_nodes, e.g. ["decoder",
+    "heads"]) in float; metadata copied, graph "int8"."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
-    from onnxruntime.quantization.calibrate import create_calibrator, save_tensors_data
+    from onnxruntime.quantization.calibrate import TensorData, create_calibrator, save_tensors_data
 
     from unified_net.export.onnx_export import METADATA_PREFIX, write_metadata
 
@@ -217,14 +250,10 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
         except Exception as err:  # the pre-processing is an optimisation, not a requirement
             log(f"quantization pre-processing skipped ({type(err).__name__}: {str(err)[:120]})")
             pre = fp32_path
-        # Every conv in the shape of the fast INT8 kernel (int8_graph): exact, FP32 stays as exported.
-        from unified_net.export.int8_graph import equalize_concats, integer_resizes, pad_convs_for_int8
+        from unified_net.export.int8_graph import integer_resizes
 
         padded = Path(tmp) / "padded.onnx"
-        padded_model = pad_convs_for_int8(onnx.load(str(pre)))[0]
-        # The decoder concats' channels on one scale (exact in float): their widest channels reach
-        # 50x the median on real frames, which a per-tensor uint8 scale cannot hold beside the rest.
-        padded_model = equalize_concats(padded_model, concat_channel_ranges(padded_model, frames))[0]
+        padded_model, unit_outputs, output_side = int8_ready_graph(onnx.load(str(pre)), frames)
         onnx.save(padded_model, str(padded))
         # Calibrate once, choose the float nodes from the ranges, quantize with those ranges.
         method = CalibrationMethod.MinMax
@@ -233,9 +262,11 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
             calibrator.collect_data(_reader(frames[start : start + CALIBRATION_CHUNK], input_name))
         ranges = calibrator.compute_data()
         del calibrator
+        for name in (n for n in unit_outputs if n in ranges):  # they saturate outside [-1, 1] (sigmoid floor)
+            ranges[name] = TensorData(lowest=np.array(-1.0, np.float32), highest=np.array(1.0, np.float32))
         cache = Path(tmp) / "ranges.json"
         save_tensors_data(ranges, cache)
-        keep_float = list(dict.fromkeys(mixed_range_concats(padded_model, ranges) + module_float_nodes(padded_model, float_modules)))
+        keep_float = list(dict.fromkeys(mixed_range_concats(padded_model, ranges) + module_float_nodes(padded_model, float_modules) + output_side))
         props[METADATA_PREFIX + "float_nodes"] = json.dumps(keep_float)
         quantized = Path(tmp) / "int8.onnx"
         quantize_static(
