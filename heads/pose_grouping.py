@@ -12,8 +12,8 @@ and averaged with s2; with fuse_s2 False, or without s2, the s4 maps alone on th
 jumbled skeleton of the same robot), threshold, top-k candidates
 per keypoint type with sub-cell refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
-of the field with the unit vector src -> dst, OpenPose style) with the long-limb penalty and
-the 80 % rule, sampling the stride-4 limb maps bilinearly at input coordinates; greedy
+of the field with the unit vector src -> dst, OpenPose style: the mean over the line, or with
+limb_quantile a low quantile of the samples) with the long-limb penalty and the 80 % rule, sampling the stride-4 limb maps bilinearly at input coordinates; greedy
 one-to-one matching per limb; assembly over the trunk-rooted star. The paper resizes every
 map to the input size first; sampling the same bilinear surfaces where they are needed gives
 the same values at a small fraction of the cost (the parser's CPU budget is a few ms).
@@ -55,6 +55,7 @@ class GroupingSettings(Protocol):
     limb_min_value: float
     peak_nms_kernel: int
     fuse_s2: bool
+    limb_quantile: float | None
 
 
 @dataclass(frozen=True)
@@ -162,10 +163,15 @@ def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: Group
     else:
         values = _sample(limb_maps, limb, px, py)
     values = np.where(in_use, values, 0.0)
-    mean = values.sum(-1) / n
+    if opts.limb_quantile is None:  # the paper: the mean over the line
+        line = values.sum(-1) / n
+    else:  # a low quantile: a line that leaves the limb map for a stretch (into a neighbour) scores low
+        ordered = np.sort(np.where(in_use, values, np.inf), axis=-1)
+        k = np.floor(opts.limb_quantile * (n - 1)).astype(np.int64)
+        line = np.take_along_axis(ordered, k[..., None], -1)[..., 0]
     with np.errstate(divide="ignore"):
         penalty = np.minimum(0.5 * img_h / np.maximum(dist, 1e-6) - 1.0, 0.0)
-    conn = mean + penalty
+    conn = line + penalty
     share = ((values > opts.limb_min_value) & in_use).sum(-1) / n
     ok = (share >= opts.limb_min_share) & (conn > 0)
     match = 0.5 * conn + 0.25 * src[:, :, None, 2] + 0.25 * dst[:, None, :, 2]

@@ -20,7 +20,7 @@ from unified_net.evaluation import pct
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
 
 # The decoding options that `tune` chooses on validation data and the metadata lists.
-POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2", "min_score")
+POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "limb_quantile", "peak_nms_kernel", "fuse_s2", "min_score")
 
 
 class RobotPoseOptions(TaskOptions):
@@ -43,6 +43,9 @@ class RobotPoseOptions(TaskOptions):
     max_robots: int = Field(10, ge=1)
     limb_min_share: float = Field(0.8, ge=0, le=1)
     limb_min_value: float = Field(0.05, ge=0, allow_inf_nan=False)
+    # A limb candidate's line score: None the mean of the limb map sampled along the line (the
+    # paper); q in [0, 1] that quantile of the samples (a low one rejects lines that cross a gap).
+    limb_quantile: float | None = Field(None, ge=0, le=1)
     peak_nms_kernel: int = Field(3, ge=1)  # keypoint peaks: NMS window in cells of the fused map (odd)
     # Decoding with multi_scale: True averages the stride-2 keypoint maps into the stride-4 ones
     # (the paper); False reads the stride-4 maps alone, on their grid, and `export` leaves the

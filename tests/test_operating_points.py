@@ -9,7 +9,7 @@ from test_recipe import tiny_tree
 from toy_data import make_toy_samples
 
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points, choose_pose_options
+from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, LIMB_QUANTILES, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points, choose_pose_options
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
 from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
@@ -50,13 +50,13 @@ def test_sweep_runs_the_network_once_and_picks_the_best_f1(trained):
     assert thresholds["goalpost"] == cfg.tasks["ball_goal"]["threshold"]  # no goal posts in the toy scenes: kept
     assert chosen["robot_pose"]["peak_threshold"] in PEAK_THRESHOLDS and chosen["robot_pose"]["peak_nms_kernel"] in PEAK_NMS_KERNELS[chosen["robot_pose"]["fuse_s2"]]
     # The pose sweep: the threshold grid at the current window, then every other window, then
-    # the grid again (less the row already tried) when another window won.
+    # the grid again (less the row already tried) when another window won, then the limb quantiles.
     pose_rows = report[report.index(next(line for line in report if "best AP" in line)) + 3 :]
     grid_rows = pose_rows[: pose_rows.index("")]
     start = (cfg.tasks["robot_pose"].get("peak_nms_kernel", 3), cfg.tasks["robot_pose"].get("fuse_s2", True))
     moved = (chosen["robot_pose"]["peak_nms_kernel"], chosen["robot_pose"]["fuse_s2"]) != start
     windows = len(PEAK_NMS_KERNELS[True]) + len(PEAK_NMS_KERNELS[False])
-    assert len(grid_rows) == 5 * 5 * 5 + windows - 1 + (5 * 5 * 5 - 1 if moved else 0)
+    assert len(grid_rows) == 5 * 5 * 5 + windows - 1 + (5 * 5 * 5 - 1 if moved else 0) + len(LIMB_QUANTILES) - 1
     # Then the robot min score by F1, one row per value.
     score_rows = pose_rows[pose_rows.index("") + 3 :]
     assert len([r for r in score_rows if r.startswith("| 0.")]) == len(MIN_SCORES)
@@ -88,15 +88,16 @@ def test_pose_sweep_searches_the_thresholds_again_at_a_new_nms_window():
     def evaluate(options):
         o = options["robot_pose"]
         seen.append(o)
-        ap = ap_of(o) - 0.01 * o["limb_min_share"] - 0.01 * o["limb_min_value"]
+        ap = ap_of(o) - 0.01 * o["limb_min_share"] - 0.01 * o["limb_min_value"] + (0.005 if o["limb_quantile"] == 0.4 else 0.0)
         return {"robot_pose": {"AP": ap, "AP50": ap, "AR": ap, "precision": 1.0, "recall": 1.0, "F1": 1.0 - o.get("min_score", 0.0)}}
 
     chosen, lines = choose_pose_options(evaluate, {"peak_threshold": 0.2, "peak_nms_kernel": 3, "limb_min_share": 0.8, "limb_min_value": 0.05})
     assert (chosen["fuse_s2"], chosen["peak_nms_kernel"], chosen["peak_threshold"], chosen["limb_min_share"], chosen["limb_min_value"]) == (False, 11, 0.1, 0.0, 0.0)
+    assert chosen["limb_quantile"] == 0.4  # swept last, at the best thresholds and window
     assert chosen["min_score"] == 0.0  # the F1 falls with the min score here
     grids = [o for o in seen if "min_score" not in o]
     windows = len(PEAK_NMS_KERNELS[True]) + len(PEAK_NMS_KERNELS[False])
-    assert len(grids) == 2 * 5 * 5 * 5 - 1 + windows - 1  # no trial evaluated twice
+    assert len(grids) == 2 * 5 * 5 * 5 - 1 + windows - 1 + len(LIMB_QUANTILES) - 1  # no trial evaluated twice
     assert len({tuple(sorted(o.items())) for o in grids}) == len(grids)
 
 

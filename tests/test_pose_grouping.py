@@ -176,3 +176,23 @@ def test_the_peak_nms_window_must_be_odd():
 
     with pytest.raises(ValidationError, match="must be odd"):
         RobotPoseOptions(peak_nms_kernel=4)
+
+
+def test_limb_quantile_rejects_a_line_across_a_gap():
+    """Two robots' forearm-like blobs side by side: the line from one robot's keypoint to the
+    other's runs over two stretches of limb map with a gap between them. Its mean stays high
+    enough to pass, a low quantile of the samples does not; the true limb passes both."""
+    from heads.pose_grouping import score_limb
+
+    limb = np.zeros((1, 30, 40), np.float32)
+    limb[0, 10, 5:15] = 1.0  # robot A's limb, x 20..60 px at y ~42 (stride 4)
+    limb[0, 10, 22:32] = 1.0  # robot B's limb, x 88..128 px
+    src = np.array([[22.0, 42.0, 0.9]], np.float32)  # A's end
+    dst_a, dst_b = np.array([[58.0, 42.0, 0.9]], np.float32), np.array([[126.0, 42.0, 0.9]], np.float32)  # A's other end, B's far end
+    mean_opts = RobotPoseOptions(limb_min_share=0.0, limb_min_value=0.0)
+    q_opts = RobotPoseOptions(limb_min_share=0.0, limb_min_value=0.0, limb_quantile=0.25)
+    across_mean = score_limb(limb, src, dst_b, mean_opts)
+    across_q = score_limb(limb, src, dst_b, q_opts)
+    assert across_mean and across_mean[0].conn > 0.3  # the mean lets the long line through
+    assert not across_q  # the 25th percentile sits in the gap: score 0, rejected
+    assert score_limb(limb, src, dst_a, q_opts)[0].conn > 0.8  # the true limb keeps its score

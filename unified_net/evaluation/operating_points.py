@@ -8,7 +8,8 @@ once per image; the decoding options are swept over its cached outputs:
   combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window with
   the stride-2 maps fused or not (`fuse_s2`), again by AP (coordinate descent, not the full
   product: each evaluation decodes every image); when another window wins, the threshold grid
-  once more at that window (the best thresholds move with it); last the robots' minimum score,
+  once more at that window (the best thresholds move with it); then the limb line score (mean or
+  a low quantile of the samples, `limb_quantile`); last the robots' minimum score,
   by the F1 of robots matched at OKS >= 0.5 (the AP, which ranks all robots, does not depend on
   it: `infer` users see the robots above it).
 Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
@@ -31,6 +32,8 @@ LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
 # NMS windows in cells of the grid the peaks are found on: stride 2 (s2 fused) or stride 4 (s4
 # alone). Up to about 45 input px: a robot's weak, broad blobs have several maxima that far apart.
 PEAK_NMS_KERNELS = {True: (3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23), False: (3, 5, 7, 9, 11, 13)}
+# Line scores of a limb candidate: the mean (None, the paper), or a low quantile of its samples.
+LIMB_QUANTILES = (None, 0.25, 0.4, 0.5)
 MIN_SCORES = tuple(round(float(t), 2) for t in np.arange(0.0, 0.601, 0.05))
 
 
@@ -62,21 +65,23 @@ def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> t
 def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
     """Grid over the grouping thresholds at the options' NMS window, then over the window (and
     the stride-2 fusion, where the maps have a stride-2 scale) at the best thresholds, then (if
-    they changed) the grid again there -> the options with the best AP (ties: the first tried);
+    they changed) the grid again there, then the limb quantile -> the options with the best AP
+    (ties: the first tried);
     then the robot min score with the best F1."""
-    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | s2 fused | AP | AP50 | AR |", "|---|---|---|---|---|---|---|---|"]
+    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | s2 fused | limb quantile | AP | AP50 | AR |", "|---|---|---|---|---|---|---|---|---|"]
 
     tried: set[tuple] = set()
 
     def trial_of(trial: dict) -> None:
         nonlocal best, best_ap
+        trial = {"limb_quantile": options.get("limb_quantile"), **trial}  # one key per decoding, whatever the caller left out
         key = tuple(sorted(trial.items()))
         if key in tried:
             return
         tried.add(key)
         result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
         ap = result["AP"] if result["AP"] is not None else -1.0
-        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2"))
+        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2", "limb_quantile"))
         lines.append(f"| {cells} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
         if ap > best_ap:
             best, best_ap = trial, ap
@@ -97,6 +102,8 @@ def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tupl
     window = {k: best[k] for k in start}
     if window != start:
         grid_at(window)
+    for q in LIMB_QUANTILES:  # the line score, at the best thresholds and window
+        trial_of({**best, "limb_quantile": q})
     lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
     rows = []
     for t in MIN_SCORES:
