@@ -13,9 +13,9 @@ jumbled skeleton of the same robot), threshold, top-k candidates
 per keypoint type with sub-cell refinement; every
 candidate pair of a limb gets a line-integral score (heatmap value, or for PAF the dot product
 of the field with the unit vector src -> dst, OpenPose style: the mean over the line, or with
-limb_quantile a low quantile of the samples) with the long-limb penalty and the 80 % rule, sampling the stride-4 limb maps bilinearly at input coordinates; greedy
-one-to-one matching per limb; assembly over the trunk-rooted star. The paper resizes every
-map to the input size first; sampling the same bilinear surfaces where they are needed gives
+limb_quantile a low quantile of the samples) with the long-limb penalty and the 80 % rule,
+sampling the stride-4 limb maps bilinearly at input coordinates; greedy one-to-one matching
+per limb; assembly over the trunk-rooted star. The paper resizes every map to the input size first; sampling the same bilinear surfaces where they are needed gives
 the same values at a small fraction of the cost (the parser's CPU budget is a few ms).
 
 Deliberate differences from the reference code (both are bugs there):
