@@ -23,8 +23,10 @@
 #   Run 7 (shipped, this file): from run 6's weights, seed 7, since pose was the miss a larger HRP
 #   share (0.58) and less synthetic (0.05), all 119 hrp_boxes frames, a lower peak lr (4e-4: the
 #   seventh continuation) and 2600 steps: HRP val pose AP 60.5 -> 62.6 against run 6 re-tuned,
-#   real detection splits up or level (README model card). The next run continues from run 7's
-#   weights (train.init) with seed 8 (set).
+#   real detection splits up or level (README model card).
+#   Run 8 (shipped, this file): run 7's recipe from run 7's weights, seed 8, 2400 steps; HRP val
+#   pose AP 62.6 -> 64.2 (tune also chose the new limb_quantile 0.25), robots from poses F1
+#   84.0 -> 86.4. The next run continues from run 8's weights (train.init) with seed 9 (set).
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -32,7 +34,7 @@ model:
   input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 at inference
 tasks:
   robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2,
-               fuse_s2: false, peak_nms_kernel: 9}   # decoding as tune chose for runs 6 and 7: stride-4 maps alone
+               fuse_s2: false, peak_nms_kernel: 9, limb_quantile: 0.25}   # decoding as tune chose for run 8: stride-4 maps alone
   ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
@@ -78,13 +80,13 @@ data:
     translation: 0.1
 train:
   epochs: 100               # the schedule is max_steps long: about 2.4 epochs of 1093 steps
-  max_steps: 2400          # run 8: 2400 (the session's time); run 7: 2600
+  max_steps: 2400          # run 8: 2400 (one session on 2 cores); run 7: 2600
   batch_size: 16
   lr: 4.0e-4
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 8                   # the next run: a new seed, so that it does not replay run 7's draws (run 7: 7)
+  seed: 9                   # the next run: a new seed, so that it does not replay run 8's draws (run 8: 8)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
