@@ -283,10 +283,13 @@ def test_output_convs_normalised_onto_unit_range(lean):  # noqa: F811
 def test_int8_ready_graph_quantizes_closer_to_fp32(tmp_path, monkeypatch):
     """With heads' BNs that keep the top of each decoder channel (as trained ones do), the
     rewrites cut the INT8 error of the maps against FP32."""
-    from unified_net.export import quantize
+    from unified_net.export import int8_graph, quantize
     from unified_net.export.int8_graph import equalize_concats
     from unified_net.export.onnx_export import export_onnx
 
+    # The random tiny model's upsampled maps are wilder than trained ones: at the default margin
+    # (0.5) its clip alone changes the maps by 4e-3, near the whole INT8 error; 2e-3 on real frames.
+    monkeypatch.setattr(int8_graph, "UPSAMPLED_MARGIN", 1.0)
     float_modules = ["backbone", "decoder"]  # the heads and their shared input in INT8: where the rewrites act
     top = export_onnx(*_lean_model(top_slice_bns=True), tmp_path / "top.onnx", HW)
     frames = _frames(6)

@@ -353,7 +353,7 @@ def normalize_output_convs(model: ModelProto, channel_ranges: dict[str, tuple[np
 # Margin below the heads' lowest ReLU threshold kept on a decoder output channel that is
 # bilinearly upsampled, as a share of the channel's useful range: the ReLU has to go before the
 # Resize there, and an interpolated cell above the threshold can have a neighbour below it.
-UPSAMPLED_MARGIN = 1.0
+UPSAMPLED_MARGIN = 0.5
 
 
 def clip_head_inputs(model: ModelProto, channel_ranges: dict[str, tuple[np.ndarray, np.ndarray]]) -> tuple[ModelProto, list[str]]:
