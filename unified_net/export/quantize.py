@@ -201,8 +201,8 @@ def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
 def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, list[str], list[str]]:
     """An FP32 ONNX model (ModelProto, changed in place) and calibration frames -> (the same function
     as a graph that quantizes well, the head output tensors whose calibrated range is to be [-1, 1],
-    the nodes to leave in float between them and the graph outputs). All rewrites are exact in
-    float (int8_graph; the clip before an upsampling within the calibrated ranges)."""
+    the nodes to leave in float between them and the graph outputs). The rewrites are exact in
+    float but for the clip before an upsampling (int8_graph.UPSAMPLED_MARGIN)."""
     from unified_net.export import int8_graph as g
 
     # Every conv in the shape of the fast INT8 kernel.
@@ -215,7 +215,10 @@ def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, lis
     concats = [n.output[0] for n in model.graph.node if n.op_type == "Concat"]
     model = g.clip_head_inputs(model, channel_min_max(model, frames, concats))[0]
     # The heads' BN -> ReLU outputs, the output convs' inputs, on one scale per channel.
-    relus = [n.output[0] for n in model.graph.node if n.op_type == "Relu"]
+    # (only the ReLUs after a depthwise conv are probed: the backbone's would cost a pass over every activation)
+    producer = {o: n for n in model.graph.node for o in n.output}
+    relus = [n.output[0] for n in model.graph.node if n.op_type == "Relu" and getattr(producer.get(n.input[0]), "op_type", None) == "Conv"
+             and any(a.name == "group" and a.i > 1 for a in producer[n.input[0]].attribute)]
     model = g.equalize_depthwise_relus(model, channel_min_max(model, frames, relus))[0]
     # Each head output conv's channels on [-1, 1] (a float Mul and Add after it): limb maps of
     # 0..1 beside keypoint logits of -24..6 got 9 levels of the shared scale.
