@@ -7,12 +7,13 @@ import argparse
 import json
 
 import cv2
+import numpy as np
 import pytest
 from toy_data import make_toy_samples
 
 from unified_net.io.mcap_io import Ros2ImageWriter
-from unified_net.model.network import count_gmacs
-from unified_net.runtime import bench
+from unified_net.model.network import count_gmacs, inference_model
+from unified_net.runtime import bench, profile
 
 JSON_KEYS = {"model", "input", "backend", "threads", "params", "gmacs", "latency_ms", "fps"}
 COLUMNS = ["Method", "Input", "Backbone", "Params", "GFLOPs", "Backend", "Threads", "Latency (ms)", "FPS", "GFLOP/s", "vs paper PoseNet"]
@@ -100,3 +101,34 @@ def test_interleaved_medians_time_blocks_after_an_untimed_call():
     assert set(ms) == {"a", "b"} and all(v >= 0 for v in ms.values())
     # warm-up a, b; then per round and variant one untimed call and 3 timed ones, 2 rounds
     assert calls == ["a", "b"] + (["a"] * 4 + ["b"] * 4) * 2
+
+
+def test_bench_profile_per_operator_type(tmp_path, capsys):
+    out = tmp_path / "profile.json"
+    assert bench.run(_args("--profile", "--config", "configs/tiny.yaml", "--sizes", "160x128", "--threads", "1", "--profile-calls", "2", "--json", str(out))) == 0
+    profiles = json.loads(out.read_text())
+    assert [p["backend"] for p in profiles] == ["torch", "onnx", "onnx"]  # torch eager, ORT FP32, ORT INT8
+    assert "QLinearConv" in {r["op"] for r in profiles[2]["ops"]} and "QLinearConv" not in {r["op"] for r in profiles[1]["ops"]}
+    model, cfg = bench._load("configs/tiny.yaml", None)
+    gmacs = count_gmacs(inference_model(model.eval(), cfg), (128, 160))
+    for p in profiles:
+        assert p["calls"] == 2 and p["wall_ms"] > 0 and p["gmacs"] == pytest.approx(gmacs, abs=1e-3)
+        assert sum(r["share"] for r in p["ops"]) == pytest.approx(100, abs=1)
+        assert [r["ms"] for r in p["ops"]] == sorted((r["ms"] for r in p["ops"]), reverse=True)
+        assert 0 < p["conv_ms"] <= p["op_ms"] and p["conv_gflops_per_s"] == pytest.approx(2 * gmacs / p["conv_ms"] * 1e3, rel=0.01)
+    printed = capsys.readouterr().out
+    assert printed.count("| operator | nodes per call | ms per call | share |") == 3
+    with pytest.raises(ValueError, match="--train and --profile"):
+        bench.run(_args("--train", "--profile"))
+
+
+def test_onnx_profile_counts_the_calls_after_the_warm_up(tmp_path):
+    # Every node runs once per call: with the warm-up call left out, each type's node count per
+    # call is a whole number and the same for 1 and 3 profiled calls.
+    model, cfg = bench._load("configs/tiny.yaml", None)
+    prepared = bench.prepare_model("tiny", model, cfg, (64, 96), tmp_path, published=False, int8=False, calib=None, say=lambda *_: None)
+    x = np.zeros((1, 3, 64, 96), np.float32)
+    one, three = (profile.profile_onnx(prepared.fp32, x, 1, 1.0, calls) for calls in (1, 3))
+    assert one.calls == 1 and three.calls == 3
+    assert {r.op: r.nodes for r in one.ops} == {r.op: r.nodes for r in three.ops}
+    assert all(r.nodes == int(r.nodes) >= 1 for r in three.ops)

@@ -305,6 +305,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
     p.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
     p.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
+    p.add_argument("--profile", action="store_true", help="profile instead: time per operator type of torch eager, ORT FP32 and ORT INT8 (the first --sizes and --threads)")
+    p.add_argument("--profile-calls", type=int, default=10, metavar="N", help="--profile: profiled calls per backend (after one uncounted call)")
     p.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
     p.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
     p.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
@@ -348,13 +350,46 @@ def run_training_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_profile(args: argparse.Namespace) -> int:
+    """Per-operator profiles of one model (the --config model, random weights unless
+    --checkpoint) at the first --sizes and --threads: torch eager, ORT FP32, ORT INT8."""
+    from unified_net.model.network import count_gmacs
+    from unified_net.runtime import profile
+
+    config = (args.config or [str(TRAIN_CONFIG)])[0]
+    (w, h), threads = parse_sizes(args.sizes)[0], parse_threads(args.threads)[0]
+    model, cfg = _load(config, args.checkpoint)
+    x = np.random.default_rng(0).standard_normal((1, 3, h, w)).astype(np.float32)
+    name, n = Path(config).stem, args.profile_calls
+    results = []
+    with tempfile.TemporaryDirectory(prefix="unified-net-profile-") as tmp:
+        m = prepare_model(name, model, cfg, (h, w), Path(tmp), published=False, int8=not args.no_int8, calib=args.calib)
+        gmacs = count_gmacs(m.model, (h, w))
+        runs = [("torch eager FP32", lambda: profile.profile_torch(m.model, x, threads, n)), ("ORT FP32", lambda: profile.profile_onnx(m.fp32, x, threads, gmacs, n))]
+        if m.int8 is not None:
+            runs.append(("ORT INT8", lambda: profile.profile_onnx(m.int8, x, threads, gmacs, n)))
+        for label, fn in runs:
+            results.append(fn())
+            print()
+            print("\n".join(profile.report(results[-1], f"{name} {w}x{h}, {label}", FP32_CEILING_GFLOPS)))
+    print("(one profiled run on a shared machine: the shares are what to compare, the profiler adds its own overhead)")
+    write_rows(args.json, results)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
     if args.json:  # a folder or an unwritable place is refused before the minutes of measuring
         check_outputs({"--json": args.json}, [], overwrite=True)
+    if args.train and args.profile:
+        raise ValueError("--train and --profile are two different measurements: give one of them")
+    if args.profile_calls < 1:
+        raise ValueError(f"--profile-calls {args.profile_calls}: must be >= 1")
     if args.train:
         return run_training_bench(args)
+    if args.profile:
+        return run_profile(args)
     if not args.config:
         raise ValueError("bench needs --config (e.g. --config configs/unified.yaml)")
 
