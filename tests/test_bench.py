@@ -89,7 +89,7 @@ def test_bench_train_rows_side_by_side(tmp_path, capsys):
     assert set(rows) == {"train-full", "train-network"}
     for r in rows.values():
         assert r["steps"] == 5 and r["batch_size"] == 4 and r["canvas"] == "128x128"
-        assert r["samples_per_s"] > 0 and 0 < r["share_of_ceiling"] == pytest.approx(r["gflops_per_s"] / 370, rel=0.02)
+        assert r["samples_per_s"] > 0 and 0 < r["share_of_ceiling"] == pytest.approx(r["gflops_per_s"] / 370, rel=0.02, abs=1e-4)  # both rounded
     printed = capsys.readouterr().out
     assert "whole training step vs network step alone" in printed and "train-network" in printed
 
