@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--int8-float", action="append", default=None, metavar="MODULE",
         help="keep this model module in float in the --int8 model (repeatable; e.g. decoder, heads, heads.robot_pose: its layers and the "
-        "ops between them); --int8-float decoder --int8-float heads: pose AP within 1 point of FP32, at 1.2x FP32's speed instead of 1.9x (README)",
+        "ops between them), to locate an accuracy loss: the default all-INT8 graph keeps the metrics within about a point of FP32 (README)",
     )
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
