@@ -26,7 +26,10 @@
 #   real detection splits up or level (README model card).
 #   Run 8 (shipped, this file): run 7's recipe from run 7's weights, seed 8, 2400 steps; HRP val
 #   pose AP 62.6 -> 64.2 (tune also chose the new limb_quantile 0.25), robots from poses F1
-#   84.0 -> 86.4. The next run continues from run 8's weights (train.init) with seed 9 (set).
+#   84.0 -> 86.4.
+#   Run 9 (not shipped): run 8's recipe from run 8's weights, seed 9, 2400 steps: HRP val pose AP
+#   64.2 -> 61.8, final validation loss 2.42 -> 2.49; more of the same steps stopped gaining. A
+#   next run from run 8's weights should change the recipe (e.g. a lower peak lr) and use seed 10.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -86,7 +89,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 9                   # the next run: a new seed, so that it does not replay run 8's draws (run 8: 8)
+  seed: 10                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, run 9: 9)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
