@@ -8,6 +8,8 @@ graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end 
 pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
 as many calls of the network alone; with the FP32 and with the INT8 model), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
+--train measures training throughput instead (unified_net.training.bench), --profile the time
+per operator type (unified_net.runtime.profile).
 """
 
 from __future__ import annotations
@@ -365,7 +367,7 @@ def run_profile(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="unified-net-profile-") as tmp:
         m = prepare_model(name, model, cfg, (h, w), Path(tmp), published=False, int8=not args.no_int8, calib=args.calib)
         gmacs = count_gmacs(m.model, (h, w))
-        runs = [("torch eager FP32", lambda: profile.profile_torch(m.model, x, threads, n)), ("ORT FP32", lambda: profile.profile_onnx(m.fp32, x, threads, gmacs, n))]
+        runs = [("torch eager FP32", lambda: profile.profile_torch(m.model, x, threads, gmacs, n)), ("ORT FP32", lambda: profile.profile_onnx(m.fp32, x, threads, gmacs, n))]
         if m.int8 is not None:
             runs.append(("ORT INT8", lambda: profile.profile_onnx(m.int8, x, threads, gmacs, n)))
         for label, fn in runs:

@@ -1,7 +1,7 @@
 """`unified-net bench --profile`: where the time of one network call goes, per operator type.
 
 In: an ONNX model (ONNX Runtime's per-node profiler) or a torch module (torch.profiler), one
-(B, 3, H, W) float32 input, a thread count, a number of calls and the network's MACs per call.
+(B, 3, H, W) float32 input, a thread count, a number of calls and the network's GMACs (10^9 multiply-adds) per call.
 Out: a Profile: one OpRow per operator type (nodes and ms per call, share of the operator time,
 slowest first), the wall time per call and the convolutions' time, whose rate (GFLOP/s = 2 x
 the network's MACs / convolution time: all but a fraction of a percent of the MACs are in
@@ -41,7 +41,7 @@ class Profile:
     wall_ms: float  # median wall time per profiled call
     op_ms: float  # summed operator time per call
     conv_ms: float  # of which in convolutions
-    gmacs: float  # the network's MACs per call
+    gmacs: float  # the network's GMACs (10^9 multiply-adds) per call
     conv_gflops_per_s: float  # 2 x gmacs / conv_ms
     ops: list[OpRow]
 
@@ -58,7 +58,7 @@ def _profile(backend: str, threads: int, calls: int, walls: list[float], totals:
 def profile_onnx(path: str | Path, x: np.ndarray, threads: int, gmacs: float, calls: int = 10) -> Profile:
     """ONNX Runtime's per-node profile of `calls` calls of the model at `path` on `x` (after one
     uncounted call), with the session options OnnxRunner uses (full graph optimisation).
-    `gmacs`: the network's MACs per call (an INT8 graph's padded convs add a few zero ones)."""
+    `gmacs`: the network's GMACs (10^9 multiply-adds) per call (an INT8 graph's padded convs add a few zero ones)."""
     import onnxruntime as ort
 
     if calls < 1:
@@ -93,21 +93,19 @@ def profile_onnx(path: str | Path, x: np.ndarray, threads: int, gmacs: float, ca
     return _profile("onnx", threads, calls, walls, totals, ORT_CONVS, gmacs)
 
 
-def profile_torch(model, x: np.ndarray, threads: int, calls: int = 10) -> Profile:
+def profile_torch(model, x: np.ndarray, threads: int, gmacs: float, calls: int = 10) -> Profile:
     """torch.profiler's per-operator self CPU time of `calls` eager calls of `model` (channels
-    last, inference mode, as TorchRunner runs it) after one uncounted call; the network's MACs
-    from torch's FLOP counter, as bench counts them (the profiler's own estimate leaves out
-    transposed convolutions)."""
+    last, inference mode, as TorchRunner runs it) after one uncounted call. `gmacs`: the
+    network's GMACs per call (bench's count; the profiler's own estimate leaves out transposed
+    convolutions)."""
     import torch
     from torch.profiler import ProfilerActivity, profile
 
-    from unified_net.model.network import count_gmacs
     from unified_net.runtime.runners import TorchRunner
 
     if calls < 1:
         raise ValueError(f"calls must be >= 1, got {calls}")
     previous = torch.get_num_threads()
-    gmacs = count_gmacs(model.eval(), tuple(x.shape[2:]))
     runner = TorchRunner(model, threads=threads)
     try:
         runner(x)
