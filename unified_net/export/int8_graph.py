@@ -16,6 +16,11 @@ heads' 2-7 channel output convs and the 3-channel stem conv were over half the I
   frames) has them equalized: the widest channels divided in their producing convs, multiplied
   back in the weights of the convs reading them (equalize_concats), so one per-tensor uint8
   scale fits them all;
+- where the heads meet (quantize.int8_ready_graph applies these from calibrated ranges): the
+  heads' shared input cut to what their BN -> ReLU pass and scaled per channel
+  (clip_head_inputs), the BN -> ReLU outputs equalized (equalize_depthwise_relus), and each
+  head output conv's channels mapped onto [-1, 1] with a float rescale after it
+  (normalize_output_convs);
 - after quantization, DequantizeLinear -> bilinear Resize -> QuantizeLinear with one scale
   becomes a uint8 Resize (integer_resizes).
 
