@@ -19,6 +19,26 @@ METADATA_PREFIX = "unified_net."  # the keys of the ONNX metadata_props that uni
 SPINNING = ("always", "in-run", "never")
 
 
+def session_options(threads: int | None = None, spinning: str = "always"):
+    """The ONNX Runtime SessionOptions every unified-net session uses (see OnnxRunner): full
+    graph optimisation, `threads` intra-op threads (None: ONNX Runtime's default), one inter-op
+    thread, the `spinning` policy, warnings off."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    if threads:
+        opts.intra_op_num_threads = int(threads)
+        opts.inter_op_num_threads = 1
+    if spinning not in SPINNING:
+        raise ValueError(f"spinning must be one of {SPINNING}, got {spinning!r}")
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0" if spinning == "never" else "1")
+    if spinning == "in-run":
+        opts.add_session_config_entry("session.force_spinning_stop", "1")
+    opts.log_severity_level = 3  # warnings about unused initialisers are noise here
+    return opts
+
+
 class OnnxRunner:
     """CPU provider, full graph optimisation (enables the AVX-512 blocked conv layout),
     `threads` intra-op threads (None: ONNX Runtime's default). `spinning` is when idle worker
@@ -34,17 +54,7 @@ class OnnxRunner:
         self.threads = threads  # None: ONNX Runtime's default (every core)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: ONNX model not found")
-        opts = ort.SessionOptions()
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        if threads:
-            opts.intra_op_num_threads = int(threads)
-            opts.inter_op_num_threads = 1
-        if spinning not in SPINNING:
-            raise ValueError(f"spinning must be one of {SPINNING}, got {spinning!r}")
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0" if spinning == "never" else "1")
-        if spinning == "in-run":
-            opts.add_session_config_entry("session.force_spinning_stop", "1")
-        opts.log_severity_level = 3  # warnings about unused initialisers are noise here
+        opts = session_options(threads, spinning)
         try:
             self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as err:  # ORT raises its own exception types for unreadable graphs

@@ -57,19 +57,18 @@ def _profile(backend: str, threads: int, calls: int, walls: list[float], totals:
 
 def profile_onnx(path: str | Path, x: np.ndarray, threads: int, gmacs: float, calls: int = 10) -> Profile:
     """ONNX Runtime's per-node profile of `calls` calls of the model at `path` on `x` (after one
-    uncounted call), with the session options OnnxRunner uses (full graph optimisation).
+    uncounted call), with the session options OnnxRunner uses (onnx_runner.session_options).
     `gmacs`: the network's GMACs (10^9 multiply-adds) per call (an INT8 graph's padded convs add a few zero ones)."""
     import onnxruntime as ort
+
+    from unified_net.runtime.onnx_runner import session_options
 
     if calls < 1:
         raise ValueError(f"calls must be >= 1, got {calls}")
     with tempfile.TemporaryDirectory(prefix="unified-net-profile-") as tmp:
-        opts = ort.SessionOptions()
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        opts.intra_op_num_threads, opts.inter_op_num_threads = int(threads), 1
+        opts = session_options(threads)
         opts.enable_profiling = True
         opts.profile_file_prefix = str(Path(tmp) / "ort")
-        opts.log_severity_level = 3
         session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
         feed = {session.get_inputs()[0].name: np.ascontiguousarray(x, dtype=np.float32)}
         walls = []
@@ -110,7 +109,7 @@ def profile_torch(model, x: np.ndarray, threads: int, gmacs: float, calls: int =
     try:
         runner(x)
         walls = []
-        with profile(activities=[ProfilerActivity.CPU], with_flops=True) as prof:
+        with profile(activities=[ProfilerActivity.CPU]) as prof:
             for _ in range(calls):
                 t0 = time.perf_counter()
                 runner(x)
@@ -120,8 +119,8 @@ def profile_torch(model, x: np.ndarray, threads: int, gmacs: float, calls: int =
     totals: dict[str, list] = defaultdict(lambda: [0.0, 0])
     for avg in prof.key_averages():
         # A convolution is a stack of aten ops (conv2d -> convolution -> _convolution -> the
-        # kernel): the FLOPs sit on the top one, the time mostly on the kernel, so they are summed
-        # as one type; its node count is the top ops' (one per convolution).
+        # kernel), its self time spread over them: they are summed as one type, counted by the
+        # top op (one per convolution).
         conv = "conv" in avg.key
         key = TORCH_CONV if conv else avg.key
         t = totals[key]
