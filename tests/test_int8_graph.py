@@ -144,8 +144,10 @@ def test_padded_weights_are_zero_beyond_the_original(exported):  # noqa: F811
 def test_float_modules_keep_their_tensors_float(tiny, exported, tmp_path):  # noqa: F811
     from unified_net.export.quantize import CalibrationFrame, QuantizeError, module_float_nodes, quantize_int8
 
-    with pytest.raises(QuantizeError, match="heads.pose: no layer"):
+    with pytest.raises(QuantizeError, match=r"heads.pose: no layer .*\(under heads: .*heads.robot_pose"):
         module_float_nodes(onnx.load(str(exported)), ["heads.pose"])
+    with pytest.raises(QuantizeError, match=r"neck: no layer .*\(its modules: backbone, decoder, heads\)"):
+        module_float_nodes(onnx.load(str(exported)), ["neck"])
 
     frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(4, seed=5)]
     plain = onnx.load(str(quantize_int8(exported, tmp_path / "plain.int8.onnx", frames, log=lambda *_: None)))

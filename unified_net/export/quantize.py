@@ -178,10 +178,17 @@ def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
     reader is quantized (the heads share the decoder output)."""
     prefixes = tuple(p.rstrip(".") + "." for p in prefixes)
     inits = {t.name for t in model.graph.initializer}
+    layers = [i for i in inits if i.endswith((".weight", ".bias"))]
     for p in prefixes:
         if not any(i.startswith(p) for i in inits):
-            modules = sorted({i.split(".")[0] for i in inits if i.endswith((".weight", ".bias"))})
-            raise QuantizeError(f"--int8-float {p[:-1]}: no layer of the model is named so (its modules: {', '.join(modules)}; e.g. decoder, heads.robot_pose)")
+            # The names one level below the longest part of p that exists (the exported graph's
+            # names: folded BN convs are decoder.conv2.. where the model says decoder.step2.0).
+            parts = p[:-1].split(".")
+            depth = max((k for k in range(len(parts)) if any(i.startswith(".".join(parts[:k]) + ".") for i in layers)), default=0)
+            under = ".".join(parts[:depth]) + "." if depth else ""
+            names = sorted({".".join(i.split(".")[: depth + 1]) for i in layers if i.startswith(under)})
+            where = f"under {under[:-1]}" if depth else "its modules"
+            raise QuantizeError(f"--int8-float {p[:-1]}: no layer of the model is named so ({where}: {', '.join(names)})")
     float_tensors: set[str] = set()
     names = []
     for node in model.graph.node:  # in topological order
