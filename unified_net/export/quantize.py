@@ -169,6 +169,21 @@ def mixed_range_concats(model, ranges) -> list[str]:
     return keep
 
 
+def _layers_near(name: str, inits) -> str:
+    """For the error on an unknown layer name: the layer names one level below the longest
+    leading part of `name` that names layers ("under decoder: decoder.conv2, ..."), or the
+    top-level modules. They are the exported graph's names: folded BN convs are decoder.conv2..
+    where the model says decoder.step2.0."""
+    layers = [i for i in inits if i.endswith((".weight", ".bias"))]
+    parts = name.split(".")
+    depth = 0
+    while depth < len(parts) - 1 and any(i.startswith(".".join(parts[: depth + 1]) + ".") for i in layers):
+        depth += 1
+    under = ".".join(parts[:depth]) + "." if depth else ""
+    names = sorted({".".join(i.split(".")[: depth + 1]) for i in layers if i.startswith(under)})
+    return f"{f'under {under[:-1]}' if depth else 'its modules'}: {', '.join(names)}"
+
+
 def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
     """An ONNX model and model-module prefixes (e.g. "decoder", "heads.robot_pose": the start of
     the weights' names) -> names of the quantizable nodes to keep in float: every node with a
@@ -178,17 +193,9 @@ def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
     reader is quantized (the heads share the decoder output)."""
     prefixes = tuple(p.rstrip(".") + "." for p in prefixes)
     inits = {t.name for t in model.graph.initializer}
-    layers = [i for i in inits if i.endswith((".weight", ".bias"))]
     for p in prefixes:
         if not any(i.startswith(p) for i in inits):
-            # The names one level below the longest part of p that exists (the exported graph's
-            # names: folded BN convs are decoder.conv2.. where the model says decoder.step2.0).
-            parts = p[:-1].split(".")
-            depth = max((k for k in range(len(parts)) if any(i.startswith(".".join(parts[:k]) + ".") for i in layers)), default=0)
-            under = ".".join(parts[:depth]) + "." if depth else ""
-            names = sorted({".".join(i.split(".")[: depth + 1]) for i in layers if i.startswith(under)})
-            where = f"under {under[:-1]}" if depth else "its modules"
-            raise QuantizeError(f"--int8-float {p[:-1]}: no layer of the model is named so ({where}: {', '.join(names)})")
+            raise QuantizeError(f"--int8-float {p[:-1]}: no layer of the model is named so ({_layers_near(p[:-1], inits)})")
     float_tensors: set[str] = set()
     names = []
     for node in model.graph.node:  # in topological order
