@@ -256,7 +256,7 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
                               "--calib", "synthetic:generate", "--calib-frames", "10", "--compare", "synthetic:generate", "--compare-limit", "3"])
     assert export_cli.run(args) == 0
     text = capsys.readouterr().out
-    assert "calibrated on 10 frames" in text  # 5 from each --calib
+    assert "calibrated on 10 frames; in float: decoder.conv3, decoder.lat2" in text  # 5 from each --calib; the default float convs
     assert "INT8 vs FP32 on 3 labelled images (synthetic:generate)" in text and "pose AP" in text and "F1 ball" in text
     assert read_metadata(out)["input"]["height"] == 96
     _, loaded, _ = load_runner(export_cli.int8_path(out))

@@ -150,10 +150,11 @@ def test_float_modules_keep_their_tensors_float(tiny, exported, tmp_path):  # no
         module_float_nodes(onnx.load(str(exported)), ["neck"])
 
     frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(4, seed=5)]
-    plain = onnx.load(str(quantize_int8(exported, tmp_path / "plain.int8.onnx", frames, log=lambda *_: None)))
+    plain = onnx.load(str(quantize_int8(exported, tmp_path / "plain.int8.onnx", frames, log=lambda *_: None, float_modules=())))
     mixed = onnx.load(str(quantize_int8(exported, tmp_path / "mixed.int8.onnx", frames, log=lambda *_: None, float_modules=["decoder"])))
+    default = onnx.load(str(quantize_int8(exported, tmp_path / "default.int8.onnx", frames, log=lambda *_: None)))
 
-    def decoder_convs(model):  # decoder conv -> (its weight straight from an initializer, its output quantized)
+    def decoder_convs(model):  # decoder conv -> (its module, its weight straight from an initializer, its output quantized)
         producer = {o: n for n in model.graph.node for o in n.output}
         readers = {}
         for n in model.graph.node:
@@ -162,14 +163,19 @@ def test_float_modules_keep_their_tensors_float(tiny, exported, tmp_path):  # no
         out = {}
         for n in (n for n in model.graph.node if n.op_type == "Conv"):
             w = producer.get(n.input[1])  # a DequantizeLinear of the int8 weights, or none: float weights
-            if (n.input[1] if w is None else w.input[0]).startswith("decoder."):
-                out[n.name] = (w is None, "QuantizeLinear" in readers.get(n.output[0], []))
+            weight = n.input[1] if w is None else w.input[0]
+            if weight.startswith("decoder."):
+                out[n.name] = (weight.rsplit(".", 1)[0], w is None, "QuantizeLinear" in readers.get(n.output[0], []))
         return out
 
-    assert decoder_convs(plain) and all(not float_w and quantized for float_w, quantized in decoder_convs(plain).values())
+    assert decoder_convs(plain) and all(not float_w and quantized for _, float_w, quantized in decoder_convs(plain).values())
     assert decoder_convs(mixed).keys() == decoder_convs(plain).keys()
-    assert all(float_w and not quantized for float_w, quantized in decoder_convs(mixed).values()), decoder_convs(mixed)
+    assert all(float_w and not quantized for _, float_w, quantized in decoder_convs(mixed).values()), decoder_convs(mixed)
     assert set(decoder_convs(mixed)) <= set(read_metadata(tmp_path / "mixed.int8.onnx")["float_nodes"])
+    # By default the two convs that make the stride-8 concat stay float, the other decoder convs INT8.
+    assert read_metadata(default)["float_modules"] == ["decoder.conv3", "decoder.lat2"] and read_metadata(plain)["float_modules"] == []
+    float_convs = {module for module, float_w, quantized in decoder_convs(default).values() if float_w and not quantized}
+    assert float_convs == {"decoder.conv3", "decoder.lat2"}, decoder_convs(default)
 
 
 def _lean_model(top_slice_bns: bool = False):

@@ -35,8 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compare-limit", type=positive_int, default=None, help="compare on at most this many images per --compare source")
     parser.add_argument(
         "--int8-float", action="append", default=None, metavar="MODULE",
-        help="keep this model module in float in the --int8 model (repeatable; e.g. decoder, heads, heads.robot_pose: its layers and the "
-        "ops between them), to locate an accuracy loss: the default all-INT8 graph keeps the metrics within about a point of FP32 (README)",
+        help="keep this model module in float in the --int8 model (repeatable; e.g. decoder, heads, heads.robot_pose, decoder.conv3: its "
+        "layers and the ops between them). Default: decoder.conv3 and decoder.lat2, the convs that make the stride-8 concat, which keeps "
+        "the metrics within a point of FP32 (README); 'none': every layer INT8",
     )
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
@@ -89,12 +90,15 @@ def run(args: argparse.Namespace) -> int:
     export_onnx(model, cfg, out, hw, fast=not args.published)
     print(f"wrote {out} ({'published' if args.published else 'CPU-friendly'} graph, recorded input {hw[1]}x{hw[0]}, ONNX Runtime matches torch)")
     if data is not None:
+        from unified_net.export.onnx_export import read_metadata
         from unified_net.export.quantize import compare_int8, quantize_int8
         from unified_net.runtime.onnx_runner import OnnxRunner
 
         frames, samples, where = data
-        q = quantize_int8(out, int8_path(out), frames, float_modules=args.int8_float or ())
-        print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames)")
+        float_modules = None if args.int8_float is None else [m for m in args.int8_float if m != "none"]
+        q = quantize_int8(out, int8_path(out), frames, float_modules=float_modules)
+        kept = read_metadata(q).get("float_modules") or []
+        print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames; in float: {', '.join(kept) if kept else 'no module'})")
         for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where).lines():
             print(line)
     return 0

@@ -146,6 +146,10 @@ OP_TYPES = ["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"]
 # about 255 * share uint8 levels in the shared per-tensor scale (the fed-back pose maps, 0..1.2,
 # beside decoder features of +-60 got 3 levels): such a Concat and its conv consumers stay float.
 MIN_RANGE_SHARE = 1 / 16
+# The two convs whose outputs make the stride-8 decoder concat (the CPU graph's names for the
+# stride-16 step and the stride-8 lateral), kept in float by default: in INT8 they cost the
+# shipped model about a point of robot F1, in float about 5 % of the INT8 latency (README, INT8).
+DEFAULT_FLOAT_MODULES = ("decoder.conv3", "decoder.lat2")
 
 
 def _span(ranges, name: str) -> float | None:
@@ -240,11 +244,19 @@ def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, lis
     return g.normalize_output_convs(model, channel_min_max(model, frames, list(heads_out)))
 
 
-def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] = ()) -> Path:
+def default_float_modules(model) -> list[str]:
+    """DEFAULT_FLOAT_MODULES where the ONNX model has all of them (the CPU-friendly graph), else
+    none (the published graph names its decoder convs differently)."""
+    inits = [t.name for t in model.graph.initializer]
+    found = all(any(i.startswith(m + ".") for i in inits) for m in DEFAULT_FLOAT_MODULES)
+    return list(DEFAULT_FLOAT_MODULES) if found else []
+
+
+def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] | None = None) -> Path:
     """Static QDQ quantization calibrated (min/max) on `frames` of the graph int8_ready_graph makes,
     the bilinear resizes in uint8 (int8_graph), the concats still mixing ranges in float
     (mixed_range_concats), and the nodes of `float_modules` (module_float_nodes, e.g. ["decoder",
-    "heads"]) in float; metadata copied, graph "int8"."""
+    "heads"]; None: default_float_modules, () for none) in float; metadata copied, graph "int8"."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.calibrate import TensorData, create_calibrator, save_tensors_data
@@ -254,9 +266,11 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
     fp32_path, out = Path(fp32_path), Path(out)
     model = onnx.load(str(fp32_path))
     input_name = model.graph.input[0].name
+    float_modules = default_float_modules(model) if float_modules is None else list(float_modules)
     props = {p.key: p.value for p in model.metadata_props}
     props[METADATA_PREFIX + "graph"] = json.dumps("int8")
     props[METADATA_PREFIX + "calibration_frames"] = json.dumps(len(frames))
+    props[METADATA_PREFIX + "float_modules"] = json.dumps(float_modules)
     with staged(out) as final, tempfile.TemporaryDirectory() as tmp:
         # Shape inference + ORT's own graph clean-up first, as onnxruntime recommends.
         from onnxruntime.quantization.shape_inference import quant_pre_process
