@@ -97,5 +97,6 @@ train:
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
+  bf16: auto                # bfloat16 autocast where the CPU has bf16 units: 2.2x the FP32 step (README, Training throughput)
   grad_clip: 5.0
   init: unified_net/weights/unified.safetensors

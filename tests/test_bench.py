@@ -86,12 +86,19 @@ def test_bench_train_rows_side_by_side(tmp_path, capsys):
     # tiny.yaml: 16 synthetic scenes = 4 batches, so 5 full steps also cross an epoch end.
     assert bench.run(_args("--train", "--config", "configs/tiny.yaml", "--train-steps", "5", "--json", str(out))) == 0
     rows = {r["backend"]: r for r in json.loads(out.read_text())}
-    assert set(rows) == {"train-full", "train-network"}
+    # tiny.yaml trains in FP32; where the CPU has bf16 units the fixed-batch step is timed in bf16 too.
+    import torch
+
+    from unified_net.training.trainer import bf16_is_fast
+
+    bf16_row = {"train-network-bf16"} if bf16_is_fast(torch.device("cpu")) else set()
+    assert set(rows) == {"train-full", "train-network"} | bf16_row
     for r in rows.values():
         assert r["steps"] == 5 and r["batch_size"] == 4 and r["canvas"] == "128x128"
         assert r["samples_per_s"] > 0 and 0 < r["share_of_ceiling"] == pytest.approx(r["gflops_per_s"] / 370, rel=0.02, abs=1e-4)  # both rounded
     printed = capsys.readouterr().out
     assert "whole training step vs network step alone" in printed and "train-network" in printed
+    assert ("network step in bf16 autocast vs FP32" in printed) == bool(bf16_row)
 
 
 def test_interleaved_medians_time_blocks_after_an_untimed_call():

@@ -10,7 +10,7 @@ from toy_data import make_toy_samples
 from unified_net.core.config import ConfigError, load_config, validate_tree
 from unified_net.data.dataset import collate
 from unified_net.model.checkpoint import CheckpointError, load_model, read_checkpoint
-from unified_net.training.trainer import Trainer, TrainingError, compute_losses
+from unified_net.training.trainer import Trainer, TrainingError, bf16_is_fast, compute_losses
 
 TINY = {
     "model": {"planes": 32, "input": {"height": 128, "width": 128, "test_short_side": 128}},
@@ -91,6 +91,20 @@ def test_checkpoint_carries_config_and_names(tmp_path):
         a, b = trainer.model(x), model(x)
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
     assert loaded_cfg.model.planes == 32
+
+
+def test_bf16_auto_follows_the_cpu_and_trains(tmp_path):
+    logs: list[str] = []
+    trainer = Trainer(tiny_cfg(max_steps=2, bf16="auto"), tmp_path, train_sources=[make_toy_samples(4)], progress=False, log=logs.append)
+    fast = bf16_is_fast(torch.device("cpu"))
+    assert trainer.bf16 is fast and f"train.bf16 auto: bfloat16 autocast {'on' if fast else 'off'}" in "\n".join(logs)
+    seen = []
+    trainer.model.register_forward_hook(lambda m, i, out: seen.append({v.dtype for v in out.values()}))
+    trainer.run()
+    assert seen and seen[0] == ({torch.bfloat16} if fast else {torch.float32})  # the heads' maps under autocast
+    assert Trainer(tiny_cfg(bf16=True), tmp_path / "on", train_sources=[make_toy_samples(4)], progress=False, log=logs.append).bf16 is True
+    with pytest.raises(ConfigError, match="train.bf16"):
+        tiny_cfg(bf16="fast")
 
 
 def test_checkpoint_of_another_architecture_is_refused(tmp_path):

@@ -118,7 +118,7 @@ class TrainConfig(Strict):
     grad_clip: float | None = Field(None, gt=0, allow_inf_nan=False)  # a negative value would flip the gradient
     nan_policy: Literal["stop", "skip"] = "stop"
     sync_bn: bool = False
-    bf16: bool = False
+    bf16: bool | Literal["auto"] = False  # bfloat16 autocast; auto: where the device has bf16 units (trainer.bf16_is_fast)
     max_steps: int | None = Field(None, ge=1)  # stop after this many optimiser steps (smoke tests)
     deterministic: bool = False
     # Start from the weights of a checkpoint or shipped model (fresh optimiser and schedule):

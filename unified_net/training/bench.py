@@ -5,7 +5,9 @@ side by side in one run, in alternating blocks so that load from other processes
 alike: "train-full" (data, augmentation, targets, forward, backward, optimiser, exactly as
 `train` runs a step) and "train-network" (the same step on one fixed batch: no data work),
 each with samples/s and the arithmetic rate (GFLOP/s, counted as 3x the forward: backward
-costs about twice the forward) and its share of the machine's FP32 ceiling.
+costs about twice the forward) and its share of the machine's FP32 ceiling. Where the device
+has bf16 units, a third row times the fixed-batch step in the other precision
+("train-network-fp32" when the config trains in bf16, else "train-network-bf16").
 """
 
 from __future__ import annotations
@@ -44,10 +46,11 @@ def training_gflop_per_sample(model, hw: tuple[int, int]) -> float:
 
 def bench_training(cfg, config_name: str, steps: int = 12, block: int = 3, warmup: int = 2, say=print) -> list[TrainRow]:
     """Alternate blocks of `block` full and fixed-batch steps until each has `steps` timed
-    steps (after `warmup` untimed steps of each) -> [train-full row, train-network row]."""
+    steps (after `warmup` untimed steps of each) -> [train-full row, train-network row, and
+    where the device has bf16 units the fixed-batch step in the other precision]."""
     import torch
 
-    from unified_net.training.trainer import Trainer
+    from unified_net.training.trainer import Trainer, bf16_is_fast
 
     if steps < 1 or block < 1:
         raise ValueError(f"bench --train needs steps >= 1 and block >= 1, got {steps} and {block}")
@@ -72,13 +75,25 @@ def bench_training(cfg, config_name: str, steps: int = 12, block: int = 3, warmu
         def network_step():
             trainer.train_step(*fixed)
 
+        kinds = [(FULL, full_step), (NETWORK, network_step)]
+        if bf16_is_fast(trainer.device):
+            as_configured = trainer.bf16
+
+            def other_precision_step():
+                trainer.bf16 = not as_configured
+                try:
+                    trainer.train_step(*fixed)
+                finally:
+                    trainer.bf16 = as_configured
+
+            kinds.append((f"{NETWORK}-{'fp32' if as_configured else 'bf16'}", other_precision_step))
         for _ in range(warmup):
-            full_step()
-            network_step()
-        seconds = {FULL: 0.0, NETWORK: 0.0}
-        done = {FULL: 0, NETWORK: 0}
+            for _, fn in kinds:
+                fn()
+        seconds = {name: 0.0 for name, _ in kinds}
+        done = {name: 0 for name, _ in kinds}
         while min(done.values()) < steps:
-            for name, fn in ((FULL, full_step), (NETWORK, network_step)):
+            for name, fn in kinds:
                 n = min(block, steps - done[name])
                 start = time.perf_counter()
                 for _ in range(n):
@@ -86,7 +101,7 @@ def bench_training(cfg, config_name: str, steps: int = 12, block: int = 3, warmu
                 seconds[name] += time.perf_counter() - start
                 done[name] += n
         rows = []
-        for name in (FULL, NETWORK):
+        for name, _ in kinds:
             rate = done[name] * trainer.local_batch / seconds[name]
             gflops = rate * per_sample
             share = round(gflops / FP32_CEILING_GFLOPS, 4)
@@ -103,4 +118,7 @@ def report(rows: list[TrainRow]) -> list[str]:
     lines.append("")
     lines.append(f"whole training step vs network step alone: {ratio:.2f}x (target >= 0.9x) {'PASS' if ratio >= 0.9 else 'MISS'}")
     lines.append(f"network step: {100 * by[NETWORK].share_of_ceiling:.1f} % of 370 GFLOP/s (the issue's start: about 35 %)")
+    for other in (r for r in rows if r.backend.startswith(NETWORK + "-")):
+        bf16, fp32 = (other, by[NETWORK]) if other.backend.endswith("bf16") else (by[NETWORK], other)
+        lines.append(f"network step in bf16 autocast vs FP32: {bf16.samples_per_s / fp32.samples_per_s:.2f}x (the config trains in {'bf16' if other is fp32 else 'FP32'})")
     return lines
