@@ -56,7 +56,8 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     paper = [r for r in rows if r["model"] == "paper_pose"]
     assert paper[0]["gmacs"] > tiny[0]["gmacs"] > 0 and abs(paper[0]["params"] - 12.78e6) < 0.01e6
     targets = [line for line in text.splitlines() if line.startswith("- tiny") and "no target" not in line]
-    assert len(targets) == 5 and all(line.endswith(("PASS", "MISS")) for line in targets)
+    assert len(targets) == 6 and all(line.endswith(("PASS", "MISS")) for line in targets)
+    assert any(line.startswith("- tiny INT8 log pipeline frames/s: ") for line in targets)
     assert any(line.startswith("- tiny INT8 log pipeline throughput / INT8 network alone: ") for line in text.splitlines())
     assert any(line.startswith("| tiny | 160x128 |") and "| log pipeline (ORT INT8) |" in line for line in table)
     assert any("log pipeline throughput" in line for line in targets)

@@ -44,6 +44,7 @@ BASELINE_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper_pose.
 TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "unified.yaml"
 DEFAULT_LOG = Path("logs/sample_match.mcap")
 TARGET_SIZE, TARGET_THREADS = "512x384", 2
+PIPELINE_INT8_FPS = 25.0  # the three tasks end to end (infer on a log) with the INT8 model at TARGET_SIZE and TARGET_THREADS
 BACKEND_LABELS = {
     "torch": "torch eager FP32",
     "onnx": "ORT FP32",
@@ -294,6 +295,9 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
         pipe_r, alone_r = _find(rows, m, "pipeline", size, threads), _find(rows, m, "network-alone", size, threads)
         check(f"{m} log pipeline throughput / network alone", alone_r.latency_ms / pipe_r.latency_ms if alone_r and pipe_r else None, 0.9, True)
         pipe_q, alone_q = _find(rows, m, "pipeline-int8", size, threads), _find(rows, m, "network-alone-int8", size, threads)
+        # The goal itself (the three tasks end to end on the robot's 2 cores): frames per second, not a
+        # ratio, so it reads this machine's speed of the day as well as the code's.
+        check(f"{m} INT8 log pipeline frames/s", 1e3 / pipe_q.latency_ms if pipe_q else None, PIPELINE_INT8_FPS, True, " FPS")
         if pipe_q and alone_q:  # no target of its own: the side work per frame weighs more beside a faster network
             lines.append(f"- {m} INT8 log pipeline throughput / INT8 network alone: {alone_q.latency_ms / pipe_q.latency_ms:.2f}x (information, no target)")
     return lines
