@@ -51,13 +51,17 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     got = {(r["model"], r["backend"]) for r in rows}
     assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "pipeline"), ("tiny", "network-alone"),
                    ("tiny", "pipeline-int8"), ("tiny", "network-alone-int8")}
-    assert all(r["input"] == "160x128" and r["threads"] == 1 and r["latency_ms"] > 0 and r["fps"] > 0 for r in rows)
+    # tiny.yaml's inference size for 640x480 frames (test_short_side 128) is 192x128: its INT8 pipeline is measured there too.
+    own = [r for r in rows if r["input"] != "160x128"]
+    assert {(r["model"], r["backend"], r["input"]) for r in own} == {("tiny", "pipeline-int8", "192x128"), ("tiny", "network-alone-int8", "192x128")}
+    assert all(r["threads"] == 1 and r["latency_ms"] > 0 and r["fps"] > 0 for r in rows)
+    rows = [r for r in rows if r not in own]
     tiny = [r for r in rows if r["model"] == "tiny"]
     paper = [r for r in rows if r["model"] == "paper_pose"]
     assert paper[0]["gmacs"] > tiny[0]["gmacs"] > 0 and abs(paper[0]["params"] - 12.78e6) < 0.01e6
     targets = [line for line in text.splitlines() if line.startswith("- tiny") and "no target" not in line]
     assert len(targets) == 6 and all(line.endswith(("PASS", "MISS")) for line in targets)
-    assert any(line.startswith("- tiny INT8 log pipeline frames/s: ") for line in targets)
+    assert any(line.startswith("- tiny INT8 log pipeline frames/s at its inference size 192x128: ") for line in targets)
     assert any(line.startswith("- tiny INT8 log pipeline throughput / INT8 network alone: ") for line in text.splitlines())
     assert any(line.startswith("| tiny | 160x128 |") and "| log pipeline (ORT INT8) |" in line for line in table)
     assert any("log pipeline throughput" in line for line in targets)

@@ -44,7 +44,7 @@ BASELINE_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper_pose.
 TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "unified.yaml"
 DEFAULT_LOG = Path("logs/sample_match.mcap")
 TARGET_SIZE, TARGET_THREADS = "512x384", 2
-PIPELINE_INT8_FPS = 25.0  # the three tasks end to end (infer on a log) with the INT8 model at TARGET_SIZE and TARGET_THREADS
+PIPELINE_INT8_FPS = 25.0  # the three tasks end to end (infer on a log) with the INT8 model at its inference size, TARGET_THREADS
 BACKEND_LABELS = {
     "torch": "torch eager FP32",
     "onnx": "ORT FP32",
@@ -95,13 +95,15 @@ def _row(model: str, size: tuple[int, int], backend: str, threads: int, params: 
     return Row(model, f"{size[0]}x{size[1]}", backend, threads, params, round(gmacs, 3), round(ms, 2), round(1e3 / ms, 2) if ms > 0 else 0.0)
 
 
-def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 2, segment: int = 15) -> tuple[float | None, float, str]:
+def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads: int, workdir: Path, rounds: int = 2, segment: int = 15,
+                short_side: int | None = None) -> tuple[float | None, float, str]:
     """Throughput of the whole log pipeline (decode + network + parse + rerun logging,
     scheduled as `infer` does) over `log` through infer.run_pipeline, beside the network alone
     on a (1, 3, H, W) input (ORT FP32, spinning threads: its fastest). The log is cut into runs
     of `segment` frames, each following as many back-to-back network calls, `rounds` passes,
     so that bursts of load on a shared machine hit both alike; both are measured as total time
-    over frames (throughput, not a median). -> (pipeline ms per frame, None when no frame went
+    over frames (throughput, not a median). The frames are letterboxed to `short_side` (default
+    min(size): exactly `size` for 4:3 frames). -> (pipeline ms per frame, None when no frame went
     through; network-alone ms per call; per-stage means as text)."""
     from unified_net.decode.parser import FrameParser
     from unified_net.io.rerun_log import RerunLogger
@@ -126,7 +128,7 @@ def pipeline_ms(onnx_path: Path, cfg, log: Path, size: tuple[int, int], threads:
                     alone(x)
                 alone_s += time.perf_counter() - t0
                 calls += segment
-                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, frame_parser, [rrd], short_side=min(size), progress=False)
+                summary = run_pipeline(itertools.islice(frame_iter, segment), runner, frame_parser, [rrd], short_side=short_side or min(size), progress=False)
                 if not summary.read:
                     break
                 pipeline_s += summary.wall_s
@@ -247,6 +249,30 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
     return rows
 
 
+def inference_size_rows(models: list[Prepared], sizes, threads, workdir: Path, log: Path | None, say=print) -> tuple[list[Row], dict[str, str]]:
+    """The INT8 log pipeline of each model at its own inference size, as `infer` runs it (frames
+    letterboxed to the config's test_short_side; the network-alone input is that size for
+    640x480 frames), where --sizes did not measure it -> (rows, {model: its size "WxH"})."""
+    from unified_net.export.onnx_export import default_input_size
+    from unified_net.model.network import count_gmacs
+
+    rows, own = [], {}
+    for m in models:
+        if m.baseline or m.int8 is None or log is None:
+            continue
+        h, w = default_input_size(m.cfg)
+        own[m.name] = f"{w}x{h}"
+        if (w, h) in sizes:
+            continue
+        gmacs = count_gmacs(m.model, (h, w))
+        for t in threads:
+            per_frame, alone, stages = pipeline_ms(m.int8, m.cfg, log, (w, h), t, workdir, short_side=m.cfg.model.input.test_short_side)
+            if per_frame is not None:
+                rows += [_row(m.name, (w, h), "pipeline-int8", t, m.params, gmacs, per_frame), _row(m.name, (w, h), "network-alone-int8", t, m.params, gmacs, alone)]
+                say(f"{m.name} pipeline-int8 {w}x{h} (its inference size), {t} threads: {per_frame:.1f} ms/frame (network alone {alone:.1f}); mean ms per stage: {stages}")
+    return rows, own
+
+
 # ---------------------------------------------------------------------------------------
 # table and targets
 
@@ -269,7 +295,7 @@ def markdown_table(rows: list[Row], baseline: str, backbones: dict[str, str]) ->
     return "\n".join(lines)
 
 
-def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
+def targets(rows: list[Row], baseline: str, models: list[str], inference_sizes: dict[str, str] | None = None) -> list[str]:
     """The issue's targets at 512x384 / 2 threads (else the first size and thread count
     measured, said so), one PASS/MISS line each per model."""
     size, threads = TARGET_SIZE, TARGET_THREADS
@@ -297,7 +323,9 @@ def targets(rows: list[Row], baseline: str, models: list[str]) -> list[str]:
         pipe_q, alone_q = _find(rows, m, "pipeline-int8", size, threads), _find(rows, m, "network-alone-int8", size, threads)
         # The goal itself (the three tasks end to end on the robot's 2 cores): frames per second, not a
         # ratio, so it reads this machine's speed of the day as well as the code's.
-        check(f"{m} INT8 log pipeline frames/s", 1e3 / pipe_q.latency_ms if pipe_q else None, PIPELINE_INT8_FPS, True, " FPS")
+        own = (inference_sizes or {}).get(m, size)
+        pipe_own = _find(rows, m, "pipeline-int8", own, threads)
+        check(f"{m} INT8 log pipeline frames/s at its inference size {own}", 1e3 / pipe_own.latency_ms if pipe_own else None, PIPELINE_INT8_FPS, True, " FPS")
         if pipe_q and alone_q:  # no target of its own: the side work per frame weighs more beside a faster network
             lines.append(f"- {m} INT8 log pipeline throughput / INT8 network alone: {alone_q.latency_ms / pipe_q.latency_ms:.2f}x (information, no target)")
     return lines
@@ -423,11 +451,13 @@ def run(args: argparse.Namespace) -> int:
             first_hw = (sizes[0][1], sizes[0][0])
             prepared.append(prepare_model(name, model, cfg, first_hw, Path(tmp), published=is_baseline, int8=not is_baseline and not args.no_int8, calib=args.calib))
         rows = bench_models(prepared, sizes, threads, args.runs, args.warmup, Path(tmp), log)
+        own_rows, inference_sizes = inference_size_rows(prepared, sizes, threads, Path(tmp), log)
+        rows += own_rows
     torch.set_num_threads(torch_threads)
     print()
     print(markdown_table(rows, baseline, backbones))
     print()
-    print("\n".join(targets(rows, baseline, models)))
+    print("\n".join(targets(rows, baseline, models, inference_sizes)))
     print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
     if args.synth > 0:
         rate = bench_synth(args.synth)
