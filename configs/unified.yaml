@@ -32,7 +32,10 @@
 #   next run from run 8's weights should change the recipe (e.g. a lower peak lr) and use seed 10.
 #   Run 10 (not shipped): from run 8's weights, lr 1.5e-4, 50 warm-up steps, seed 10, 1600 steps
 #   (--set overrides): HRP val pose AP 64.2 -> 63.9, synthetic 41.3 -> 43.4, loss 2.42 as run 8;
-#   no clear gain. A next run should set seed 11.
+#   no clear gain.
+#   Run 11 (not shipped): from run 8's weights, bf16 autocast, batch 32, lr 3e-4, 50 warm-up steps,
+#   seed 11, 1100 steps (--set overrides): HRP val pose AP 64.2 -> 62.3, loss 2.42 -> 2.52.
+#   A next run should set seed 12.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -92,11 +95,10 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 11                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, run 9: 9, run 10: 10)
+  seed: 12                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-11: 9-11)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
-  bf16: auto                # bfloat16 autocast where the CPU has bf16 units: 2.2x the FP32 step (README, Training throughput)
   grad_clip: 5.0
   init: unified_net/weights/unified.safetensors

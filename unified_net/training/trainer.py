@@ -55,7 +55,7 @@ def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
 def bf16_is_fast(device: torch.device) -> bool:
     """Whether bfloat16 autocast speeds up training on `device`: a CUDA GPU with bf16 support, or
     a CPU with AVX-512 BF16 or AMX instructions (2.2x the FP32 step on an AMD EPYC with
-    AVX-512 BF16; without them torch emulates bf16 and the step gets slower)."""
+    AVX-512 BF16; on a CPU without them it gave no gain)."""
     if device.type == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
     cpu = torch.cpu
