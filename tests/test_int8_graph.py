@@ -62,7 +62,7 @@ def test_quantized_graph_runs_in_int8(tiny, exported, tmp_path):  # noqa: F811
     from unified_net.export.quantize import CalibrationFrame, quantize_int8
 
     frames = [CalibrationFrame(s.image_id, *prepare(s.image, net_hw=HW), s) for s in make_toy_samples(4, seed=5)]
-    q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", frames)
+    q = quantize_int8(exported, tmp_path / "tiny.int8.onnx", frames, float_modules=())  # every layer INT8 (the default keeps two decoder convs float)
     _session(q, tmp_path / "optimized.onnx")
     opt = onnx.load(str(tmp_path / "optimized.onnx"))
     kept = set(read_metadata(q)["float_nodes"])  # the mixed-range concats and their convs, float by choice
