@@ -6,6 +6,8 @@ from __future__ import annotations
 import pytest
 
 from unified_net.cli.main import main
+from unified_net.core.config import load_config
+from unified_net.model.network import build_model
 
 
 @pytest.mark.parametrize("override,problem", [
@@ -85,3 +87,14 @@ def test_task_option_values_are_checked_naming_the_key(task, key, value):
 
     with pytest.raises(ConfigError, match=rf"^cfg\.yaml: invalid config: tasks\.{task}\.{key}: "):
         validate_tree({"tasks": {task: {key: value}}}, "cfg.yaml")
+
+
+def test_every_shipped_config_loads_and_its_fresh_prefixes_name_modules(repo_root):
+    configs = sorted((repo_root / "configs").glob("*.yaml"))
+    assert len(configs) >= 4, configs
+    for path in configs:
+        cfg = load_config(path)
+        if cfg.train.init_fresh:
+            names = [n for n, _ in build_model(cfg).named_parameters()]
+            for prefix in cfg.train.init_fresh:  # a misspelt prefix would silently load the old head
+                assert any(n.startswith(prefix + ".") for n in names), (path.name, prefix)
