@@ -35,7 +35,11 @@
 #   no clear gain.
 #   Run 11 (not shipped): from run 8's weights, bf16 autocast, batch 32, lr 3e-4, 50 warm-up steps,
 #   seed 11, 1100 steps (--set overrides): HRP val pose AP 64.2 -> 62.3, loss 2.42 -> 2.52.
-#   A next run should set seed 12.
+#   Run 12 (not shipped): run 8's recipe exactly (this file at a70174a, seed 12, 2400 steps) from run
+#   8's weights in bf16 autocast: HRP val pose AP 64.2 -> 63.9, synthetic 41.3 -> 44.5, loss 2.42 ->
+#   2.41, in 1.0 hours at 1.56 s per step (FP32: about 4.5 s here). bf16 costs no accuracy at an
+#   equal recipe (run 9, the same recipe in FP32: 61.8), so bf16 is this file's default (auto: FP32
+#   where the CPU has no bf16 units). A next run should set seed 13.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -95,10 +99,11 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 12                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-11: 9-11)
+  seed: 13                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-12: 9-12)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
   grad_clip: 5.0
+  bf16: auto                # bfloat16 autocast where the CPU/GPU has bf16 units (2.2x per step on AVX-512 BF16; run 12)
   init: unified_net/weights/unified.safetensors
