@@ -94,8 +94,10 @@ class RobotPoseTask(Task):
         return self.codec.masked_mse(pred, target, mask)
 
     def limb_terms(self, pred, target, mask):
+        """(B, L or 2L, h, w) limb maps -> (B,) loss."""
         if self.opts.limb_loss == "mse_per_mass":
-            return (mask * (pred - target) ** 2).sum((2, 3)).div(target.sum((2, 3)).clamp(min=1.0)).mean(1)
+            # |target|: PAF components are signed (a limb pointing left sums negative)
+            return (mask * (pred - target) ** 2).sum((2, 3)).div(target.abs().sum((2, 3)).clamp(min=1.0)).mean(1)
         return self.codec.masked_mse(pred, target, mask)
 
     def loss(self, outputs, targets):

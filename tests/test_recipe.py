@@ -126,6 +126,22 @@ def test_limb_weight_scales_only_the_limb_term():
     assert torch.equal(terms[3.0]["keypoints_s4"], terms[1.0]["keypoints_s4"])
 
 
+
+def test_paf_limb_loss_per_mass_does_not_depend_on_the_limbs_direction():
+    """PAF targets are signed: a mirrored image (every limb pointing the other way) must cost the
+    same, which a mass taken as the plain sum (negative, clamped to 1) did not."""
+    from tasks import TASKS
+
+    task = TASKS["robot_pose"]("robot_pose", {"limb_encoding": "paf", "limb_loss": "mse_per_mass"})
+    sample = make_toy_samples(1)[0]
+    target = torch.as_tensor(task.encode(sample, (128, 128))["limbs"])[None]
+    assert target.sum() > 1 and target.abs().sum() > 2, target.abs().sum()
+    pred = torch.randn(target.shape, generator=torch.Generator().manual_seed(0)) * 0.1
+    mask = torch.ones(1, 1, *target.shape[2:])
+    forward, mirrored = task.limb_terms(pred, target, mask), task.limb_terms(-pred, -target, mask)
+    assert torch.allclose(forward, mirrored), (forward, mirrored)
+    assert forward.item() < 10.0, forward  # on the per-mass scale, not a sum over cells
+
 def test_per_class_thresholds_are_operating_points_of_the_parser():
     heat = np.zeros((1, 3, 16, 16), np.float32)
     heat[0, 0, 4, 4] = 0.45  # ball
