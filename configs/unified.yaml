@@ -39,7 +39,9 @@
 #   8's weights in bf16 autocast: HRP val pose AP 64.2 -> 63.9, synthetic 41.3 -> 44.5, loss 2.42 ->
 #   2.41, in 1.0 hours at 1.56 s per step (FP32: about 4.5 s here). bf16 costs no accuracy at an
 #   equal recipe (run 9, the same recipe in FP32: 61.8), so bf16 is this file's default (auto: FP32
-#   where the CPU has no bf16 units). A next run should set seed 13.
+#   where the CPU has no bf16 units).
+#   Run 13 (not shipped): PAF limbs (--set tasks.robot_pose.limb_encoding=paf), seed 13, stopped at
+#   1196 of 1500 steps: HRP val pose AP 62.0. A next run should set seed 14.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -99,7 +101,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 13                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-12: 9-12)
+  seed: 14                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-13: 9-13)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
