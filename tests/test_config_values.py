@@ -1,5 +1,6 @@
 """Config values, not only keys, are checked at load: each bad value is one line naming the
-file and the key, before any data is read or anything is written (real configs/tiny.yaml)."""
+file and the key, before any data is read or anything is written (real configs/tiny.yaml);
+every config shipped in configs/ loads."""
 
 from __future__ import annotations
 

@@ -126,7 +126,6 @@ def test_limb_weight_scales_only_the_limb_term():
     assert torch.equal(terms[3.0]["keypoints_s4"], terms[1.0]["keypoints_s4"])
 
 
-
 def test_paf_limb_loss_per_mass_does_not_depend_on_the_limbs_direction():
     """PAF targets are signed: a mirrored image (every limb pointing the other way) must cost the
     same, which a mass taken as the plain sum (negative, clamped to 1) did not."""
@@ -141,6 +140,7 @@ def test_paf_limb_loss_per_mass_does_not_depend_on_the_limbs_direction():
     forward, mirrored = task.limb_terms(pred, target, mask), task.limb_terms(-pred, -target, mask)
     assert torch.allclose(forward, mirrored), (forward, mirrored)
     assert forward.item() < 10.0, forward  # on the per-mass scale, not a sum over cells
+
 
 def test_per_class_thresholds_are_operating_points_of_the_parser():
     heat = np.zeros((1, 3, 16, 16), np.float32)
