@@ -107,5 +107,6 @@ train:
   checkpoint_every_steps: 25
   threads: 2
   grad_clip: 5.0
+  ema_decay: 0.998          # run 14: validation and best.pt use the moving average of the weights (horizon about 500 steps)
   bf16: auto                # bfloat16 autocast where the CPU/GPU has bf16 units (2.2x per step on AVX-512 BF16; run 12)
   init: unified_net/weights/unified.safetensors

@@ -191,3 +191,35 @@ def test_nan_policy_skip_stops_when_a_whole_epoch_is_non_finite(tmp_path):
     with pytest.raises(TrainingError, match=r"every batch of epoch 1 .*non-finite"):
         trainer.run()
     assert trainer.step == 1 and read_checkpoint(tmp_path / "last.pt")["step"] == 1
+
+
+def test_ema_is_validated_kept_in_best_and_resumed_exactly(tmp_path):
+    """With train.ema_decay, best.pt holds the moving average (not the raw weights of last.pt),
+    which equals the average recomputed from the raw weights after each step; a run stopped and
+    resumed ends with the same average as an uninterrupted one."""
+    full = tiny(tmp_path / "full", ema_decay=0.9, max_steps=4, deterministic=True)
+    raw_after_each_step = []
+    full.model.register_forward_pre_hook(lambda m, i: raw_after_each_step.append({k: v.detach().clone() for k, v in m.state_dict().items()}) if m.training else None)
+    full.run()
+    best, last = read_checkpoint(tmp_path / "full" / "best.pt"), read_checkpoint(tmp_path / "full" / "last.pt")
+    name = next(k for k, v in last["model"].items() if v.is_floating_point() and v.ndim == 4)
+    assert not torch.allclose(best["model"][name], last["model"][name])
+    # The average by hand: the step-k weights are what the forward of step k+1 saw (the last from last.pt).
+    states = raw_after_each_step[1:] + [last["model"]]
+    expected = states[0][name].clone()
+    for n, state in enumerate(states[1:], start=1):
+        d = min(0.9, (1 + n) / (10 + n))
+        expected = d * expected + (1 - d) * state[name]
+    assert torch.allclose(best["model"][name], expected, atol=1e-6)
+
+    part = tiny(tmp_path / "part", ema_decay=0.9, max_steps=2, deterministic=True)
+    part.run()
+    resumed = tiny(tmp_path / "part", ema_decay=0.9, max_steps=4, deterministic=True)
+    resumed.run(resume=tmp_path / "part" / "last.pt")
+    again = read_checkpoint(tmp_path / "part" / "best.pt")["model"]
+    assert max((again[k] - v).abs().max().item() for k, v in best["model"].items() if v.is_floating_point()) <= 1e-6
+    no_ema = read_checkpoint(tmp_path / "full" / "last.pt")
+    del no_ema["ema"]
+    torch.save(no_ema, tmp_path / "no_ema.pt")
+    with pytest.raises(CheckpointError, match="no moving average"):
+        tiny(tmp_path / "other", ema_decay=0.9).resume(tmp_path / "no_ema.pt")

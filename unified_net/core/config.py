@@ -120,6 +120,9 @@ class TrainConfig(Strict):
     sync_bn: bool = False
     bf16: bool | Literal["auto"] = False  # bfloat16 autocast; auto: where the device has bf16 units (trainer.bf16_is_fast)
     max_steps: int | None = Field(None, ge=1)  # stop after this many optimiser steps (smoke tests)
+    # Exponential moving average of the weights (0: off): validation and best.pt use the averaged
+    # weights, last.pt keeps the raw ones beside the average for --resume.
+    ema_decay: float = Field(0.0, ge=0, lt=1, allow_inf_nan=False)
     deterministic: bool = False
     # Start from the weights of a checkpoint or shipped model (fresh optimiser and schedule):
     # tensors of the same name and shape are loaded, except those under an `init_fresh` prefix

@@ -62,6 +62,17 @@ def bf16_is_fast(device: torch.device) -> bool:
     return any(getattr(cpu, name, lambda: False)() for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"))
 
 
+def ema_average(decay: float):
+    """AveragedModel's avg_fn for an EMA whose decay ramps up as min(decay, (1 + n) / (10 + n))
+    over the n updates so far, so that the first steps (far from the final weights) fade fast."""
+
+    def average(averaged: torch.Tensor, current: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
+        d = min(decay, (1.0 + float(n)) / (10.0 + float(n)))
+        return averaged + (current - averaged) * (1.0 - d) if averaged.is_floating_point() else current
+
+    return average
+
+
 def compute_losses(outputs: dict[str, torch.Tensor], targets: dict, tasks: dict) -> tuple[torch.Tensor, dict[str, float], dict[str, torch.Tensor]]:
     """-> (weighted total, {"task" / "task.term": value} for logging, {task: task loss tensor})."""
     total = None
@@ -181,6 +192,11 @@ class Trainer:
         if t.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.param_dtype = next(self.model.parameters()).dtype
+        # BatchNorm statistics are averaged with the weights (use_buffers), so the average is a
+        # model of its own that validation runs as it is.
+        self.ema = torch.optim.swa_utils.AveragedModel(self.model, avg_fn=ema_average(t.ema_decay), use_buffers=True) if t.ema_decay else None
+        if self.ema is not None and rank == 0:
+            log(f"train.ema_decay {t.ema_decay}: validation and best.pt use the moving average of the weights; last.pt keeps the raw weights beside it")
         self.net = self.model
         if world_size > 1:
             if t.sync_bn:
@@ -235,13 +251,20 @@ class Trainer:
             "world_size": self.world,
             "best": self.best,
             "rng": rng_state(),
+            **({"ema": self.ema.state_dict()} if self.ema is not None else {}),
         }
+
+    @property
+    def eval_model(self) -> torch.nn.Module:
+        """The weights that validation measures and best.pt keeps: the EMA when train.ema_decay is set."""
+        return self.ema.module if self.ema is not None else self.model
 
     def save(self, name: str) -> Path:
         path = self.out / f"{name}.pt"
         if self.rank == 0:
             try:
-                save_checkpoint(path, self.model, self.cfg, **self.state())
+                # best.pt holds the validated weights; last.pt the raw ones that training goes on from.
+                save_checkpoint(path, self.eval_model if name == "best" else self.model, self.cfg, **self.state())
             except OSError as err:
                 raise TrainingError(f"cannot write checkpoint {path} at step {self.step}: {err.strerror or err}; the previous {path.name} is untouched") from None
         return path
@@ -263,6 +286,10 @@ class Trainer:
         except ValueError as err:
             raise CheckpointError(f"{path}: does not fit this config: {err}") from None
         self.scheduler.load_state_dict(ckpt["scheduler"])
+        if self.ema is not None:
+            if "ema" not in ckpt:
+                raise CheckpointError(f"{path}: holds no moving average of the weights, but train.ema_decay is {self.cfg.train.ema_decay}; resume with train.ema_decay=0")
+            self.ema.load_state_dict(ckpt["ema"])
         self.epoch, self.step, self.best = ckpt["epoch"], ckpt["step"], ckpt["best"]
         set_rng_state(ckpt["rng"])
         if self.rank == 0:
@@ -342,6 +369,8 @@ class Trainer:
             torch.nn.utils.clip_grads_with_norm_(self.model.parameters(), t.grad_clip, norm)
         self.optimizer.step()
         self.scheduler.step()
+        if self.ema is not None:
+            self.ema.update_parameters(self.model)
         self.step += 1
         keys = sorted(logged)
         averaged = all_reduce_sum(torch.tensor([logged[k] for k in keys], dtype=torch.float64)) / self.world
@@ -365,14 +394,15 @@ class Trainer:
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
         """Validation losses over the whole val set, each rank taking every world-th sample."""
-        self.model.eval()
+        model = self.eval_model
+        model.eval()
         sums: dict[str, float] = {}
         n = 0
         part = torch.utils.data.Subset(self.val_set, range(self.rank, len(self.val_set), self.world))
         loader = torch.utils.data.DataLoader(part, batch_size=self.local_batch, collate_fn=collate, num_workers=self.cfg.train.num_workers)
         for images, targets in loader:
             images, targets = self.to_device(images, targets)
-            _, logged, _ = compute_losses(self.model(images), targets, self.tasks)
+            _, logged, _ = compute_losses(model(images), targets, self.tasks)
             for k, v in logged.items():
                 sums[k] = sums.get(k, 0.0) + v * len(images)
             n += len(images)
@@ -388,7 +418,7 @@ class Trainer:
         """The evaluation metrics (pose AP, detection F1, segmentation IoU) on the validation
         samples at the test size, through the same parser as inference: "val.<task>.<metric>"."""
         samples = [s for source in self.val_sources for s in source]
-        runner = TorchRunner(self.model, channels_last=self.cfg.train.channels_last, device=self.device)
+        runner = TorchRunner(self.eval_model, channels_last=self.cfg.train.channels_last, device=self.device)
         result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation")
         flat: dict[str, float] = {}
 
