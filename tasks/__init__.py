@@ -1,12 +1,7 @@
-"""The task registry: a plain dict, written out by hand. To add a task that reuses a head,
-write one file in tasks/, add one line here, and name it under `tasks:` in a config."""
+"""The built-in task types, one file each (ball_goal, field_lines, robot_pose).
 
-from tasks.ball_goal import BallGoalTask
-from tasks.field_lines import FieldLinesTask
-from tasks.robot_pose import RobotPoseTask
-
-TASKS = {
-    "ball_goal": BallGoalTask,
-    "field_lines": FieldLinesTask,
-    "robot_pose": RobotPoseTask,
-}
+They are registered as entry points of the group `unified_net.tasks` in the project's
+pyproject.toml, the same door a plugin package uses (see unified_net/core/registry.py and the
+README's "Writing a task plugin"). To add a built-in task: write its file here, add one
+entry-point line there, reinstall (`make install`), and name it under `tasks:` in a config.
+"""

@@ -44,3 +44,40 @@ def tiny_ckpt(tmp_path_factory, repo_root):
     path = tmp_path_factory.mktemp("model") / "tiny.pt"
     save_checkpoint(path, model, cfg)
     return path
+
+
+@pytest.fixture
+def task_plugin(tmp_path_factory):
+    """Registers task types the way an installed plugin does: a distribution's metadata with
+    entry points of the group `unified_net.tasks`, on sys.path for the test only.
+    Call it as task_plugin({"type_name": "module:Class"}, distribution="name", version="1.0") -> the
+    site folder; task_plugin.uninstall(site) takes it off sys.path again."""
+    import importlib
+    import sys
+
+    from unified_net.core import registry
+
+    folders = []
+
+    def install(entry_points: dict[str, str], distribution: str = "unified-net-test-plugin", version: str = "0.1.0") -> Path:
+        site = tmp_path_factory.mktemp("site")
+        info = site / f"{distribution.replace('-', '_')}-{version}.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: {version}\n")
+        (info / "entry_points.txt").write_text(f"[{registry.GROUP}]\n" + "".join(f"{k} = {v}\n" for k, v in entry_points.items()))
+        sys.path.insert(0, str(site))
+        folders.append(str(site))
+        importlib.invalidate_caches()
+        registry.reload()
+        return site
+
+    def uninstall(site: Path) -> None:
+        folders.remove(str(site))
+        sys.path.remove(str(site))
+        registry.reload()
+
+    install.uninstall = uninstall
+    yield install
+    for folder in folders:
+        sys.path.remove(folder)
+    registry.reload()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from heads.decoding import cell_to_input, input_to_cell
-from tasks import TASKS
+from unified_net.core.registry import task_class
 from unified_net.core.vocab import SKELETON
 from unified_net.data.sample import Sample
 
@@ -81,7 +81,7 @@ def robot(trunk_xy: tuple[float, float], scale: float = 1.0) -> np.ndarray:
 def codec_outputs(samples: list[Sample], hw: tuple[int, int], options: dict[str, dict]) -> dict[str, np.ndarray]:
     """Samples drawn on the (H, W) network canvas -> the raw outputs of a perfect network,
     made by the real task codecs (segmentation: logits 10 for the label of each cell centre)."""
-    tasks = {name: TASKS[name](name, options[name]) for name in options}
+    tasks = {name: task_class(name)(name, options[name]) for name in options}
     per = [{name: t.encode(s, hw) for name, t in tasks.items()} for s in samples]
     rows = cell_to_input(np.arange(hw[0] // 4), 4).round().astype(int)
     cols = cell_to_input(np.arange(hw[1] // 4), 4).round().astype(int)

@@ -9,10 +9,10 @@ import pytest
 import torch
 from synthetic_outputs import codec_outputs, robot
 
-from tasks import TASKS
 from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
 from unified_net.core.preprocess import letterbox
+from unified_net.core.registry import task_class
 from unified_net.core.results import Detection, RobotPose
 from unified_net.evaluation import EvaluationError
 from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth, robot_f1
@@ -263,7 +263,7 @@ def test_known_confusion_matrix_gives_known_ious():
 # ---------------------------------------------------------------------------------------
 # End to end: real images through prepare -> network maps -> parser -> metrics
 
-OPTIONS = {name: TASKS[name].Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
+OPTIONS = {name: task_class(name).Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
 
 
 def oracle_runner(samples):

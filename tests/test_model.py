@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tasks import TASKS
 from unified_net.core.config import load_config, validate_tree
+from unified_net.core.registry import task_types
 from unified_net.model.backbone import PretrainedMismatch, ResNet, load_pretrained
 from unified_net.model.network import build_model, count_parameters, split_outputs
 from unified_net.training.trainer import compute_losses
@@ -51,7 +51,7 @@ def _batch(samples, cfg, hw=(128, 160)):
     return tasks, collate(items)
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
+@pytest.mark.parametrize("task", sorted(task_types()))
 def test_every_parameter_of_a_labelled_head_gets_gradient(task):
     from toy_data import make_toy_samples
 
@@ -67,11 +67,11 @@ def test_every_parameter_of_a_labelled_head_gets_gradient(task):
     assert not missing, missing
 
 
-@pytest.mark.parametrize("unlabelled", sorted(TASKS))
+@pytest.mark.parametrize("unlabelled", sorted(task_types()))
 def test_unlabelled_task_gets_zero_loss_and_gradient(unlabelled):
     from toy_data import make_toy_samples
 
-    cfg = _tiny(sorted(TASKS))
+    cfg = _tiny(sorted(task_types()))
     model = build_model(cfg)
     samples = make_toy_samples(2)
     for s in samples:
@@ -89,7 +89,7 @@ def test_unlabelled_task_gets_zero_loss_and_gradient(unlabelled):
     head = model.heads[unlabelled]
     grads = [p.grad for p in head.parameters() if p.grad is not None]
     assert all(torch.all(g == 0) for g in grads)
-    for name in TASKS:
+    for name in task_types():
         if name != unlabelled:
             assert any(torch.any(p.grad != 0) for p in model.heads[name].parameters() if p.grad is not None), name
 

@@ -1,5 +1,5 @@
 """Pluggable heads: a task defined here, outside the package (penalty-mark blobs, reusing the
-blob head and codec), added to TASKS and nothing else, goes through training, the parser,
+blob head and codec), registered through an entry point as a plugin package does, goes through training, the parser,
 eval, `infer` with JSON lines and a rerun recording. No file of the package is edited."""
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from toy_data import make_toy_samples
 from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
-from tasks import TASKS
 from tasks.ball_goal import BlobEvaluator, detection_report
 from tasks.base import Task, TaskOptions
 from unified_net.cli.main import main
@@ -88,8 +87,8 @@ def with_marks(samples):
 
 
 @pytest.fixture
-def with_task(monkeypatch):
-    monkeypatch.setitem(TASKS, "penalty_marks", PenaltyMarkTask)
+def with_task(task_plugin):
+    task_plugin({"penalty_marks": f"{__name__}:PenaltyMarkTask"})
 
 
 def test_a_task_defined_outside_the_package_runs_end_to_end(with_task, tmp_path):

@@ -10,12 +10,12 @@ from synthetic_outputs import codec_outputs, robot
 
 from heads.common import cell_centres
 from heads.decoding import cell_to_input, input_to_cell
-from tasks import TASKS
 from unified_net.core.preprocess import letterbox
+from unified_net.core.registry import task_class
 from unified_net.data.sample import Sample
 from unified_net.decode.parser import FrameParser, ParseError
 
-OPTIONS = {name: TASKS[name].Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
+OPTIONS = {name: task_class(name).Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
 
 
 def scene(orig_hw, net_hw):

@@ -108,7 +108,7 @@ def test_training_with_the_new_losses_halves_every_task_loss(tmp_path, keypoint_
 
 
 def test_limb_weight_scales_only_the_limb_term():
-    from tasks import TASKS
+    from unified_net.core.registry import task_class
 
     cfg = validate_tree(tiny_tree())
     model = build_model(cfg).eval()
@@ -116,7 +116,7 @@ def test_limb_weight_scales_only_the_limb_term():
     assert sample.keypoints is not None and len(sample.keypoints)
     terms = {}
     for weight in (1.0, 3.0):
-        task = TASKS["robot_pose"]("robot_pose", {**FOCAL_TASKS["robot_pose"], "limb_weight": weight})
+        task = task_class("robot_pose")("robot_pose", {**FOCAL_TASKS["robot_pose"], "limb_weight": weight})
         targets = {k: torch.as_tensor(v)[None] for k, v in task.encode(sample, (128, 128)).items()}
         with torch.no_grad():
             out = model(torch.randn(1, 3, 128, 128, generator=torch.Generator().manual_seed(0)))
@@ -129,9 +129,9 @@ def test_limb_weight_scales_only_the_limb_term():
 def test_paf_limb_loss_per_mass_does_not_depend_on_the_limbs_direction():
     """PAF targets are signed: a mirrored image (every limb pointing the other way) must cost the
     same, which a mass taken as the plain sum (negative, clamped to 1) did not."""
-    from tasks import TASKS
+    from unified_net.core.registry import task_class
 
-    task = TASKS["robot_pose"]("robot_pose", {"limb_encoding": "paf", "limb_loss": "mse_per_mass"})
+    task = task_class("robot_pose")("robot_pose", {"limb_encoding": "paf", "limb_loss": "mse_per_mass"})
     sample = make_toy_samples(1)[0]
     target = torch.as_tensor(task.encode(sample, (128, 128))["limbs"])[None]
     assert target.sum() > 1 and target.abs().sum() > 2, target.abs().sum()

@@ -12,6 +12,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from unified_net.core import registry
+
 
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -139,14 +141,12 @@ class Config(Strict):
 
     @field_validator("tasks")
     @classmethod
-    def _known_tasks(cls, v: dict) -> dict:
-        from tasks import TASKS
-
+    def _task_entries(cls, v: dict) -> dict:
         if not v:
             raise ValueError("at least one task is needed")
-        for name in v:
-            if name not in TASKS:
-                raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}")
+        for name, opts in v.items():
+            if opts is not None and not isinstance(opts, dict):
+                raise ValueError(f"task {name}: expected a mapping of options, got {type(opts).__name__}")
         return {name: (opts or {}) for name, opts in v.items()}
 
     @model_validator(mode="after")
@@ -217,21 +217,27 @@ def _format_errors(err: ValidationError, source: str, prefix: str = "") -> str:
     return "\n  ".join([f"{source}: invalid config"] + lines)
 
 
-def validate_tree(tree: dict, source: str = "<config>") -> Config:
-    """Validate a plain dict as a Config, including every task's options."""
-    from tasks import TASKS
-
+def validate_tree(tree: dict, source: str = "<config>", recorded: dict | None = None) -> Config:
+    """Validate a plain dict as a Config, including every task's options against its type (see
+    core.registry). `recorded`: an artefact's per-task metadata (its plugins' distributions),
+    named in the error when a type is not installed."""
     try:
         cfg = Config.model_validate(tree)
     except ValidationError as err:
         raise ConfigError(_format_errors(err, source)) from None
+    resolved = {}
     for name, opts in cfg.tasks.items():
         try:
-            TASKS[name].Options.model_validate(opts)
+            task_class = registry.task_class(name, opts, (recorded or {}).get(name))
+        except registry.TaskTypeError as err:
+            raise ConfigError(f"{source}: tasks.{name}: {err}") from None
+        options = {k: v for k, v in opts.items() if k != registry.TYPE_KEY}
+        try:
+            # Stored fully resolved (type and defaults filled in).
+            resolved[name] = {registry.TYPE_KEY: registry.type_of(name, opts), **task_class.Options.model_validate(options).model_dump()}
         except ValidationError as err:
             raise ConfigError(_format_errors(err, source, f"tasks.{name}.")) from None
-    # Store the task options fully resolved (defaults filled in).
-    cfg.tasks = {name: TASKS[name].Options.model_validate(opts).model_dump() for name, opts in cfg.tasks.items()}
+    cfg.tasks = resolved
     return cfg
 
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tasks import TASKS
 from tasks.base import Task
+from unified_net.core import registry
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import Frame
 
@@ -25,10 +25,10 @@ class ParseError(ValueError):
 
 
 def build_task(name: str, options: dict) -> Task:
-    if name not in TASKS:
-        raise ParseError(f"unknown task {name!r} (known: {', '.join(sorted(TASKS))})")
     try:
-        return TASKS[name](name, options)
+        return registry.build_task(name, options)
+    except registry.TaskTypeError as err:
+        raise ParseError(str(err)) from None
     except ValueError as err:
         raise ParseError(f"task {name}: {err}") from None
 

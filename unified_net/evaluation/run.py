@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from tasks import TASKS
 from tasks.base import Task
+from unified_net.core import registry
 from unified_net.core.config import SourceConfig
 from unified_net.core.preprocess import Letterbox, prepare
 from unified_net.data.sample import Sample
@@ -81,7 +81,7 @@ def evaluate_samples(
 def _result_tasks(result: dict, task_options: dict[str, dict] | None) -> list[Task]:
     """The tasks of a result's entries (default options where none are given)."""
     options = task_options or {}
-    return FrameParser({name: options.get(name, {}) for name in result if name in TASKS}).tasks
+    return FrameParser({name: options.get(name, {}) for name in result if name in options or name in registry.task_types()}).tasks
 
 
 def headline_numbers(result: dict, task_options: dict[str, dict] | None = None) -> dict[str, float]:

@@ -17,6 +17,7 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save
 
+from unified_net.core import registry
 from unified_net.core.config import Config, validate_tree
 from unified_net.core.outputs import atomic_write
 from unified_net.model.network import UnifiedNet, build_tasks
@@ -31,7 +32,9 @@ class CheckpointError(ValueError):
 
 
 def task_metadata(cfg: Config) -> dict[str, Any]:
-    return {name: t.metadata() for name, t in build_tasks(cfg).items()}
+    """Per task instance: the names viewers need (classes, keypoints, ...) and its type's
+    provenance (type, distribution, version), so a missing plugin can be named on load."""
+    return {name: {**t.metadata(), **registry.provenance(name, cfg.tasks[name])} for name, t in build_tasks(cfg).items()}
 
 
 def save_checkpoint(path: str | Path, model: torch.nn.Module, cfg: Config, **state: Any) -> None:
@@ -76,7 +79,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def config_of(ckpt: dict[str, Any], source: str = "<checkpoint>") -> Config:
-    return validate_tree(ckpt["config"], source)
+    return validate_tree(ckpt["config"], source, ckpt.get("metadata"))
 
 
 def load_model(path: str | Path | None = None, dtype: torch.dtype = torch.float32):

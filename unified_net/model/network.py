@@ -13,15 +13,15 @@ import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
-from tasks import TASKS
 from tasks.base import Task
+from unified_net.core import registry
 from unified_net.core.config import Config
 from unified_net.model.backbone import ResNet, load_pretrained
 from unified_net.model.neck import PyramidDecoder
 
 
 def build_tasks(cfg: Config) -> dict[str, Task]:
-    return {name: TASKS[name](name, opts) for name, opts in cfg.tasks.items()}
+    return {name: registry.build_task(name, opts) for name, opts in cfg.tasks.items()}
 
 
 class UnifiedNet(nn.Module):

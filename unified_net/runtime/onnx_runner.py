@@ -75,7 +75,7 @@ class OnnxRunner:
         """The resolved config embedded at export time."""
         if "config" not in self.metadata:
             raise CheckpointError(f"{self.path}: ONNX model has no unified-net config in its metadata (export it with `unified-net export`)")
-        return validate_tree(self.metadata["config"], str(self.path))
+        return validate_tree(self.metadata["config"], str(self.path), self.metadata.get("tasks"))
 
     def __call__(self, batch: np.ndarray) -> dict[str, np.ndarray]:
         x = np.ascontiguousarray(batch, dtype=np.float32)
