@@ -143,9 +143,23 @@ def test_nan_loss_stops_naming_step_and_keeps_last_good_checkpoint(tmp_path):
 
 def test_validation_reports_task_metrics_and_keeps_the_best_by_ap(tmp_path):
     cfg = tiny_cfg(max_steps=2, best_metric="robot_pose.AP")
-    trainer = Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None)
+    logs: list[str] = []
+    trainer = Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=logs.append)
     trainer.run()
     import json
+
+    # The console: the best_metric first, then each task's metrics (not only the losses).
+    first = next(line for line in logs if line.startswith("validation at step 1: robot_pose.AP = "))
+    assert "(best so far: best.pt)" in first
+    report = logs[logs.index(next(line for line in logs if line.startswith("validation at step 2: robot_pose.AP = "))):]
+    assert "(best: " in report[0]
+    assert any(line.startswith("  robot_pose: loss ") and " AP " in line and " AP50 " in line for line in report)
+    assert any(line.startswith("  ball_goal: ") and " F1 " in line for line in report)
+    assert any(line.startswith("  field_lines: ") and " mIoU " in line for line in report)
+    # best.pt: weights, config and step, without the optimiser state that only --resume needs
+    best, last = read_checkpoint(tmp_path / "best.pt"), read_checkpoint(tmp_path / "last.pt")
+    assert "optimizer" not in best and "optimizer" in last and best["step"] == 1  # AP did not rise at step 2
+    assert (tmp_path / "best.pt").stat().st_size < 0.6 * (tmp_path / "last.pt").stat().st_size
 
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines() if line]
     val = [r for r in rows if "val.loss" in r]
@@ -173,3 +187,40 @@ def test_repeats_of_an_oversampled_sample_get_fresh_augmentations(tmp_path):
             assert not torch.equal(torch.as_tensor(images[a]), torch.as_tensor(images[b])), "two draws of one sample got the same augmentation"
     # The same draw is the same augmentation (workers, ranks and resumed runs agree).
     assert torch.equal(torch.as_tensor(trainer.train_set[keys[0]][0]), torch.as_tensor(images[0]))
+
+
+def test_the_final_checkpoint_is_written_before_the_final_validation(tmp_path, monkeypatch):
+    trainer = Trainer(tiny_cfg(max_steps=3, val_every=1000), tmp_path, train_sources=[make_toy_samples(8)], val_sources=[make_toy_samples(2, seed=9)], progress=False, log=lambda *a: None)
+
+    def killed(self):
+        raise KeyboardInterrupt  # a timeout or Ctrl-C during the (long) validation
+
+    monkeypatch.setattr(Trainer, "task_metrics", killed)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.run()
+    assert read_checkpoint(tmp_path / "last.pt")["step"] == 3
+
+
+def test_progress_in_a_log_is_plain_lines_that_end_at_the_schedule(tmp_path, capsys):
+    trainer = Trainer(tiny_cfg(max_steps=5), tmp_path, train_sources=[make_toy_samples(4)], progress=True, log=lambda *a: None)
+    trainer.run()
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    last = [line for line in err.splitlines() if line.startswith("train: ")][-1]
+    assert last.startswith("train: 5/5 (100 %) step") and "ETA 0:00:00" in last and "loss=" in last
+
+
+def test_plain_progress_reports_rate_and_eta():
+    import io
+
+    from unified_net.core.progress import progress
+
+    stream = io.StringIO()
+    bar = progress("export", total=10, stream=stream, every_s=0.0, unit="frame")
+    bar.update(4)
+    bar.set_postfix({"file": "a.onnx"})
+    bar.update(1)
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith("export: 4/10 (40 %) frame, ") and "ETA " in lines[0]
+    assert lines[1].startswith("export: 5/10 (50 %) frame") and lines[1].endswith("file=a.onnx")
+    assert progress("x", total=3, enabled=False).update(1) is None

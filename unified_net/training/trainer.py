@@ -19,10 +19,10 @@ from typing import Sequence
 import numpy as np
 import torch
 import torch.distributed as dist
-from tqdm import tqdm
 
 from unified_net.core.config import Config, dump_config
 from unified_net.core.outputs import stale_temps
+from unified_net.core.progress import progress
 from unified_net.data.dataset import SourceList, TaskDataset, collate
 from unified_net.data.sample import Sample
 from unified_net.data.sampling import MixedSampler
@@ -221,6 +221,7 @@ class Trainer:
         self.consumed = 0  # indices of this rank's shard of the current epoch already trained on
         self.history: list[dict] = []
         self.undefined_metrics: set[str] = set()  # metric names validation left undefined (None)
+        self.val_loss_keys: set[str] = set()  # the loss terms among validation's keys
 
     # -- run folder and checkpoints ----------------------------------------------------------
     def prepare_out(self) -> None:
@@ -260,11 +261,15 @@ class Trainer:
         return self.ema.module if self.ema is not None else self.model
 
     def save(self, name: str) -> Path:
+        """last.pt: everything --resume needs; best.pt: the validated weights (the EMA when on)
+        with the config and the step, no optimiser state (a third of the size: the file teams copy)."""
         path = self.out / f"{name}.pt"
         if self.rank == 0:
             try:
-                # best.pt holds the validated weights; last.pt the raw ones that training goes on from.
-                save_checkpoint(path, self.eval_model if name == "best" else self.model, self.cfg, **self.state())
+                if name == "best":
+                    save_checkpoint(path, self.eval_model, self.cfg, epoch=self.epoch, step=self.step, best=self.best)
+                else:
+                    save_checkpoint(path, self.model, self.cfg, **self.state())
             except OSError as err:
                 raise TrainingError(f"cannot write checkpoint {path} at step {self.step}: {err.strerror or err}; the previous {path.name} is untouched") from None
         return path
@@ -409,6 +414,7 @@ class Trainer:
         keys = sorted(sums)
         totals = all_reduce_sum(torch.tensor([sums[k] for k in keys] + [n], dtype=torch.float64))
         metrics = {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
+        self.val_loss_keys = set(metrics)
         if self.rank == 0:
             metrics.update(self.task_metrics())
         self.model.train()
@@ -472,39 +478,66 @@ class Trainer:
         self.log(f"{self.world} process(es){backend} on {t.device}: effective batch size {t.batch_size} ({self.local_batch} per process), {self.steps_per_epoch} steps per epoch")
         self.model.train()
         started = time.time()
-        while self.epoch < t.epochs and self.step < self.total_steps:
-            loader, n, epoch_end = self.batches()
-            steps_before = self.step
-            bar = tqdm(loader, total=n, desc=f"epoch {self.epoch + 1}/{t.epochs}", disable=not self.progress or self.rank != 0, dynamic_ncols=True)
-            for images, targets in bar:
-                logged = self.train_step(*self.to_device(images, targets))
-                self.consumed += len(images)
-                if logged is None:
-                    continue
-                bar.set_postfix({k: f"{v:.4g}" for k, v in logged.items() if "." not in k and k != "lr"})
-                self.write_metrics({"epoch": self.epoch, "step": self.step, **logged})
-                if t.checkpoint_every_steps and self.step % t.checkpoint_every_steps == 0:
-                    self.save("last")
-                if self.step >= self.total_steps:
-                    break
-            if n and self.step == steps_before:
-                raise TrainingError(f"every batch of epoch {self.epoch} was non-finite and skipped; stopped. {self.last_good()}")
-            if self.consumed >= epoch_end:
-                self.epoch += 1
-                self.consumed = 0
-                self.sampler.set_epoch(self.epoch)
-            if self.val_set is not None and (self.epoch % t.val_every == 0 or self.step >= self.total_steps):
-                metrics = self.validate()
-                self.write_metrics({"epoch": self.epoch, "step": self.step, **metrics})
-                self.log("validation: " + ", ".join(f"{k}={v:.4g}" for k, v in metrics.items() if k.count(".") == 1))
-                if self.is_better(metrics):
-                    self.save("best")
-            elif self.val_set is None and self.best is None:
-                self.best = float("nan")
-            self.save("last")
-            if self.val_set is None:
-                self.save("best")  # without validation the latest weights are the best we know
+        # One bar over the whole schedule (its ETA is the run's), resumed where the run stopped.
+        bar = progress("train", total=self.total_steps, enabled=self.progress and self.rank == 0, initial=self.step, unit="step")
+        with bar:
+            while self.epoch < t.epochs and self.step < self.total_steps:
+                self.train_epoch(bar)
         return {"epochs": self.epoch, "steps": self.step, "seconds": time.time() - started, "out": str(self.out), "best": self.best}
+
+    def train_epoch(self, bar) -> None:
+        """The rest of the current epoch (or of the schedule), then its checkpoint and, when due,
+        validation: last.pt is written before validation, so a long validation loses nothing."""
+        t = self.cfg.train
+        loader, n, epoch_end = self.batches()
+        steps_before = self.step
+        for images, targets in loader:
+            logged = self.train_step(*self.to_device(images, targets))
+            self.consumed += len(images)
+            if logged is None:
+                continue
+            bar.update(1)
+            # Tasks the batch does not label have a loss of exactly 0 (masked): left out.
+            bar.set_postfix({k: f"{v:.4g}" for k, v in logged.items() if "." not in k and k != "lr" and (k == "loss" or v != 0.0)}, refresh=False)
+            self.write_metrics({"epoch": self.epoch, "step": self.step, **logged})
+            if t.checkpoint_every_steps and self.step % t.checkpoint_every_steps == 0:
+                self.save("last")
+            if self.step >= self.total_steps:
+                break
+        if n and self.step == steps_before:
+            raise TrainingError(f"every batch of epoch {self.epoch} was non-finite and skipped; stopped. {self.last_good()}")
+        if self.consumed >= epoch_end:
+            self.epoch += 1
+            self.consumed = 0
+            self.sampler.set_epoch(self.epoch)
+        self.save("last")
+        if self.val_set is not None and (self.epoch % t.val_every == 0 or self.step >= self.total_steps):
+            metrics = self.validate()
+            self.write_metrics({"epoch": self.epoch, "step": self.step, **metrics})
+            better = self.is_better(metrics)
+            for line in self.validation_report(metrics, better):
+                self.log(line)
+            if better:
+                self.save("best")
+            self.save("last")  # with the new best value
+        elif self.val_set is None:
+            if self.best is None:
+                self.best = float("nan")
+            self.save("best")  # without validation the latest weights are the best we know
+
+    def validation_report(self, metrics: dict[str, float], better: bool) -> list[str]:
+        """Validation as lines for the console: the best_metric first, then per task its
+        loss and top-level metrics (per-class values stay in metrics.jsonl)."""
+        name = self.cfg.train.best_metric
+        key = "val.loss" if name == "loss" else (name if name in metrics else f"val.{name}")
+        head = f"validation at step {self.step}: {key.removeprefix('val.')} = {metrics[key]:.4g}" if key in metrics else f"validation at step {self.step}"
+        lines = [head + (" (best so far: best.pt)" if better else f" (best: {self.best:.4g})" if self.best is not None else "") + f", loss {metrics.get('val.loss', float('nan')):.4g}"]
+        for task in self.tasks:
+            values = [f"loss {metrics[f'val.{task}']:.4g}"] if f"val.{task}" in metrics else []
+            values += [f"{k.split('.')[2]} {v:.4g}" for k, v in metrics.items() if k.startswith(f"val.{task}.") and k.count(".") == 2 and k not in self.val_loss_keys]
+            if values:
+                lines.append(f"  {task}: " + ", ".join(values))
+        return lines
 
 
 def train(cfg: Config, out_dir: str | Path, resume: str | Path | None = None, **kwargs) -> dict:
