@@ -43,16 +43,17 @@ def test_a_large_jpeg_is_decoded_reduced_only_where_the_network_input_allows(lar
     assert big.reduction == 1
 
 
-def test_the_pixel_limit_applies_to_the_pixels_decoded(large_and_small, monkeypatch):
+def test_the_pixel_limit_applies_to_the_original_size_even_when_decoded_reduced(large_and_small, monkeypatch):
+    """Results are made at the original size (the parser's grids, the segmentation map), so a
+    reduced decode does not lift the limit: a 16000x16000 JPEG decoded at 1/8 took 4 GB in parsing."""
     _, large = large_and_small
-    monkeypatch.setattr(image_limits, "MAX_PIXELS", 1_000_000)  # 2560x1440 = 3.7 MP is above it
-    jpeg, png = list(ImageSource(large, short_side=288))
-    assert jpeg.reduction == 4 and jpeg.image is not None  # 0.23 MP decoded
-    assert png.image is None and png.error == "f.png: image of 2560x1440 = 3.7 MP is above the limit of 1.0 MP (UNIFIED_NET_MAX_PIXELS); not decoded"
-    monkeypatch.setattr(image_limits, "MAX_PIXELS", 200_000)
+    monkeypatch.setattr(image_limits, "MAX_PIXELS", 4_000_000)  # 2560x1440 = 3.7 MP is below it
     jpeg = next(iter(ImageSource(large, short_side=288)))
-    assert jpeg.image is None
-    assert jpeg.error == "f.jpg: image of 2560x1440 = 3.7 MP (decoded at 1/4: 0.2 MP) is above the limit of 0.2 MP (UNIFIED_NET_MAX_PIXELS); not decoded"
+    assert jpeg.reduction == 4 and jpeg.image is not None
+    monkeypatch.setattr(image_limits, "MAX_PIXELS", 1_000_000)
+    jpeg, png = list(ImageSource(large, short_side=288))
+    for frame, name in ((jpeg, "f.jpg"), (png, "f.png")):
+        assert frame.image is None and frame.error == f"{name}: image of 2560x1440 = 3.7 MP is above the limit of 1.0 MP (UNIFIED_NET_MAX_PIXELS); not decoded"
 
 
 def _results(folder, out, repo_root):

@@ -1,25 +1,34 @@
 """Bounded decoding: an image above a pixel limit is refused from its header, before a byte of
 it is decoded (a 389 KB PNG of 20000x20000 would take 7 GB).
 
-In: encoded bytes (JPEG, PNG, BMP) or a file path. Out: the decoded BGR image, None when the
-bytes cannot be decoded, or ImageTooLarge naming the size and the limit. The limit is
-MAX_PIXELS (50 MP; the environment variable UNIFIED_NET_MAX_PIXELS sets another). Other formats
-(WebP, TIFF, ...) are decoded under OpenCV's own limit (1 GP) only.
+In: encoded bytes (JPEG, PNG, BMP, TIFF, WebP, ...) or a file path. Out: the decoded BGR image,
+None when the bytes cannot be decoded, or ImageTooLarge naming the size and the limit. The limit
+is MAX_PIXELS (50 MP; the environment variable UNIFIED_NET_MAX_PIXELS sets another).
+
+The size comes from the header: PNG and BMP from their fixed fields, JPEG from a walk over its
+markers as libjpeg reads them (standalone markers such as TEM and RSTn carry no length), other
+formats from Pillow's lazy open (header only). Where no size can be read, a JPEG is asked of the
+decoder itself (libjpeg decoding at 1/8, a 64th of the memory), and other data is not decoded
+(None, as undecodable): a marker the walk does not know must not skip the check.
 
 `decode_reduced` decodes a JPEG at 1/2, 1/4 or 1/8 of its size where the consumer scales it
-down that far anyway (libjpeg's DCT scaling: a fraction of the time and memory), and then the
-limit applies to the pixels decoded.
+down that far anyway (libjpeg's DCT scaling: a fraction of the time and memory). The limit
+still applies to the original size: results (the segmentation map, the parser's sampling
+grids) are made at the original resolution, 10 bytes a pixel and more.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import struct
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 MAX_PIXELS = int(float(os.environ.get("UNIFIED_NET_MAX_PIXELS", 50_000_000)))
 # The file suffixes (lower case) that count as images wherever a folder is listed: training
@@ -27,6 +36,7 @@ MAX_PIXELS = int(float(os.environ.get("UNIFIED_NET_MAX_PIXELS", 50_000_000)))
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 
 _SOF = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}  # JPEG start-of-frame markers (not DHT/JPG/DAC)
+_STANDALONE = {0x01, 0xD8} | set(range(0xD0, 0xD8))  # TEM, SOI, RST0-7: markers without a length field
 
 
 class ImageTooLarge(ValueError):
@@ -34,45 +44,79 @@ class ImageTooLarge(ValueError):
 
 
 def encoded_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a PNG, JPEG or BMP header, or None for other or broken data."""
+    """(width, height) from the image's header (nothing decoded), or None where none can be read."""
     if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
         return struct.unpack(">II", data[16:24])
     if data[:2] == b"BM" and len(data) >= 26:
         w, h = struct.unpack("<ii", data[18:26])
         return abs(w), abs(h)
-    if data[:2] == b"\xff\xd8":
-        i = 2
-        while i + 9 <= len(data):
-            if data[i] != 0xFF:
+    if is_jpeg(data):
+        return _jpeg_size(data)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as im:
+                return im.size
+    except Image.DecompressionBombError:  # Pillow's own limit (2 x 89 MP), far above ours
+        return (2 * Image.MAX_IMAGE_PIXELS + 1, 1)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, struct.error):
+        return None
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) of the first start-of-frame segment, walking the markers as libjpeg does."""
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+        elif marker in _STANDALONE:
+            i += 2
+        elif marker in _SOF:
+            if i + 9 > len(data):
                 return None
-            marker = data[i + 1]
-            if marker == 0xFF:  # fill byte
-                i += 1
-                continue
-            if marker in _SOF:
-                h, w = struct.unpack(">HH", data[i + 5 : i + 9])
-                return w, h
+            h, w = struct.unpack(">HH", data[i + 5 : i + 9])
+            return w, h
+        else:
             i += 2 + struct.unpack(">H", data[i + 2 : i + 4])[0]
     return None
+
+
+def decoded_size(data: bytes) -> tuple[int, int] | None:
+    """The size where the header gives none: a JPEG decoded at 1/8 by libjpeg itself (its
+    dimensions are ceil(w / 8) x ceil(h / 8), so the original is within 8 pixels: the upper
+    bound is returned); None when libjpeg cannot decode it either, and for any other data
+    (never decoded without a known size: it would be decoded with no bound)."""
+    if not is_jpeg(data):
+        return None
+    small = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8)
+    return None if small is None else (small.shape[1] * 8, small.shape[0] * 8)
 
 
 # The reductions libjpeg decodes directly (OpenCV passes them on as scale_denom), largest first.
 _REDUCED_COLOR = {8: cv2.IMREAD_REDUCED_COLOR_8, 4: cv2.IMREAD_REDUCED_COLOR_4, 2: cv2.IMREAD_REDUCED_COLOR_2}
 
 
-def check_size(data: bytes) -> None:
-    """ImageTooLarge when the header declares more than MAX_PIXELS pixels."""
-    _check_pixels(encoded_size(data), 1)
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from the header, else as the decoder sees it (see decoded_size); None: undecodable."""
+    size = encoded_size(data)
+    return size if size is not None else decoded_size(data)
 
 
-def _check_pixels(size: tuple[int, int] | None, factor: int) -> None:
-    """ImageTooLarge when an image of `size` (w, h; None: unknown), decoded at 1/factor, has more than MAX_PIXELS."""
-    if size is None:
-        return
-    decoded = -(-size[0] // factor) * -(-size[1] // factor)
-    if decoded > MAX_PIXELS:
-        reduced = f" (decoded at 1/{factor}: {_mp(decoded)})" if factor > 1 else ""
-        raise ImageTooLarge(f"image of {size[0]}x{size[1]} = {_mp(size[0] * size[1])}{reduced} is above the limit of {_mp(MAX_PIXELS)} (UNIFIED_NET_MAX_PIXELS); not decoded")
+def check_size(data: bytes) -> bool:
+    """ImageTooLarge when the image has more than MAX_PIXELS pixels; False when it is not to be
+    decoded (no size can be read)."""
+    size = image_size(data)
+    _check_pixels(size)
+    return size is not None
+
+
+def _check_pixels(size: tuple[int, int] | None) -> None:
+    """ImageTooLarge when an image of `size` (w, h; None: unknown) has more than MAX_PIXELS."""
+    if size is not None and size[0] * size[1] > MAX_PIXELS:
+        raise ImageTooLarge(f"image of {size[0]}x{size[1]} = {_mp(size[0] * size[1])} is above the limit of {_mp(MAX_PIXELS)} (UNIFIED_NET_MAX_PIXELS); not decoded")
 
 
 def _mp(pixels: int) -> str:
@@ -95,22 +139,21 @@ def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tupl
     """Encoded bytes -> (BGR image, reduction k, original (w, h) when k > 1): a JPEG is decoded
     at 1/k of its size (pixel (x, y) of the result covers original pixels k*x .. k*x + k) where
     `fit` (original (h, w) -> the scale the consumer resizes it by) allows; other formats and
-    fit None at k = 1. ImageTooLarge when even the reduced image is above the limit."""
+    fit None at k = 1. ImageTooLarge when the image is above the limit (see the module docstring)."""
     if not data:
         return None, 1, None
-    size = encoded_size(data) if fit is not None and is_jpeg(data) else None
+    size = image_size(data) if fit is not None and is_jpeg(data) else None
     factor = 1 if size is None else reduction(size[0], size[1], fit)
     if factor == 1:
         return decode(data), 1, None
-    _check_pixels(size, factor)
+    _check_pixels(size)
     return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _REDUCED_COLOR[factor]), factor, size
 
 
 def decode(data: bytes, flags: int = cv2.IMREAD_COLOR) -> np.ndarray | None:
     """Encoded bytes -> image (BGR for IMREAD_COLOR), None when undecodable; ImageTooLarge first."""
-    if not data:
+    if not data or not check_size(data):
         return None
-    check_size(data)
     return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
 
 
