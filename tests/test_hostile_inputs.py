@@ -13,6 +13,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from unified_net.io import image_limits
 
@@ -89,3 +90,40 @@ def test_infer_skips_a_256_mp_jpeg_behind_a_tem_marker_in_bounded_memory(tmp_pat
     assert [json.loads(line)["image_id"] for line in (tmp_path / "out.jsonl").read_text().splitlines()] == ["0001.jpg"]
     assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
     assert snapshot(frames) == before
+
+
+def test_a_config_key_given_twice_is_an_error_naming_key_line_and_file(tmp_path):
+    from unified_net.core.config import ConfigError, load_config
+
+    path = tmp_path / "twice.yaml"
+    path.write_text("tasks:\n  ball_goal: {}\ntrain:\n  lr: 1.0e-3\n  epochs: 2\n  lr: 5.0\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert str(path) in str(err.value) and "key 'lr' is given twice in one mapping (first on line 4)" in str(err.value)
+
+
+ABSURD = [("epochs", "true", "valid integer"), ("batch_size", "1000000000", "less than or equal to 4096"), ("threads", "100000", "less than or equal to 1024")]
+
+
+@pytest.mark.parametrize(("key", "value", "problem"), ABSURD)
+def test_absurd_train_values_are_refused_at_the_start(repo_root, key, value, problem):
+    from unified_net.core.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match=f"train.{key}: .*{problem}"):
+        load_config(repo_root / "configs" / "tiny.yaml", [f"train.{key}={value}"])
+
+
+def test_a_torso21_alias_chain_is_refused_in_bounded_memory(tmp_path, repo_root):
+    """678 bytes of nested aliases expand to 9^9 entries: refused before any is walked."""
+    levels = ['a0: &a0 [x, x, x, x, x, x, x, x, x]'] + [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 10)]
+    ann = tmp_path / "bomb.yaml"
+    ann.write_text("\n".join(levels) + "\nimages: *a9\n")
+    (tmp_path / "images").mkdir()
+    before = snapshot(tmp_path)
+    model = repo_root / "unified_net" / "weights" / "unified.safetensors"
+    result, peak = run_limited(["eval", "--checkpoint", str(model), "--data", f"torso21:{ann}", "--images", str(tmp_path / "images"), "--no-progress"], repo_root)
+    assert result.returncode != 0
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(ann) in lines[0] and "expands to more than 5,000,000 nodes through its aliases" in lines[0], result.stderr
+    assert peak < PEAK_RSS_LIMIT
+    assert snapshot(tmp_path) == before

@@ -13,6 +13,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from unified_net.core import registry
+from unified_net.core.yaml_io import load_yaml
 
 
 class Strict(BaseModel):
@@ -103,25 +104,27 @@ class DataConfig(Strict):
 
 
 class TrainConfig(Strict):
-    epochs: int = Field(200, ge=1)
-    batch_size: int = Field(16, ge=1)
+    # Counts are strict integers (`epochs: true` is not 1) with bounds that a real run stays in
+    # (a thread count of 100000 crashed libgomp; a batch of 1e9 ran one step on 8 samples).
+    epochs: int = Field(200, ge=1, le=1_000_000, strict=True)
+    batch_size: int = Field(16, ge=1, le=4096, strict=True)
     lr: float = Field(1e-4, gt=0, allow_inf_nan=False)
     weight_decay: float = Field(1e-4, ge=0, allow_inf_nan=False)
     schedule: Literal["constant", "cosine", "onecycle"] = "constant"
-    warmup_steps: int = Field(0, ge=0)
-    seed: int = 0
-    val_every: int = Field(1, ge=1)  # epochs
+    warmup_steps: int = Field(0, ge=0, le=10_000_000, strict=True)
+    seed: int = Field(0, strict=True)
+    val_every: int = Field(1, ge=1, strict=True)  # epochs
     best_metric: str = "loss"  # "loss" (lower is better) or e.g. "robot_pose.AP" (higher)
-    checkpoint_every_steps: int = Field(0, ge=0)  # 0: only at epoch ends
-    num_workers: int = Field(0, ge=0)
-    threads: int | None = Field(None, ge=1)  # torch intra-op threads; None = torch default
+    checkpoint_every_steps: int = Field(0, ge=0, strict=True)  # 0: only at epoch ends
+    num_workers: int = Field(0, ge=0, le=256, strict=True)
+    threads: int | None = Field(None, ge=1, le=1024, strict=True)  # torch intra-op threads; None = torch default
     device: str = Field("cpu", pattern=r"^(cpu|cuda(:\d+)?)$")
     channels_last: bool = True
     grad_clip: float | None = Field(None, gt=0, allow_inf_nan=False)  # a negative value would flip the gradient
     nan_policy: Literal["stop", "skip"] = "stop"
     sync_bn: bool = False
     bf16: bool | Literal["auto"] = False  # bfloat16 autocast; auto: where the device has bf16 units (trainer.bf16_is_fast)
-    max_steps: int | None = Field(None, ge=1)  # stop after this many optimiser steps (smoke tests)
+    max_steps: int | None = Field(None, ge=1, le=100_000_000, strict=True)  # stop after this many optimiser steps (smoke tests)
     # Exponential moving average of the weights (0: off): validation and best.pt use the averaged
     # weights, last.pt keeps the raw ones beside the average for --resume.
     ema_decay: float = Field(0.0, ge=0, lt=1, allow_inf_nan=False)
@@ -242,12 +245,13 @@ def validate_tree(tree: dict, source: str = "<config>", recorded: dict | None = 
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> Config:
-    """Read a YAML config with yaml.safe_load, apply overrides, validate strictly."""
+    """Read a YAML config (safe constructors, a key given twice refused: core.yaml_io), apply
+    overrides, validate strictly."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     try:
-        tree = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        tree = load_yaml(path.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
     except UnicodeDecodeError as err:

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from unified_net.core.config import SourceConfig
+from unified_net.core.yaml_io import load_yaml_file
 from unified_net.data.sources.common import DataError, Options, Record, SampleList, boxes_array, existing, materialise, parse_options
 
 TORSO21_CLASSES = {"ball": "ball", "robot": "robot", "goalpost": "goalpost"}  # obstacles, intersections: ignored
@@ -35,10 +36,10 @@ class Torso21Options(Options):
 
 
 def _yaml_load(path: Path):
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # the C loader: these files are big
     try:
-        with path.open() as f:
-            return yaml.load(f, Loader=loader)
+        return load_yaml_file(path)
+    except UnicodeDecodeError as err:
+        raise DataError(f"{path}: not UTF-8 text (byte {err.start})") from None
     except yaml.YAMLError as err:
         raise DataError(f"{path}: not valid YAML ({err})") from None
 
