@@ -15,12 +15,12 @@ import torch
 from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, limb_channels, output_conv, pixel_to_cell, pool_mask
+from heads.layers import init_decoder_weights, lateral, step, up2
 from heads.meta import OUTPUT_STRIDE
 from heads.pose_grouping import group_robots
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import RobotPose
 from unified_net.core.vocab import SKELETON
-from unified_net.model.neck import init_decoder_weights, lateral, step, up2
 
 
 def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:

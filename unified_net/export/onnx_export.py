@@ -28,12 +28,13 @@ from torch import nn
 from torch.export import Dim
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from heads.layers import up2
 from heads.pose import PoseHead
 from unified_net.core.config import Config
 from unified_net.core.outputs import staged
 from unified_net.core.preprocess import MEAN_RGB, STD_RGB, fit_size
 from unified_net.model.checkpoint import task_metadata
-from unified_net.model.neck import PyramidDecoder, up2
+from unified_net.model.neck import PyramidDecoder
 from unified_net.model.network import UnifiedNet, inference_model
 from unified_net.runtime.onnx_runner import METADATA_PREFIX, OnnxRunner
 

@@ -4,41 +4,16 @@ Input: backbone feature dict (stem, layer1..layer4). Output: (B, 2 * planes, H/4
 Each step: [BN -> ReLU] -> 3x3 stride-1 ConvTranspose (a 3x3 conv that keeps the size, kept
 as ConvTranspose so the parameter layout matches the published model) -> bilinear x2
 (align_corners=True, as published) -> concat with a 1x1 lateral of the next finer level.
+The blocks (and the paper's init) are in heads.layers, shared with the pose head.
 """
 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
+from heads.layers import init_decoder_weights, lateral, step, up2
 from heads.meta import OUTPUT_STRIDE
-
-
-def up2(x: torch.Tensor) -> torch.Tensor:
-    return F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=True)
-
-
-def lateral(in_ch: int, planes: int) -> nn.Conv2d:
-    return nn.Conv2d(in_ch, planes, 1, bias=False)
-
-
-def step(in_ch: int, planes: int, pre_activation: bool = True) -> nn.Sequential:
-    layers: list[nn.Module] = [nn.BatchNorm2d(in_ch), nn.ReLU(inplace=True)] if pre_activation else []
-    layers.append(nn.ConvTranspose2d(in_ch, planes, 3, 1, 1))
-    return nn.Sequential(*layers)
-
-
-def init_decoder_weights(module: nn.Module) -> None:
-    """The paper's init: conv weights N(0, 0.001), biases 0, BN gamma 1 / beta 0."""
-    for m in module.modules():
-        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
-            nn.init.normal_(m.weight, std=0.001)
-            if m.bias is not None:
-                nn.init.zeros_(m.bias)
-        elif isinstance(m, nn.BatchNorm2d):
-            nn.init.ones_(m.weight)
-            nn.init.zeros_(m.bias)
 
 
 class PyramidDecoder(nn.Module):
