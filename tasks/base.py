@@ -21,7 +21,7 @@ from torch import nn
 from heads.meta import HeadMeta
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import Frame
-from unified_net.data.sample import Sample
+from unified_net.core.sample import Sample
 
 
 class TaskOptions(BaseModel):

@@ -11,8 +11,8 @@ import numpy as np
 
 from heads.decoding import cell_to_input, input_to_cell
 from tasks import TASKS
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import SKELETON
-from unified_net.data.sample import Sample
 
 
 def _grid(input_hw: tuple[int, int], stride: int) -> tuple[np.ndarray, np.ndarray]:

@@ -8,9 +8,9 @@ import pytest
 
 from unified_net.core.config import AugmentConfig, SourceConfig
 from unified_net.core.preprocess import letterbox
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import KEYPOINT_NAMES, SEG_IGNORE
 from unified_net.data.augment import Augmenter, fit_sample, warp_sample
-from unified_net.data.sample import Sample
 from unified_net.data.sources import load_source
 
 OUT = (384, 384)

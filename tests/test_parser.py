@@ -12,7 +12,7 @@ from heads.common import cell_centres
 from heads.decoding import cell_to_input, input_to_cell
 from tasks import TASKS
 from unified_net.core.preprocess import letterbox
-from unified_net.data.sample import Sample
+from unified_net.core.sample import Sample
 from unified_net.decode.parser import FrameParser, ParseError
 
 OPTIONS = {name: TASKS[name].Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}

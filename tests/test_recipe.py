@@ -12,8 +12,8 @@ from toy_data import make_toy_samples
 from heads.common import focal_loss, gaussian_peaks, heatmap_peaks, weighted_mse
 from unified_net.core.config import AugmentConfig, SourceConfig, validate_tree
 from unified_net.core.preprocess import Letterbox
+from unified_net.core.sample import Sample
 from unified_net.data.augment import Augmenter
-from unified_net.data.sample import Sample
 from unified_net.decode.parser import FrameParser
 from unified_net.model.checkpoint import load_init_weights, save_checkpoint
 from unified_net.model.network import build_model

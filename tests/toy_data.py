@@ -8,8 +8,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES
-from unified_net.data.sample import Sample
 
 
 def make_toy_sample(rng: np.random.Generator, w: int = 160, h: int = 128, labels: str = "all") -> Sample:

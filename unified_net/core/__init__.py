@@ -1,1 +1,1 @@
-"""The vocabulary, typed results, config validation, safe outputs, signals and letterboxing that every stage shares."""
+"""The vocabulary, typed results and samples, config validation, safe outputs, signals and letterboxing that every stage shares."""

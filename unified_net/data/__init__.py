@@ -1,1 +1,1 @@
-"""Datasets, augmentation, mixed-source sampling and the synthetic scene renderer."""
+"""Training data: the dataset sources, augmentation, targets through the tasks, mixed-source sampling and GPU data packs."""

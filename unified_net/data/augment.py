@@ -19,8 +19,8 @@ import numpy as np
 
 from unified_net.core.config import AugmentConfig
 from unified_net.core.preprocess import letterbox
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import FLIP_ORDER, SEG_IGNORE
-from unified_net.data.sample import Sample
 
 # A box keeps at least this share of its area on the canvas, or it is dropped: a sliver at
 # the border is no longer a recognisable ball or robot.

@@ -20,7 +20,7 @@ import torch
 from tasks.base import Task
 from unified_net.core.config import AugmentConfig
 from unified_net.core.preprocess import normalize
-from unified_net.data.sample import Sample
+from unified_net.core.sample import Sample
 
 
 class SourceList(torch.utils.data.Dataset):

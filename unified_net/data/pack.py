@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 
 from unified_net.core.outputs import staged
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import KEYPOINT_NAMES
-from unified_net.data.sample import Sample
 
 FORMAT = "unified-net-pack-1"
 

@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from unified_net.data.sample import Sample
+from unified_net.core.sample import Sample
 from unified_net.evaluation.run import evaluate_samples
 
 BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05))

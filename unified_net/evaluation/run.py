@@ -19,7 +19,7 @@ from tasks import TASKS
 from tasks.base import Task
 from unified_net.core.config import SourceConfig
 from unified_net.core.preprocess import Letterbox, prepare
-from unified_net.data.sample import Sample
+from unified_net.core.sample import Sample
 from unified_net.data.sources import load_source
 from unified_net.decode.parser import FrameParser
 from unified_net.evaluation import EvaluationError

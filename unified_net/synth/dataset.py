@@ -19,8 +19,8 @@ from tqdm import tqdm
 
 from unified_net.core.config import SourceConfig
 from unified_net.core.outputs import staged
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
-from unified_net.data.sample import Sample
 from unified_net.synth.field import SynthError, league_spec
 from unified_net.synth.scenes import render_scene
 

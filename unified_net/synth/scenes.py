@@ -22,8 +22,8 @@ import time
 import cv2
 import numpy as np
 
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES
-from unified_net.data.sample import Sample
 from unified_net.synth.camera import Camera, sample_camera
 from unified_net.synth.field import STRIPE_WEIGHTS, SynthError, field_texture, league_spec
 from unified_net.synth.objects import Humanoid, sample_ball, sample_pose, sample_robot_look

@@ -23,8 +23,8 @@ from tqdm import tqdm
 
 from unified_net.core.config import Config, dump_config
 from unified_net.core.outputs import stale_temps
+from unified_net.core.sample import Sample
 from unified_net.data.dataset import SourceList, TaskDataset, collate
-from unified_net.data.sample import Sample
 from unified_net.data.sampling import MixedSampler
 from unified_net.data.sources import load_source
 from unified_net.evaluation.run import evaluate_samples

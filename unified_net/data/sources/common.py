@@ -23,8 +23,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from tqdm import tqdm
 
 from unified_net.core.config import SourceConfig, validation_lines
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES, SEG_IGNORE, SEGMENTATION_CLASSES
-from unified_net.data.sample import Sample
 from unified_net.data.sampling import split_by_group
 from unified_net.io.image_limits import IMAGE_SUFFIXES, ImageTooLarge, read_image
 
