@@ -12,15 +12,17 @@ loss tripled at each new epoch.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 import torch
 
-from tasks.base import Task
 from unified_net.core.config import AugmentConfig
 from unified_net.core.preprocess import normalize
 from unified_net.core.sample import Sample
+
+if TYPE_CHECKING:  # annotations only: TaskDataset gets its tasks from the caller (the trainer)
+    from tasks.base import Task
 
 
 class SourceList(torch.utils.data.Dataset):
