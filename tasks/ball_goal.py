@@ -17,8 +17,8 @@ from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
 from unified_net.core.vocab import DETECTION_CLASSES
-from unified_net.evaluation import pct
-from unified_net.evaluation.detection import DetectionEvaluator
+from unified_net.metrics import pct
+from unified_net.metrics.detection import DetectionEvaluator
 
 DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
 

@@ -14,8 +14,8 @@ from heads.meta import HeadMeta, MapSpec
 from heads.segmentation import SegmentationCodec, SegmentationHead
 from tasks.base import Task, TaskOptions
 from unified_net.core.vocab import SEGMENTATION_CLASSES
-from unified_net.evaluation import pct
-from unified_net.evaluation.segmentation import ConfusionMatrix
+from unified_net.metrics import pct
+from unified_net.metrics.segmentation import ConfusionMatrix
 
 
 class FieldLinesOptions(TaskOptions):

@@ -16,8 +16,8 @@ from heads.meta import HeadMeta, MapSpec
 from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
 from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
-from unified_net.evaluation import pct
-from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator
+from unified_net.metrics import pct
+from unified_net.metrics.coco_pose import METRICS, PoseEvaluator
 
 # The decoding options that `tune` chooses on validation data and the metadata lists.
 POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "limb_quantile", "peak_nms_kernel", "fuse_s2", "min_score")

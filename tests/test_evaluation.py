@@ -14,11 +14,11 @@ from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
 from unified_net.core.preprocess import letterbox
 from unified_net.core.results import Detection, RobotPose
-from unified_net.evaluation import EvaluationError
-from unified_net.evaluation.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth, robot_f1
-from unified_net.evaluation.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
-from unified_net.evaluation.segmentation import ConfusionMatrix
+from unified_net.metrics import EvaluationError
+from unified_net.metrics.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth, robot_f1
+from unified_net.metrics.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
+from unified_net.metrics.segmentation import ConfusionMatrix
 from unified_net.model.checkpoint import save_checkpoint
 from unified_net.model.network import build_model
 
@@ -84,7 +84,7 @@ def test_coco_rle_reads_every_crowd_form_for_both_callers():
 
     from unified_net.data.sources import DataError
     from unified_net.data.sources.coco_keypoints import _crowd_mask
-    from unified_net.evaluation.coco_pose import coco_rle
+    from unified_net.metrics.coco_pose import coco_rle
 
     h, w = 12, 10
     mask = np.zeros((h, w), np.uint8)

@@ -11,7 +11,7 @@ from pathlib import Path
 from unified_net.cli.arguments import positive_int
 from unified_net.core.config import SourceConfig
 from unified_net.core.outputs import atomic_write, check_outputs
-from unified_net.evaluation import EvaluationError
+from unified_net.metrics import EvaluationError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

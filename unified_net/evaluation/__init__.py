@@ -1,14 +1,3 @@
-"""Evaluation: COCO keypoint AP (coco_pose), detection precision/recall/F1 and box AP
-(detection), segmentation IoU (segmentation), and the checkpoint-level `run.evaluate`.
-
-All metrics are fractions in [0, 1]; None where a metric is undefined (no ground truth)."""
-
-
-class EvaluationError(ValueError):
-    """Input that cannot be evaluated (empty annotation file, predictions for unknown images,
-    a checkpoint without the task); the message says what and where."""
-
-
-def pct(value: float | None) -> str:
-    """A fraction as a 5-character percentage for reports; "  -  " where undefined."""
-    return "  -  " if value is None else f"{100 * value:5.1f}"
+"""Evaluation of a model on labelled data: `run` (a checkpoint or runner over data sources ->
+the tasks' metrics, from unified_net.metrics) and `operating_points` (the decoding thresholds
+chosen on validation data, for `unified-net tune`)."""

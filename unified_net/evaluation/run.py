@@ -22,7 +22,7 @@ from unified_net.core.preprocess import Letterbox, prepare
 from unified_net.core.sample import Sample
 from unified_net.data.sources import load_source
 from unified_net.decode.parser import FrameParser
-from unified_net.evaluation import EvaluationError
+from unified_net.metrics import EvaluationError
 from unified_net.runtime.runners import load_runner
 
 

@@ -41,7 +41,7 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
     """COCO crowd segmentation (compressed/uncompressed RLE or polygons) -> (h, w) uint8 0/1."""
     from pycocotools import mask as mask_utils
 
-    from unified_net.evaluation.coco_pose import coco_rle
+    from unified_net.metrics.coco_pose import coco_rle
 
     try:
         compressed = not isinstance(segmentation, list) and not isinstance(segmentation.get("counts"), list)

@@ -23,7 +23,7 @@ import numpy as np
 
 from unified_net.core.results import RobotPose
 from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
-from unified_net.evaluation import EvaluationError
+from unified_net.metrics import EvaluationError
 
 SIGMA = 0.4
 METRICS = ("AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L")
