@@ -13,8 +13,9 @@ import sys
 from pathlib import Path
 
 from unified_net.cli.arguments import positive_int
+from unified_net.core.field import LEAGUES
 from unified_net.synth.dataset import write_dataset
-from unified_net.synth.field import LEAGUES, SynthError
+from unified_net.synth.field import SynthError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

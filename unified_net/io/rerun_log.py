@@ -11,7 +11,7 @@ ns), the `Frame` of results in original-image pixels and stage timings in ms. Ou
   /T/field_lines              SegmentationImage at image resolution, class colours
   /T/field_boundary           LineStrips2D
   /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
-and, when the log places the camera (CameraInfo + TF, see geometry; `league` given):
+and, when the log places the camera (CameraInfo + TF, see geometry; `field`, the league's FieldSpec, given):
   /T                          Transform3D (camera pose in the ground frame) + Pinhole: the
                               image and its overlays drawn in the camera's frustum
   /field/lines                the league's field lines (LineStrips3D, z = 0), static
@@ -34,11 +34,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from unified_net.core.field import FieldSpec, field_lines
 from unified_net.core.results import Frame
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES, SKELETON
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
 from unified_net.io.image_sources import SourceFrame
-from unified_net.synth.field import FieldSpec, _field_lines, league_spec
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
@@ -70,9 +70,9 @@ def blueprint(topics: Sequence[str], field: FieldSpec | None = None) -> rrb.Blue
     return rrb.Blueprint(layout, rrb.TimePanel(timeline="frame"), collapse_panels=False)
 
 
-def field_lines(spec: FieldSpec) -> list[np.ndarray]:
+def field_strips(spec: FieldSpec) -> list[np.ndarray]:
     """The league's field markings as (N, 3) polylines at z = 0, metres."""
-    strips = [np.array([(a[0], a[1], 0.0), (b[0], b[1], 0.0)]) for a, b in _field_lines(spec)]
+    strips = [np.array([(a[0], a[1], 0.0), (b[0], b[1], 0.0)]) for a, b in field_lines(spec)]
     angle = np.linspace(0, 2 * np.pi, 65)
     r = spec.centre_circle_diameter / 2 - spec.line_width / 2
     strips.append(np.column_stack([r * np.cos(angle), r * np.sin(angle), np.zeros_like(angle)]))
@@ -84,14 +84,14 @@ class RerunLogger:
     first seen later is added by re-sending it. Call close() (or use `with`) to finish
     the file; everything logged before close is in it."""
 
-    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30, league: str | None = None):
+    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30, field: FieldSpec | None = None):
         self.path = Path(path)
         self.topics: list[str] = list(topics)
-        self.field = None if league is None else league_spec(league)
+        self.field = field
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
         self.rec.save(self.path, default_blueprint=blueprint(self.topics, self.field))
         if self.field is not None:
-            self.rec.log(f"{FIELD_ROOT}/lines", rr.LineStrips3D(field_lines(self.field), colors=FIELD_LINE_COLOR, radii=0.025), static=True)
+            self.rec.log(f"{FIELD_ROOT}/lines", rr.LineStrips3D(field_strips(self.field), colors=FIELD_LINE_COLOR, radii=0.025), static=True)
         self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}
         self._initialised: set[str] = set()
         self._robot_classes = ROBOT_CLASSES

@@ -400,7 +400,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         partial = {k: stack.enter_context(staged(p)) for k, p in outputs.items()}
         writers: list = []
         if "rrd" in partial:
-            writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics, league=args.league if projector else None)))
+            writers.append(stack.enter_context(RerunLogger(partial["rrd"], source.topics, field=league_spec(args.league) if projector else None)))
         if "jsonl" in partial:
             writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
         if "mcap_out" in partial:

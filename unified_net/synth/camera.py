@@ -15,7 +15,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from unified_net.synth.field import FieldSpec
+from unified_net.core.field import FieldSpec
 
 NEAR = 0.05  # metres: geometry closer to the camera plane is not drawn
 

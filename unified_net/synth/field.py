@@ -1,7 +1,7 @@
-"""Field model: league dimensions, field markings and the top-down field texture.
+"""The league's field for the renderer: its dimensions by name and the top-down field texture.
 
-In: a league name ("kid": 9 x 6 m field, "adult": 14 x 9 m). Out: its FieldSpec (metres, from
-the league rules), the markings as line segments (world metres on the floor), and a
+In: a league name ("kid": 9 x 6 m field, "adult": 14 x 9 m). Out: its FieldSpec (league_spec:
+the dimensions and markings of unified_net.core.field; an unknown name is a SynthError) and a
 FieldTexture: (rows, cols, 4) uint8 texels of TEXTURE_RES metres (grass shade, grass, lines,
 carpet coverage). Also SynthError, raised by every synth module on bad input.
 
@@ -17,6 +17,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from unified_net.core.field import LEAGUES, FieldSpec, field_lines
+
 TEXTURE_RES = 0.01  # metres per texel of the top-down field texture
 TEXTURE_MARGIN = 2.0  # metres of floor beyond the carpet kept in the texture
 
@@ -26,57 +28,10 @@ class SynthError(ValueError):
     message names the file or argument and the problem."""
 
 
-@dataclass(frozen=True)
-class FieldSpec:
-    """Field dimensions in metres from the RoboCup humanoid league rules (letters as in the
-    rules' field drawing). Lengths of rectangles are to the outer edges of their lines."""
-
-    name: str
-    length: float  # A
-    width: float  # B
-    goal_depth: float  # C
-    goal_width: float  # D, between the inner edges of the posts
-    goal_area_length: float  # E
-    goal_area_width: float  # F
-    penalty_mark_distance: float  # G, from the goal line
-    centre_circle_diameter: float  # H
-    border: float  # I, carpet beyond the outer lines
-    penalty_area_length: float  # J
-    penalty_area_width: float  # K
-    goal_height: float
-    post_diameter: float
-    ball_diameter: float
-    robot_height: tuple[float, float]
-    camera_height: tuple[float, float]
-    line_width: float = 0.05
-
-
-LEAGUES = {
-    "kid": FieldSpec("kid", 9.0, 6.0, 0.6, 2.6, 1.0, 3.0, 1.5, 1.5, 1.0, 2.0, 5.0, 1.2, 0.10, 0.15, (0.40, 0.95), (0.35, 0.90)),
-    "adult": FieldSpec("adult", 14.0, 9.0, 0.6, 2.6, 1.0, 4.0, 2.1, 3.0, 1.0, 3.0, 6.0, 1.8, 0.12, 0.21, (1.20, 1.80), (1.00, 1.65)),
-}
-
-
 def league_spec(league: str) -> FieldSpec:
     if league not in LEAGUES:
         raise SynthError(f"unknown league {league!r}; known leagues: {', '.join(LEAGUES)}")
     return LEAGUES[league]
-
-
-def _field_lines(spec: FieldSpec) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """Line segments (centre lines, world metres) of the markings except the centre circle."""
-    half_l, half_w, lw = spec.length / 2, spec.width / 2, spec.line_width / 2
-    xo, yo = half_l - lw, half_w - lw
-    segs = [((-xo, -yo), (xo, -yo)), ((xo, -yo), (xo, yo)), ((xo, yo), (-xo, yo)), ((-xo, yo), (-xo, -yo)), ((0.0, -yo), (0.0, yo))]
-    for sign in (-1.0, 1.0):
-        for depth, width in ((spec.goal_area_length, spec.goal_area_width), (spec.penalty_area_length, spec.penalty_area_width)):
-            x_in = sign * (half_l - depth + lw)
-            y = width / 2 - lw
-            segs += [((sign * xo, -y), (x_in, -y)), ((x_in, -y), (x_in, y)), ((x_in, y), (sign * xo, y))]
-        px = sign * (half_l - spec.penalty_mark_distance)
-        segs += [((px - 0.05, 0.0), (px + 0.05, 0.0)), ((px, -0.05), (px, 0.05))]
-    segs.append(((-0.05, 0.0), (0.05, 0.0)))  # centre mark across the halfway line
-    return segs
 
 
 @dataclass(frozen=True)
@@ -130,7 +85,7 @@ def field_texture(league: str, variant: int = 0) -> FieldTexture:
         return int(round(((x - x0) / res - 0.5) * (1 << shift))), int(round(((y - y0) / res - 0.5) * (1 << shift)))
 
     thickness = max(1, int(round(spec.line_width / res)))
-    for a, b in _field_lines(spec):
+    for a, b in field_lines(spec):
         cv2.line(lines, tex(*a), tex(*b), 255, thickness, cv2.LINE_AA, shift)
     radius = (spec.centre_circle_diameter / 2 - spec.line_width / 2) / res
     cv2.circle(lines, tex(0.0, 0.0), int(round(radius * (1 << shift))), 255, thickness, cv2.LINE_AA, shift)

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from unified_net.synth.field import FieldSpec, league_spec
+from unified_net.core.field import FieldSpec
+from unified_net.synth.field import league_spec
 
 if TYPE_CHECKING:
     from unified_net.synth.world import World

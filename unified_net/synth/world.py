@@ -15,7 +15,8 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from unified_net.synth.field import STRIPE_WEIGHTS, FieldSpec, league_spec
+from unified_net.core.field import FieldSpec
+from unified_net.synth.field import STRIPE_WEIGHTS, league_spec
 from unified_net.synth.objects import Humanoid, Solid, box_solids, goal_solids, rot_z, sample_person_look, sample_pose
 
 
