@@ -17,6 +17,7 @@ import rerun.chunk as rrc
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
+from unified_net.cli import infer
 from unified_net.cli import main as cli
 from unified_net.core.signals import interruptible
 from unified_net.decode.parser import FrameParser
@@ -25,7 +26,7 @@ from unified_net.io.mcap_io import NoImageTopicError, Ros2ImageWriter
 from unified_net.io.mcap_results import annotations_topic
 from unified_net.io.rerun_log import topic_root
 from unified_net.model.checkpoint import default_model_path, load_model
-from unified_net.runtime import infer
+from unified_net.runtime import infer as pipeline
 from unified_net.runtime.runners import TorchRunner
 
 T0 = 1_700_000_000_000_000_000
@@ -84,7 +85,7 @@ def test_infer_writes_rrd_jsonl_and_mcap(tmp_path, tiny_ckpt, log_mcap, capsys):
     short = cfg.model.input.test_short_side
     sf = next(iter(ImageSource(log_mcap, topics=[CAM], short_side=short)))
     assert (sf.reduction, sf.image.shape) == (2, (180, 320, 3))  # 640x360 onto a 256x128 input: decoded at half size, as infer does
-    x, lb = infer.network_input(sf, short)
+    x, lb = pipeline.network_input(sf, short)
     direct = FrameParser(cfg.tasks).parse(TorchRunner(model)(x), [lb])[0]
     assert lines[0]["detections"] == [d.to_dict() for d in direct.detections]
 
@@ -155,7 +156,7 @@ def test_both_schedules_give_the_same_results_and_lock_step_keeps_the_network_al
         parser.parse = timed("parse", parser.parse)
         writer = Collect()
         writer.log = timed("write", writer.log)
-        summary = infer.run_pipeline(frames(), slow_runner, parser, [writer], short_side=cfg.model.input.test_short_side, progress=False, overlap=overlap)
+        summary = pipeline.run_pipeline(frames(), slow_runner, parser, [writer], short_side=cfg.model.input.test_short_side, progress=False, overlap=overlap)
         assert (summary.read, summary.decoded, summary.processed) == (8, 7, 7)
         results[overlap] = writer.frames
         if not overlap:
