@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from toy_data import make_toy_samples
 
+from unified_net.bench import inference as bench
+from unified_net.bench import profile
 from unified_net.io.mcap_io import Ros2ImageWriter
 from unified_net.model.network import count_gmacs, inference_model
-from unified_net.runtime import bench, profile
 
 JSON_KEYS = {"model", "input", "backend", "threads", "params", "gmacs", "latency_ms", "fps"}
 COLUMNS = ["Method", "Input", "Backbone", "Params", "GFLOPs", "Backend", "Threads", "Latency (ms)", "FPS", "GFLOP/s", "vs paper PoseNet"]

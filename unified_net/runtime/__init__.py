@@ -1,1 +1,1 @@
-"""Running the network: torch and ONNX Runtime runners, inference on logs, the speed bench."""
+"""Running the network: torch and ONNX Runtime runners, the log pipeline of `infer`."""

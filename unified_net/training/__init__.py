@@ -1,1 +1,1 @@
-"""Masked joint training: the trainer, DDP, throughput bench and the GPU recipe."""
+"""Masked joint training: the trainer, DDP and the GPU recipe."""

@@ -8,8 +8,8 @@ graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end 
 pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
 as many calls of the network alone; with the FP32 and with the INT8 model), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
---train measures training throughput instead (unified_net.training.bench), --profile the time
-per operator type (unified_net.runtime.profile).
+--train measures training throughput instead (unified_net.bench.training), --profile the time
+per operator type (unified_net.bench.profile).
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from unified_net.bench import training as train_bench
+from unified_net.bench.training import FP32_CEILING_GFLOPS
 from unified_net.core.config import load_config
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import atomic_write, check_outputs
@@ -34,8 +36,6 @@ from unified_net.core.preprocess import letterbox, normalize
 from unified_net.io.image_sources import ImageSource
 from unified_net.runtime.infer import run_pipeline
 from unified_net.synth.scenes import bench_synth
-from unified_net.training import bench as train_bench
-from unified_net.training.bench import FP32_CEILING_GFLOPS
 
 # The modules that load torch, onnx, onnxruntime or rerun are imported inside the functions that
 # use them: this module is loaded by every `unified-net` start (the subcommands' arguments).
@@ -387,8 +387,8 @@ def run_training_bench(args: argparse.Namespace) -> int:
 def run_profile(args: argparse.Namespace) -> int:
     """Per-operator profiles of one model (the --config model, random weights unless
     --checkpoint) at the first --sizes and --threads: torch eager, ORT FP32, ORT INT8."""
+    from unified_net.bench import profile
     from unified_net.model.network import count_gmacs
-    from unified_net.runtime import profile
 
     config = (args.config or [str(TRAIN_CONFIG)])[0]
     (w, h), threads = parse_sizes(args.sizes)[0], parse_threads(args.threads)[0]
