@@ -1,4 +1,5 @@
-"""No import cycle among the project's modules (packages unified_net, heads, tasks).
+"""No import cycle among the project's modules (packages unified_net, heads, tasks), nor
+among its packages: heads, tasks and each unified_net.<subpackage> (core, io, metrics, ...).
 
 Every module is parsed with `ast` (nothing is imported) and every import of a project module
 counts, at module level or inside a function: a function-level import hides a cycle from
@@ -82,6 +83,22 @@ def import_graph(root: Path = REPO) -> dict[str, set[str]]:
     return {name: imported_modules(name, path, modules) for name, path in modules.items()}
 
 
+def package_of(module: str) -> str:
+    """The package a module belongs to: heads, tasks, unified_net.<first subpackage> (unified_net
+    itself and its top-level modules stand alone), as /work/shared/tools/pkg_cycles.py groups them."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "unified_net" and len(parts) > 1 else parts[0]
+
+
+def package_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The module graph folded onto packages: package -> the other packages its modules import."""
+    packages: dict[str, set[str]] = {}
+    for module, imported in graph.items():
+        source = package_of(module)
+        packages.setdefault(source, set()).update(p for p in map(package_of, imported) if p != source)
+    return packages
+
+
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     """One cycle of the graph as [a, b, ..., a], or None (iterative depth-first search)."""
     state: dict[str, int] = {}  # 1: on the current path, 2: done
@@ -130,6 +147,38 @@ def test_no_import_cycle_among_the_project_modules():
     assert {"unified_net.runtime.infer", "unified_net.evaluation", "heads.pose", "tasks"} <= set(graph)
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_the_package_graph_folds_modules_onto_packages(tmp_path):
+    for folder in ("unified_net/a", "unified_net/b", "heads", "tasks"):
+        (tmp_path / folder).mkdir(parents=True)
+        (tmp_path / folder / "__init__.py").write_text("")
+    (tmp_path / "unified_net" / "__init__.py").write_text("")
+    (tmp_path / "unified_net" / "a" / "x.py").write_text("from unified_net.a import y\ndef f():\n    from unified_net.b.z import g\n")
+    (tmp_path / "unified_net" / "a" / "y.py").write_text("")
+    (tmp_path / "unified_net" / "b" / "z.py").write_text("import heads.h\n")
+    (tmp_path / "heads" / "h.py").write_text("from unified_net import a\nfrom typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import tasks\n")
+    packages = package_graph(import_graph(tmp_path))
+    assert packages == {"unified_net": set(), "unified_net.a": {"unified_net.b"}, "unified_net.b": {"heads"}, "heads": {"unified_net.a"}, "tasks": set()}
+    cycle = find_cycle(packages)
+    assert cycle is not None and len(cycle) == 4 and set(cycle) == {"unified_net.a", "unified_net.b", "heads"}
+
+
+# Package imports that a cycle may still go through, (importer, imported). Removed by the task
+# registry: unified_net/core/config.py imports tasks.TASKS inside two functions until the tasks
+# are found through an entry-point registry; then this allowance goes.
+ALLOWED_PACKAGE_IMPORTS = {("unified_net.core", "tasks")}
+
+
+def test_no_import_cycle_among_the_packages():
+    """A package imports only the packages below it (core < heads < metrics < tasks < model /
+    decode, core < io < synth < data, ..., bench, cli on top), function-level imports included."""
+    packages = package_graph(import_graph())
+    assert {"heads", "tasks", "unified_net.core", "unified_net.metrics", "unified_net.evaluation", "unified_net.bench", "unified_net.cli"} <= set(packages)
+    for importer, imported in ALLOWED_PACKAGE_IMPORTS:  # removed by the task registry
+        packages[importer].discard(imported)
+    cycle = find_cycle(packages)
+    assert cycle is None, "package import cycle: " + " -> ".join(cycle)
 
 
 HEAVY = ("torch", "onnxruntime", "onnx", "rerun", "mcap", "rosbags", "pycocotools", "faster_coco_eval")
