@@ -16,6 +16,7 @@ from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
+from unified_net.core.results import Detections
 from unified_net.core.vocab import DETECTION_CLASSES
 from unified_net.metrics import pct
 from unified_net.metrics.detection import DetectionEvaluator
@@ -100,13 +101,13 @@ class BallGoalTask(Task):
         return HeadMeta(self.name, tuple(maps), classes=tuple(o.classes), operating_points=(("threshold", self.thresholds()),))
 
     def decode(self, maps, lb):
-        return self.codec.decode(maps, lb)
+        return Detections(self.codec.decode(maps, lb)["detections"])
 
     def is_labelled(self, sample):
         return bool(sample.det_labelled) and any(c in sample.det_labelled for c in self.opts.classes)
 
     def evaluator(self):
-        return BlobEvaluator(self.opts.classes, self.opts.match_distance)
+        return BlobEvaluator(self.name, self.opts.classes, self.opts.match_distance)
 
     def report_lines(self, result):
         return detection_report(result)
@@ -120,13 +121,14 @@ class BlobEvaluator:
     """Point-distance matches of one detection task's classes; the match distance is set in
     network-input pixels, so it is compared at the image's own scale."""
 
-    def __init__(self, classes, match_distance: float):
+    def __init__(self, task: str, classes, match_distance: float):
+        self.task = task  # the instance whose detections are scored
         self.metrics = DetectionEvaluator(classes)
         self.match_distance = match_distance
 
     def add(self, sample, frame, lb):
         boxes = np.zeros((0, 4), np.float32) if sample.boxes is None else sample.boxes
-        self.metrics.add(frame.detections, boxes, sample.box_classes or [], sample.det_labelled, self.match_distance / lb.scale)
+        self.metrics.add(frame.results[self.task].items, boxes, sample.box_classes or [], sample.det_labelled, self.match_distance / lb.scale)
 
     def result(self):
         return self.metrics.result()

@@ -4,9 +4,10 @@ contract (`HeadMeta`), decoding, and the hooks that evaluation needs.
 A task binds a name, its classes, a head (heads/), the head's codec and a loss weight.
 Targets are numpy arrays per sample (collated to tensors); losses are dicts of named
 scalars, each normalised by the task's own weight sum so unlabelled samples count zero.
-Decoding turns one image's maps into `results.Frame` fields ("detections", "robots",
-"segmentation", "field_boundary"), so the parser, evaluation and the writers loop over tasks
-and a new task touches tasks/ and heads/ only.
+Decoding turns one image's maps into the task's own result object (core.results: `Detections`,
+`RobotPoses`, `Segmentation`, or a type of the plugin's own with `json_keys()` and `to_json()`),
+kept per task instance in `Frame.results`, so the parser, evaluation and the writers loop over
+tasks and a new task touches its own package only.
 """
 
 from __future__ import annotations
@@ -64,10 +65,10 @@ class Task:
         """Names that export metadata and viewers need (classes, keypoints, skeleton)."""
         return self.head_meta().to_json()
 
-    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict[str, Any]:
-        """One image's maps of this task (keys without the task prefix, no batch axis) ->
-        `Frame` fields in original pixels, e.g. {"detections": (...)}. Detections of several
-        tasks are merged; a ValueError means maps that do not fit the task."""
+    def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> Any:
+        """One image's maps of this task (keys without the task prefix, no batch axis) -> this
+        task's result in original pixels (e.g. `Detections`), stored as Frame.results[name];
+        a ValueError means maps that do not fit the task."""
         raise NotImplementedError
 
     def is_labelled(self, sample: Sample) -> bool:

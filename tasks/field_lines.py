@@ -13,6 +13,7 @@ from heads.common import masked_mean
 from heads.meta import HeadMeta, MapSpec
 from heads.segmentation import SegmentationCodec, SegmentationHead
 from tasks.base import Task, TaskOptions
+from unified_net.core.results import Segmentation
 from unified_net.core.vocab import SEGMENTATION_CLASSES
 from unified_net.metrics import pct
 from unified_net.metrics.segmentation import ConfusionMatrix
@@ -50,13 +51,14 @@ class FieldLinesTask(Task):
         return HeadMeta(self.name, (MapSpec("logits", len(self.opts.classes)),), classes=tuple(self.opts.classes))
 
     def decode(self, maps, lb):
-        return self.codec.decode(maps, lb)
+        decoded = self.codec.decode(maps, lb)
+        return Segmentation(decoded["segmentation"], decoded["field_boundary"])
 
     def is_labelled(self, sample):
         return sample.seg is not None
 
     def evaluator(self):
-        return SegmentationEvaluator(self.opts.classes)
+        return SegmentationEvaluator(self.name, self.opts.classes)
 
     def report_lines(self, result):
         ious = "  ".join(f"{c} {pct(v)}" for c, v in result["IoU"].items())
@@ -69,12 +71,13 @@ class FieldLinesTask(Task):
 class SegmentationEvaluator:
     """Confusion over vocab ids (decoded maps hold vocab ids); reports the task's classes."""
 
-    def __init__(self, classes):
+    def __init__(self, task: str, classes):
+        self.task = task
         self.classes = list(classes)
         self.confusion = ConfusionMatrix(len(SEGMENTATION_CLASSES))
 
     def add(self, sample, frame, lb):
-        self.confusion.add(frame.segmentation, sample.seg)
+        self.confusion.add(frame.results[self.task].labels, sample.seg)
 
     def result(self):
         full = self.confusion.result(list(SEGMENTATION_CLASSES))

@@ -15,6 +15,7 @@ from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
 from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
+from unified_net.core.results import RobotPoses
 from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 from unified_net.metrics import pct
 from unified_net.metrics.coco_pose import METRICS, PoseEvaluator
@@ -122,7 +123,7 @@ class RobotPoseTask(Task):
 
     def decode(self, maps, lb):
         decoded = self.codec.decode(maps, lb)
-        return {"robots": tuple(r for r in decoded["robots"] if r.score >= self.opts.min_score)}
+        return RobotPoses(tuple(r for r in decoded["robots"] if r.score >= self.opts.min_score), SKELETON)
 
     def evaluation_options(self):
         return self.opts.model_dump() | {"min_score": 0.0}  # the AP ranks all robots; the evaluator applies min_score
@@ -131,7 +132,7 @@ class RobotPoseTask(Task):
         return sample.keypoints is not None
 
     def evaluator(self):
-        return KeypointEvaluator(self.opts.min_score)
+        return KeypointEvaluator(self.name, self.opts.min_score)
 
     def report_lines(self, result):
         return [
@@ -150,12 +151,13 @@ class RobotPoseTask(Task):
 class KeypointEvaluator:
     """COCO keypoint AP; crowd regions (valid == 0) are ignored regions of the ground truth."""
 
-    def __init__(self, min_score: float = 0.0):
+    def __init__(self, task: str, min_score: float = 0.0):
+        self.task = task
         self.metrics = PoseEvaluator(min_score)
 
     def add(self, sample, frame, lb):
         crowd = None if sample.valid is None else (sample.valid == 0)
-        self.metrics.add(sample.width, sample.height, sample.keypoints, frame.robots, crowd)
+        self.metrics.add(sample.width, sample.height, sample.keypoints, frame.results[self.task].robots, crowd)
 
     def result(self):
         return self.metrics.result()

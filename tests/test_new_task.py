@@ -23,6 +23,7 @@ from tasks.base import Task, TaskOptions
 from unified_net.cli.main import main
 from unified_net.core.config import validate_tree
 from unified_net.core.preprocess import prepare
+from unified_net.core.results import Detections
 from unified_net.decode.parser import FrameParser
 from unified_net.evaluation.run import evaluate_samples, format_report, headline_numbers
 from unified_net.model.checkpoint import load_model
@@ -60,13 +61,13 @@ class PenaltyMarkTask(Task):
         return HeadMeta(self.name, (MapSpec("heatmap", 1),), classes=(MARK,), operating_points=(("threshold", (self.opts.threshold,)),))
 
     def decode(self, maps, lb):
-        return self.codec.decode(maps, lb)
+        return Detections(self.codec.decode(maps, lb)["detections"])
 
     def is_labelled(self, sample):
         return bool(sample.det_labelled) and MARK in sample.det_labelled
 
     def evaluator(self):
-        return BlobEvaluator([MARK], match_distance=10.0)
+        return BlobEvaluator(self.name, [MARK], match_distance=10.0)
 
     def report_lines(self, result):
         return ["penalty marks:", *detection_report(result)]

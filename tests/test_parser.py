@@ -129,3 +129,42 @@ def test_bad_outputs_are_clear_errors():
         FrameParser({"ball_goal": {**OPTIONS["ball_goal"], "classes": ["ball"]}}).parse(good, [lb])
     with pytest.raises(ParseError, match="image_ids"):
         parser.parse(good, [lb], image_ids=["a", "b"])
+
+
+class _Marks:
+    """A plugin's own result type: one JSON key of its own, and robots for the shared list."""
+
+    def __init__(self, key):
+        self.key = key
+
+    def json_keys(self):
+        return (self.key, "robots")
+
+    def to_json(self):
+        return {self.key: [[1.0, 2.0]], "robots": []}
+
+
+def test_results_are_kept_per_task_and_a_json_key_belongs_to_one_task(monkeypatch):
+    """Frame.results holds each instance's own result; a plugin's type adds its keys to the
+    JSON line beside the built-in ones; two results naming one key is a ParseError."""
+    lb, robots, boxes, classes, seg, sample = scene((240, 320), (256, 320))
+    options = {"ball": {"type": "ball_goal", "classes": ["ball"]}, "others": {"type": "ball_goal", "classes": ["goalpost", "robot"]}, **{k: OPTIONS[k] for k in ("robot_pose", "field_lines")}}
+    outputs = codec_outputs([sample], (256, 320), {"ball_goal": OPTIONS["ball_goal"], "robot_pose": OPTIONS["robot_pose"], "field_lines": OPTIONS["field_lines"]})
+    heat, size = outputs.pop("ball_goal.heatmap"), outputs.pop("ball_goal.size")
+    outputs |= {"ball.heatmap": heat[:, :1], "ball.size": size, "others.heatmap": heat[:, 1:], "others.size": size}
+    parser = FrameParser(options)
+    (frame,) = parser.parse(outputs, [lb])
+    assert [d.cls for d in frame.results["ball"].items] == ["ball"] and {d.cls for d in frame.results["others"].items} == {"goalpost", "robot"}
+    assert sorted(d.cls for d in frame.detections) == ["ball", "goalpost", "robot"]  # the merged view
+    assert frame.detections == tuple(sorted(frame.detections, key=lambda d: -d.score))
+    assert len(frame.results["robot_pose"].robots) == 2 and frame.results["field_lines"].labels.shape == (240, 320)
+
+    line = json.loads(json.dumps(frame.to_dict()))
+    assert len(line["detections"]) == 3 and len(line["robots"]) == 2 and "segmentation_share" in line
+    for task in parser.tasks[:2]:
+        monkeypatch.setattr(task, "decode", lambda maps, lb, key=f"marks_{task.name}": _Marks(key))
+    line = parser.parse(outputs, [lb])[0].to_dict()
+    assert line["marks_ball"] == line["marks_others"] == [[1.0, 2.0]] and len(line["robots"]) == 2
+    monkeypatch.setattr(parser.tasks[1], "decode", lambda maps, lb: _Marks("marks_ball"))
+    with pytest.raises(ParseError, match="tasks ball and others both write 'marks_ball'"):
+        parser.parse(outputs, [lb])

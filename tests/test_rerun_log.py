@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 
-from unified_net.core.results import Detection, Frame, RobotPose
+from unified_net.core.results import Detection, Detections, Frame, RobotPose, RobotPoses, Segmentation
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.rerun_log import RerunLogger, topic_root
 
@@ -65,9 +65,10 @@ def logged(tmp_path_factory, shared_data):
     seg[h // 2 :] = 1
     seg[h // 2 : h // 2 + 4] = 2
     boundary = np.array([[0, h / 2], [w - 1, h / 2 - 10]], np.float32)
-    frames.append(Frame(w, h, (Detection("ball", 0.91, 100.5, 200.25, (90, 190, 111, 210.5)), Detection("robot", 0.7, 300, 340, (280, 200, 320, 340))),
-                        (robot([10, 20, 30, 40, 50, 60], 100), robot([110, 120, 130, 140, 150, 160], 50, missing=3)), seg, boundary))
-    frames.append(Frame(w, h, (Detection("goalpost", 0.5, 400, 300),), (robot([1, 2, 3, 4, 5, 6], 7),)))
+    dets = Detections((Detection("ball", 0.91, 100.5, 200.25, (90, 190, 111, 210.5)), Detection("robot", 0.7, 300, 340, (280, 200, 320, 340))))
+    robots = RobotPoses((robot([10, 20, 30, 40, 50, 60], 100), robot([110, 120, 130, 140, 150, 160], 50, missing=3)))
+    frames.append(Frame(w, h, {"ball_goal": dets, "robot_pose": robots, "field_lines": Segmentation(seg, boundary)}))
+    frames.append(Frame(w, h, {"ball_goal": Detections((Detection("goalpost", 0.5, 400, 300),)), "robot_pose": RobotPoses((robot([1, 2, 3, 4, 5, 6], 7),))}))
     frames.append(Frame(w, h))
     raw = SourceFrame(0, "/side_cam", "/side_cam#0", T0, T0, np.full((48, 64, 3), 77, np.uint8))
     with RerunLogger(path, [TOPIC]) as logger:
@@ -172,7 +173,7 @@ def test_more_robots_than_the_legend_extends_it(tmp_path):
     path = tmp_path / "crowd.rrd"
     crowd = tuple(robot([10.0 * i + k for k in range(6)], 20.0 + i) for i in range(12))
     with RerunLogger(path, ["/cam"]) as logger:
-        logger.log(SourceFrame(0, "/cam", "/cam#0", T0, T0, np.zeros((8, 8, 3), np.uint8)), Frame(640, 480, robots=crowd), {})
+        logger.log(SourceFrame(0, "/cam", "/cam#0", T0, T0, np.zeros((8, 8, 3), np.uint8)), Frame(640, 480, {"robot_pose": RobotPoses(crowd)}), {})
     temporal, static = read_rrd(path)
     (row,) = temporal["/cam/robot_pose"]
     assert row["Points2D:class_ids"] == [n for n in range(12) for _ in range(6)]

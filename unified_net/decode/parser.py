@@ -2,8 +2,9 @@
 
 In: `outputs`, a dict of (B, C, h, w) float32 arrays named as in the network output contract
 (from the torch or the ONNX Runtime runner alike), and one `preprocess.Letterbox` per image.
-Out: `results.Frame`s with the fields that the tasks decode (detections, robot poses, the
-segmentation label map at the original image size and the field boundary polyline).
+Out: `results.Frame`s holding each task instance's result (its own type: detections, robot
+poses, the segmentation label map at the original image size with the field boundary, or a
+plugin's); two results claiming one JSON key is a ParseError.
 
 The parser checks each task's maps against its `HeadMeta` (names, channels, strides) and asks
 the task's codec to decode them (heads/); it knows no task by name. Non-finite or constant
@@ -17,7 +18,7 @@ import numpy as np
 from tasks.base import Task
 from unified_net.core import registry
 from unified_net.core.preprocess import Letterbox
-from unified_net.core.results import Frame
+from unified_net.core.results import Frame, ResultClash, check_keys
 
 
 class ParseError(ValueError):
@@ -82,20 +83,21 @@ class FrameParser:
 
         frames = []
         for b, lb in enumerate(letterboxes):
-            fields: dict = {"detections": ()}
+            results: dict = {}
             for task, maps in zip(self.tasks, task_maps):
                 try:
-                    decoded = task.decode({k: v[b] for k, v in maps.items()}, lb)
+                    results[task.name] = task.decode({k: v[b] for k, v in maps.items()}, lb)
                 except ValueError as err:
                     raise ParseError(f"{task.name}: {err}") from None
-                for key, value in decoded.items():
-                    fields[key] = fields[key] + value if key == "detections" else value
-            fields["detections"] = tuple(sorted(fields["detections"], key=lambda d: -d.score))  # over all tasks
+            try:
+                check_keys(results)
+            except ResultClash as err:
+                raise ParseError(str(err)) from None
             frames.append(
                 Frame(
                     width=lb.orig_w,
                     height=lb.orig_h,
-                    **fields,
+                    results=results,
                     image_id="" if image_ids is None else str(image_ids[b]),
                     topic="" if topics is None else topics[b],
                     stamp_ns=None if stamps is None else stamps[b],

@@ -301,5 +301,5 @@ class GroundProjector:
         source.camera = view
         if view is None:
             return frame
-        located = tuple(replace(d, ground=(float(x), float(y)) if ok else None) for d, (x, y), ok in zip(dets, xy, valid))
-        return replace(frame, detections=located, ground_frame=view.ground_frame)
+        located = {id(d): replace(d, ground=(float(x), float(y)) if ok else None) for d, (x, y), ok in zip(dets, xy, valid)}
+        return frame.with_detections(lambda items: tuple(located[id(d)] for d in items), ground_frame=view.ground_frame)
