@@ -16,6 +16,7 @@ from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
+from tasks.tuning import choose_blob_thresholds
 from unified_net.core.results import Detections
 from unified_net.core.vocab import DETECTION_CLASSES
 from unified_net.metrics import pct
@@ -111,6 +112,10 @@ class BallGoalTask(Task):
 
     def report_lines(self, result):
         return detection_report(result)
+
+    def tune(self, evaluate, options):
+        thresholds, lines = choose_blob_thresholds(evaluate, options)
+        return {"threshold": thresholds}, [f"{self.name}: blob threshold per class (best F1)", *lines]
 
     def headline(self, result):
         out = {} if result.get("F1") is None else {"detection F1": result["F1"]}

@@ -12,6 +12,7 @@ tasks and a new task touches its own package only.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -20,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from heads.meta import HeadMeta
+from tasks.tuning import sweep_operating_points
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import Frame
 from unified_net.core.sample import Sample
@@ -57,6 +59,11 @@ class Task:
         named loss terms; their sum is the task loss."""
         raise NotImplementedError
 
+    def inference_head(self, head: nn.Module) -> nn.Module | None:
+        """The trained head as inference runs it when the decoding reads less than it computes
+        (a new module: `head` itself is left as it is), else None (the default)."""
+        return None
+
     def head_meta(self) -> HeadMeta:
         """The head's output contract: maps, vocabulary, operating points."""
         raise NotImplementedError
@@ -81,6 +88,15 @@ class Task:
 
     def evaluator(self) -> TaskEvaluator:
         raise NotImplementedError
+
+    def tune(self, evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, Any], list[str]]:
+        """Operating points chosen on validation data (`unified-net tune`): `evaluate(options)`
+        decodes the cached outputs with this task's options replaced and returns its metrics
+        (`evaluator().result()`); `options` are the current ones (with `type`). -> (the options
+        to store, report lines: a title, then a Markdown table). Default: each threshold-like
+        operating point of head_meta() swept in turn by the first headline number."""
+        chosen, lines = sweep_operating_points(evaluate, options, self.head_meta().operating_points, self.headline)
+        return chosen, [f"{self.name}: operating points {', '.join(chosen) or '(none to sweep)'} (best first headline number)", *lines]
 
     def report_lines(self, result: dict) -> list[str]:
         """This task's metrics (`evaluator().result()`) as lines of text for `eval`."""

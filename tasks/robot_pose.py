@@ -6,6 +6,7 @@ Outputs: robot_pose.s4 (limbs + keypoints + background, stride 4), robot_pose.s2
 
 from __future__ import annotations
 
+import copy
 from typing import Literal
 
 import numpy as np
@@ -15,6 +16,7 @@ from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
 from heads.pose import PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
+from tasks.tuning import choose_pose_options
 from unified_net.core.results import RobotPoses
 from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
 from unified_net.metrics import pct
@@ -79,6 +81,15 @@ class RobotPoseTask(Task):
         num_keypoints = len(self.head_meta().keypoints)
         return PoseHead(in_channels, feature_channels["stem"], num_keypoints, o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
 
+    def inference_head(self, head):
+        """Without fuse_s2 the decoding reads the stride-4 maps alone: a copy of the head that
+        skips its stride-2 branch (which feeds nothing else); export leaves it out of the graph."""
+        if self.opts.fuse_s2 or not head.multi_scale:
+            return None
+        lean = copy.deepcopy(head)
+        lean.multi_scale = False
+        return lean
+
     def encode(self, sample, hw):
         t = self.codec.encode(sample.keypoints, sample.valid, hw)
         t["weight"] = np.float32(1.0 if sample.keypoints is not None else 0.0)
@@ -130,6 +141,10 @@ class RobotPoseTask(Task):
 
     def is_labelled(self, sample):
         return sample.keypoints is not None
+
+    def tune(self, evaluate, options):
+        chosen, lines = choose_pose_options(evaluate, options)
+        return chosen, [f"{self.name}: grouping thresholds (best AP) and robot min score (best F1): {chosen}", *lines]
 
     def evaluator(self):
         return KeypointEvaluator(self.name, self.opts.min_score)

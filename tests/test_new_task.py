@@ -20,11 +20,13 @@ from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.ball_goal import BlobEvaluator, detection_report
 from tasks.base import Task, TaskOptions
+from tasks.tuning import GENERIC_GRID
 from unified_net.cli.main import main
 from unified_net.core.config import validate_tree
 from unified_net.core.preprocess import prepare
 from unified_net.core.results import Detections
 from unified_net.decode.parser import FrameParser
+from unified_net.evaluation.operating_points import choose_operating_points
 from unified_net.evaluation.run import evaluate_samples, format_report, headline_numbers
 from unified_net.model.checkpoint import load_model
 from unified_net.runtime.runners import TorchRunner
@@ -58,7 +60,7 @@ class PenaltyMarkTask(Task):
         return {"heatmap": masked_mean(per_map.flatten(), targets["class_weight"].flatten())}
 
     def head_meta(self):
-        return HeadMeta(self.name, (MapSpec("heatmap", 1),), classes=(MARK,), operating_points=(("threshold", (self.opts.threshold,)),))
+        return HeadMeta(self.name, (MapSpec("heatmap", 1),), classes=(MARK,), operating_points=(("threshold", self.opts.threshold),))
 
     def decode(self, maps, lb):
         return Detections(self.codec.decode(maps, lb)["detections"])
@@ -129,6 +131,12 @@ def test_a_task_defined_outside_the_package_runs_end_to_end(with_task, tmp_path)
     assert "penalty marks:" in format_report(metrics, loaded.tasks)
     if metrics["penalty_marks"]["F1"] is not None:
         assert "penalty mark F1" in headline_numbers(metrics, loaded.tasks)
+
+    # tune asks every task: this one has no sweep of its own, so its HeadMeta's threshold is
+    # swept by its headline number (the default hook), beside the built-in task's own sweep.
+    chosen, report = choose_operating_points(TorchRunner(model), loaded.tasks, samples, 128)
+    assert chosen["penalty_marks"]["threshold"] in GENERIC_GRID and "threshold" in chosen["ball_goal"]
+    assert any(line.startswith("penalty_marks: operating points threshold") for line in report)
 
     # infer on a folder of images writes the new task's detections to JSON lines and rerun.
     folder = tmp_path / "frames"

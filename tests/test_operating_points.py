@@ -8,8 +8,9 @@ import torch
 from test_recipe import tiny_tree
 from toy_data import make_toy_samples
 
+from tasks.tuning import BLOB_THRESHOLDS, LIMB_QUANTILES, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_pose_options
 from unified_net.core.config import validate_tree
-from unified_net.evaluation.operating_points import BLOB_THRESHOLDS, LIMB_QUANTILES, MIN_SCORES, PEAK_NMS_KERNELS, PEAK_THRESHOLDS, choose_operating_points, choose_pose_options
+from unified_net.evaluation.operating_points import choose_operating_points
 from unified_net.evaluation.run import evaluate_samples
 from unified_net.export.onnx_export import relative_error
 from unified_net.model.checkpoint import load_model, read_checkpoint, save_with_task_options
@@ -85,11 +86,10 @@ def test_pose_sweep_searches_the_thresholds_again_at_a_new_nms_window():
 
     seen = []
 
-    def evaluate(options):
-        o = options["robot_pose"]
+    def evaluate(o):
         seen.append(o)
         ap = ap_of(o) - 0.01 * o["limb_min_share"] - 0.01 * o["limb_min_value"] + (0.005 if o["limb_quantile"] == 0.4 else 0.0)
-        return {"robot_pose": {"AP": ap, "AP50": ap, "AR": ap, "precision": 1.0, "recall": 1.0, "F1": 1.0 - o.get("min_score", 0.0)}}
+        return {"AP": ap, "AP50": ap, "AR": ap, "precision": 1.0, "recall": 1.0, "F1": 1.0 - o.get("min_score", 0.0)}
 
     chosen, lines = choose_pose_options(evaluate, {"peak_threshold": 0.2, "peak_nms_kernel": 3, "limb_min_share": 0.8, "limb_min_value": 0.05})
     assert (chosen["fuse_s2"], chosen["peak_nms_kernel"], chosen["peak_threshold"], chosen["limb_min_share"], chosen["limb_min_value"]) == (False, 11, 0.1, 0.0, 0.0)
@@ -155,3 +155,19 @@ def test_tune_cli_writes_a_model_the_other_commands_read(trained, tmp_path, caps
     _, cfg = load_model(out)
     assert isinstance(cfg.tasks["ball_goal"]["threshold"], dict) and set(cfg.tasks["ball_goal"]["threshold"]) == {"ball", "goalpost", "robot"}
     assert trained.read_bytes() == before
+
+
+def test_the_default_sweep_takes_each_threshold_like_operating_point_by_the_headline():
+    from tasks.tuning import GENERIC_GRID, sweep_operating_points
+
+    seen = []
+
+    def evaluate(o):
+        seen.append(o)
+        return {"F1": 1.0 - abs(o["threshold"] - 0.35) - abs(o.get("min_size", 0.5) - 0.5), "precision": 0.0}
+
+    points = (("threshold", 0.5), ("fuse", True), ("classes", ("a", "b")), ("radius", 12.0))
+    chosen, lines = sweep_operating_points(evaluate, {"threshold": 0.5, "weight": 2.0}, points, lambda r: {"mark F1": r["F1"]})
+    assert chosen == {"threshold": 0.35}  # booleans, tuples and numbers outside [0, 1] are not swept
+    assert len(seen) == len(GENERIC_GRID) and all(o["weight"] == 2.0 for o in seen)
+    assert len([line for line in lines if line.startswith("| threshold |")]) == len(GENERIC_GRID)

@@ -69,7 +69,7 @@ def logged(tmp_path_factory, shared_data):
     robots = RobotPoses((robot([10, 20, 30, 40, 50, 60], 100), robot([110, 120, 130, 140, 150, 160], 50, missing=3)))
     frames.append(Frame(w, h, {"ball_goal": dets, "robot_pose": robots, "field_lines": Segmentation(seg, boundary)}))
     frames.append(Frame(w, h, {"ball_goal": Detections((Detection("goalpost", 0.5, 400, 300),)), "robot_pose": RobotPoses((robot([1, 2, 3, 4, 5, 6], 7),))}))
-    frames.append(Frame(w, h))
+    frames.append(Frame(w, h, {"ball_goal": Detections(), "robot_pose": RobotPoses()}))  # nothing found
     raw = SourceFrame(0, "/side_cam", "/side_cam#0", T0, T0, np.full((48, 64, 3), 77, np.uint8))
     with RerunLogger(path, [TOPIC]) as logger:
         for s, f in zip(sources, frames):
@@ -87,7 +87,9 @@ def test_entities_and_row_counts(logged):
     # Optional overlays: logged where present, cleared once when they disappear.
     assert len(temporal[f"{ROOT}/ball_goal/boxes"]) == 2
     assert len(temporal[f"{ROOT}/field_lines"]) == 2
-    assert len(temporal[f"{ROOT}/field_boundary"]) == 2
+    # a task without a result in a frame is cleared with its children (one recursive Clear)
+    assert len(temporal[f"{ROOT}/field_lines/boundary"]) == 1
+    assert temporal[f"{ROOT}/field_lines"][1].get("Clear:is_recursive") == [True], temporal[f"{ROOT}/field_lines"][1]
     assert len(temporal[f"{ROOT}/robot_pose"]) == 3  # every frame: all its robots in one row
     assert len(temporal["/side_cam/image"]) == 1
     for stage in ("decode", "network", "log"):
@@ -141,7 +143,7 @@ def test_detections_poses_and_segmentation_sit_where_the_frames_put_them(logged)
     fmt = seg["SegmentationImage:format"][0]
     assert (fmt["width"], fmt["height"]) == (frames[0].width, frames[0].height)
     assert np.array_equal(np.array(seg["SegmentationImage:buffer"][0], np.uint8), frames[0].segmentation.ravel())
-    boundary = temporal[f"{ROOT}/field_boundary"][0]
+    boundary = temporal[f"{ROOT}/field_lines/boundary"][0]
     assert np.allclose(boundary["LineStrips2D:strips"][0], frames[0].field_boundary)
     assert boundary["LineStrips2D:colors"] == [0xFF00FFFF]
 

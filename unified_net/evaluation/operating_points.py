@@ -2,135 +2,38 @@
 carries in its config, so that `infer`, `eval` and `export` use them without flags.
 
 In: a runner, the checkpoint's task options, labelled samples, the test size. The network runs
-once per image; the decoding options are swept over its cached outputs:
-- ball_goal: one blob threshold per class, the one with the best F1 on that class;
-- robot_pose: keypoint peak threshold x limb minimum share x limb minimum value, the
-  combination with the best keypoint AP; then, at those, the keypoint peaks' NMS window with
-  the stride-2 maps fused or not (`fuse_s2`), again by AP (coordinate descent, not the full
-  product: each evaluation decodes every image); when another window wins, the threshold grid
-  once more at that window (the best thresholds move with it); then the limb line score (mean or
-  a low quantile of the samples, `limb_quantile`); last the robots' minimum score,
-  by the F1 of robots matched at OKS >= 0.5 (the AP, which ranks all robots, does not depend on
-  it: `infer` users see the robots above it).
-Out: {task: {option: value}} for the tasks the data labels, and the table of the sweep.
+once per image; each task the data labels then chooses its options through its `tune` hook
+(the sweeps are in tasks/tuning.py: per-class blob thresholds by F1, the pose grouping options
+by AP, and for any other task its HeadMeta's threshold-like operating points by its headline
+number), decoding the cached outputs again for every trial.
+Out: {task: {option: value}} for the tasks the data labels, and the tables of the sweeps.
 """
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from unified_net.core.sample import Sample
+from unified_net.decode.parser import FrameParser
 from unified_net.evaluation.run import evaluate_samples
-
-BLOB_THRESHOLDS = tuple(round(float(t), 2) for t in np.arange(0.05, 0.951, 0.05))
-PEAK_THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3)
-LIMB_MIN_SHARES = (0.0, 0.15, 0.3, 0.5, 0.8)
-LIMB_MIN_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1)
-# NMS windows in cells of the grid the peaks are found on: stride 2 (s2 fused) or stride 4 (s4
-# alone). Up to about 45 input px: a robot's weak, broad blobs have several maxima that far apart.
-PEAK_NMS_KERNELS = {True: (3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23), False: (3, 5, 7, 9, 11, 13)}
-# Line scores of a limb candidate: the mean (None, the paper), or a low quantile of its samples.
-LIMB_QUANTILES = (None, 0.25, 0.4, 0.5)
-MIN_SCORES = tuple(round(float(t), 2) for t in np.arange(0.0, 0.601, 0.05))
-
-
-def _fmt(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.1f}"
-
-
-def choose_blob_thresholds(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
-    """Sweep one shared threshold, read each class's F1 at every value -> the best per class
-    (ties: the higher threshold); classes without labelled objects keep their threshold."""
-    per_class: dict[str, list[tuple[float, float | None, dict]]] = {c: [] for c in options["classes"]}
-    for t in BLOB_THRESHOLDS:
-        result = evaluate({"ball_goal": {**options, "threshold": t}})["ball_goal"]["per_class"]
-        for c in per_class:
-            per_class[c].append((t, result[c]["F1"], result[c]))
-    current = options["threshold"]
-    chosen, lines = {}, ["| class | threshold | precision | recall | F1 |", "|---|---|---|---|---|"]
-    for c, rows in per_class.items():
-        if all(r["tp"] + r["fn"] == 0 for _, _, r in rows):  # nothing of this class in the data
-            chosen[c] = float(current.get(c, 0.3)) if isinstance(current, dict) else float(current)
-            lines.append(f"| {c} | {chosen[c]:.2f} (kept: no labelled {c}) | - | - | - |")
-            continue
-        t, f1, r = max(rows, key=lambda row: (row[1] or 0.0, row[0]))
-        chosen[c] = t
-        lines.append(f"| {c} | {t:.2f} | {_fmt(r['precision'])} | {_fmt(r['recall'])} | {_fmt(f1)} |")
-    return chosen, lines
-
-
-def choose_pose_options(evaluate: Callable[[dict], dict], options: dict) -> tuple[dict[str, float], list[str]]:
-    """Grid over the grouping thresholds at the options' NMS window, then over the window (and
-    the stride-2 fusion, where the maps have a stride-2 scale) at the best thresholds, then (if
-    they changed) the grid again there, then the limb quantile -> the options with the best AP
-    (ties: the first tried);
-    then the robot min score with the best F1."""
-    best, best_ap, lines = None, -1.0, ["| peak threshold | limb min share | limb min value | peak NMS window | s2 fused | limb quantile | AP | AP50 | AR |", "|---|---|---|---|---|---|---|---|---|"]
-
-    tried: set[tuple] = set()
-
-    def trial_of(trial: dict) -> None:
-        nonlocal best, best_ap
-        trial = {"limb_quantile": options.get("limb_quantile"), **trial}  # one key per decoding, whatever the caller left out
-        key = tuple(sorted(trial.items()))
-        if key in tried:
-            return
-        tried.add(key)
-        result = evaluate({"robot_pose": {**options, **trial}})["robot_pose"]
-        ap = result["AP"] if result["AP"] is not None else -1.0
-        cells = " | ".join(str(trial[k]) for k in ("peak_threshold", "limb_min_share", "limb_min_value", "peak_nms_kernel", "fuse_s2", "limb_quantile"))
-        lines.append(f"| {cells} | {_fmt(result['AP'])} | {_fmt(result['AP50'])} | {_fmt(result['AR'])} |")
-        if ap > best_ap:
-            best, best_ap = trial, ap
-
-    def grid_at(window: dict) -> None:
-        for peak, share, value in itertools.product(PEAK_THRESHOLDS, LIMB_MIN_SHARES, LIMB_MIN_VALUES):
-            trial_of({"peak_threshold": peak, "limb_min_share": share, "limb_min_value": value, **window})
-
-    start = {"peak_nms_kernel": options.get("peak_nms_kernel", 3), "fuse_s2": options.get("fuse_s2", True)}
-    grid_at(start)
-    if best is None:  # no AP anywhere: nothing to refine
-        return best, lines
-    thresholds = {k: v for k, v in best.items() if k not in start}
-    multi_scale = options.get("multi_scale", True)  # without stride-2 maps, fuse_s2 changes nothing
-    for fuse in (True, False) if multi_scale else (start["fuse_s2"],):
-        for k in PEAK_NMS_KERNELS[fuse and multi_scale]:
-            trial_of({**thresholds, "peak_nms_kernel": k, "fuse_s2": fuse})
-    window = {k: best[k] for k in start}
-    if window != start:
-        grid_at(window)
-    for q in LIMB_QUANTILES:  # the line score, at the best thresholds and window
-        trial_of({**best, "limb_quantile": q})
-    lines += ["", "| robot min score | precision | recall | F1 |", "|---|---|---|---|"]
-    rows = []
-    for t in MIN_SCORES:
-        r = evaluate({"robot_pose": {**options, **best, "min_score": t}})["robot_pose"]
-        rows.append((t, r["F1"]))
-        lines.append(f"| {t:.2f} | {_fmt(r['precision'])} | {_fmt(r['recall'])} | {_fmt(r['F1'])} |")
-    t, f1 = max(rows, key=lambda row: (row[1] or 0.0, row[0]))  # ties: the higher threshold
-    return {**best, "min_score": t if f1 is not None else float(options.get("min_score", 0.0))}, lines
 
 
 def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation") -> tuple[dict[str, dict], list[str]]:
     """-> ({task: chosen options}, report lines). Tasks the data does not label are left out."""
     cache: dict[int, dict[str, np.ndarray]] = {}
     baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache)
-
-    def evaluate(options: dict) -> dict:
-        """Options of one task -> the metrics of that task alone (the others not decoded)."""
-        return evaluate_samples(runner, {**task_options, **options}, samples, test_short_side, where, cache=cache, only=list(options))
-
     chosen: dict[str, dict] = {}
     report: list[str] = []
-    if "ball_goal" in baseline:
-        thresholds, lines = choose_blob_thresholds(evaluate, task_options["ball_goal"])
-        chosen["ball_goal"] = {"threshold": thresholds}
-        report += ["ball_goal: blob threshold per class (best F1)", *lines, ""]
-    if "robot_pose" in baseline:
-        options, lines = choose_pose_options(evaluate, task_options["robot_pose"])
-        chosen["robot_pose"] = options
-        report += [f"robot_pose: grouping thresholds (best AP) and robot min score (best F1): {options}", *lines, ""]
+    for task in FrameParser(task_options).tasks:
+        if task.name not in baseline:
+            continue
+
+        def evaluate(options: dict, name: str = task.name) -> dict:
+            """This task's options -> its metrics alone (the other tasks not decoded)."""
+            return evaluate_samples(runner, {**task_options, name: options}, samples, test_short_side, where, cache=cache, only=[name])[name]
+
+        chosen[task.name], lines = task.tune(evaluate, task_options[task.name])
+        report += [*lines, ""]
     return chosen, report

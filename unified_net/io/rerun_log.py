@@ -2,20 +2,22 @@
 
 In: per frame a `SourceFrame` (the camera image, its topic, index and capture stamp in
 ns), the `Frame` of results in original-image pixels and stage timings in ms. Out: one
-.rrd with, per camera topic T (entity paths use the task vocabulary):
+.rrd with, per camera topic T and task instance N (its name in the config: ball_goal,
+robot_pose, field_lines for the shipped model), by the kind of its result:
   /T/image                    the camera's own JPEG/PNG bytes (EncodedImage) or rr.Image
-  /T/ball_goal                detection anchors as Points2D (class label + score)
-  /T/ball_goal/boxes          Boxes2D, when the head regresses box sizes
-  /T/robot_pose               all robots as one Points2D: class id n = the n-th robot of the
-                              frame (best first), keypoint ids (each robot's skeleton drawn)
-  /T/field_lines              SegmentationImage at image resolution, class colours
-  /T/field_boundary           LineStrips2D
+  /T/N                        Detections: anchors as Points2D (class label + score)
+  /T/N/boxes                  ... Boxes2D, when the head regresses box sizes
+  /T/N                        RobotPoses: all robots as one Points2D: class id n = the n-th
+                              robot of the frame (best first), keypoint ids (skeletons drawn)
+  /T/N                        Segmentation: SegmentationImage at image resolution, class colours
+  /T/N/boundary               ... the field boundary, LineStrips2D
+  /T/N/...                    a plugin's result type: what its to_rerun() returns
   /timing/<stage>             Scalars in ms (decode, preprocess, network, parse, log)
 and, when the log places the camera (CameraInfo + TF, see geometry; `field`, the league's FieldSpec, given):
   /T                          Transform3D (camera pose in the ground frame) + Pinhole: the
                               image and its overlays drawn in the camera's frustum
   /field/lines                the league's field lines (LineStrips3D, z = 0), static
-  /field/T/ball_goal          detections' ground positions as Points3D, class colours
+  /field/T/N                  detections' ground positions as Points3D, class colours
 timelines "frame" (index in the topic) and "capture_time" (the message's own stamp),
 and a default blueprint: the camera views with the overlays beside a timing plot (and a
 top-down 3D field view when there is geometry).
@@ -35,7 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from unified_net.core.field import FieldSpec, field_lines
-from unified_net.core.results import Frame
+from unified_net.core.results import Detections, Frame, RobotPoses, Segmentation
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES, SKELETON
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
 from unified_net.io.image_sources import SourceFrame
@@ -94,12 +96,14 @@ class RerunLogger:
             self.rec.log(f"{FIELD_ROOT}/lines", rr.LineStrips3D(field_strips(self.field), colors=FIELD_LINE_COLOR, radii=0.025), static=True)
         self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}
         self._initialised: set[str] = set()
+        self._contexts: dict[str, str] = {}  # overlay entity -> the kind of legend logged there
+        self._drawn: dict[str, set[str]] = {}  # topic root -> the task entities of its last frame
         self._robot_classes = ROBOT_CLASSES
         self._shown: set[str] = set()  # optional overlay entities that hold something
         self._timing_batch = max(1, int(timing_batch))
         self._timings: list[tuple[int, int | None, dict[str, float]]] = []  # (frame, stamp ns, ms per stage)
         self._closed = False
-        for topic in self.topics:  # legends up front: the first frame costs no more than the rest
+        for topic in self.topics:
             self._init_topic(topic, topic_root(topic))
 
     def __enter__(self) -> RerunLogger:
@@ -123,12 +127,26 @@ class RerunLogger:
         if topic not in self.topics:
             self.topics.append(topic)
             self.rec.send_blueprint(blueprint(self.topics, self.field))
-        self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
-        if self.field is not None:
-            self.rec.log(f"{FIELD_ROOT}{root}/ball_goal", self._class_context(), static=True)
-        self.rec.log(f"{root}/robot_pose", self._robot_context(), static=True)
-        seg = [rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)]
-        self.rec.log(f"{root}/field_lines", rr.AnnotationContext(seg), static=True)
+
+    def _context(self, path: str, kind: str) -> None:
+        """The legend of an overlay entity, logged (static) the first time it is drawn; detection
+        and pose legends are shared, so a grown legend is sent to every entity of its kind."""
+        if path in self._contexts:
+            return
+        self._contexts[path] = kind
+        self.rec.log(path, self._legend(kind), static=True)
+
+    def _legend(self, kind: str) -> rr.AnnotationContext:
+        if kind == "detections":
+            return self._class_context()
+        if kind == "poses":
+            return self._robot_context()
+        return rr.AnnotationContext([rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)])
+
+    def _resend(self, kind: str) -> None:
+        for path, k in self._contexts.items():
+            if k == kind:
+                self.rec.log(path, self._legend(kind), static=True)
 
     def _robot_context(self) -> rr.AnnotationContext:
         """One class per robot rank: the viewer connects keypoints of the same class id, so
@@ -138,12 +156,10 @@ class RerunLogger:
             [rr.ClassDescription(info=rr.AnnotationInfo(n, f"robot {n}", POSE_COLOR), keypoint_annotations=keypoints, keypoint_connections=list(SKELETON)) for n in range(self._robot_classes)]
         )
 
-    def _class_id(self, cls: str, root: str) -> int:
+    def _class_id(self, cls: str) -> int:
         if cls not in self._classes:  # a task trained on extra classes: extend the legend
             self._classes[cls] = len(self._classes)
-            self.rec.log(f"{root}/ball_goal", self._class_context(), static=True)
-            if self.field is not None:
-                self.rec.log(f"{FIELD_ROOT}{root}/ball_goal", self._class_context(), static=True)
+            self._resend("detections")
         return self._classes[cls]
 
     def _log_or_clear(self, path: str, archetype: object | None) -> None:
@@ -157,7 +173,8 @@ class RerunLogger:
             self._shown.discard(path)
 
     def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None:
-        """One frame: its image, all results and the stage timings (plus this logging's own)."""
+        """One frame: its image, each task's result under the task's name and the stage timings
+        (plus this logging's own)."""
         t0 = time.perf_counter()
         root = topic_root(source.topic)
         if source.topic not in self._initialised:
@@ -171,48 +188,28 @@ class RerunLogger:
             rec.log(f"{root}/image", rr.EncodedImage(contents=source.encoded, media_type=source.media_type))
         else:
             rec.log(f"{root}/image", rr.Image(source.image, color_model="BGR"))
+        if self.field is not None and source.camera is not None:
+            view = source.camera  # the image and its overlays then sit in the camera's frustum
+            rec.log(root, rr.Transform3D(translation=view.translation, mat3x3=view.rotation),
+                    rr.Pinhole(image_from_camera=view.K, resolution=[view.width, view.height], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.5))
 
-        dets = frame.detections
-        ids = [self._class_id(d.cls, root) for d in dets]
-        labels = [f"{d.cls} {d.score:.2f}" for d in dets]
-        rec.log(
-            f"{root}/ball_goal",
-            rr.Points2D(np.array([[d.x, d.y] for d in dets], dtype=np.float32).reshape(-1, 2), class_ids=ids, labels=labels, radii=4.0),
-        )
-        boxed = [i for i, d in enumerate(dets) if d.box is not None]
-        boxes = None
-        if boxed:
-            boxes = rr.Boxes2D(
-                array=np.array([dets[i].box for i in boxed], dtype=np.float32),
-                array_format=rr.Box2DFormat.XYXY,
-                class_ids=[ids[i] for i in boxed],
-                labels=[labels[i] for i in boxed],
-            )
-        self._log_or_clear(f"{root}/ball_goal/boxes", boxes)
-        if self.field is not None:
-            self._log_geometry(source, root, dets, ids, labels)
-
-        if len(frame.robots) > self._robot_classes:  # more robots than the legend has skeletons
-            self._robot_classes = len(frame.robots)
-            for topic in self._initialised:
-                rec.log(f"{topic_root(topic)}/robot_pose", self._robot_context(), static=True)
-        present = [np.flatnonzero(robot.present()) for robot in frame.robots]
-        rec.log(
-            f"{root}/robot_pose",
-            rr.Points2D(
-                np.concatenate([robot.keypoints[p, :2] for robot, p in zip(frame.robots, present)]) if present else np.zeros((0, 2), np.float32),
-                class_ids=np.repeat(np.arange(len(present)), [len(p) for p in present]),
-                keypoint_ids=np.concatenate(present) if present else np.zeros(0, np.int64),
-                radii=3.0,
-            ),
-        )
-
-        seg = None if frame.segmentation is None else rr.SegmentationImage(frame.segmentation, opacity=0.5)
-        self._log_or_clear(f"{root}/field_lines", seg)
-        boundary = None
-        if frame.field_boundary is not None and len(frame.field_boundary) >= 2:
-            boundary = rr.LineStrips2D([np.asarray(frame.field_boundary, dtype=np.float32)], colors=_BOUNDARY_RGBA, radii=1.5)
-        self._log_or_clear(f"{root}/field_boundary", boundary)
+        drawn = set()
+        for name, result in frame.results.items():
+            path = f"{root}/{rr.escape_entity_path_part(name)}"
+            drawn.add(path)
+            if isinstance(result, Detections):
+                self._log_detections(path, result.items)
+            elif isinstance(result, RobotPoses):
+                self._log_poses(path, result.robots)
+            elif isinstance(result, Segmentation):
+                self._log_segmentation(path, result)
+            elif hasattr(result, "to_rerun"):  # a plugin's own type draws itself: [(sub-path, archetype), ...]
+                for sub, archetype in result.to_rerun():
+                    rec.log(f"{path}/{sub}" if sub else path, archetype)
+        for path in self._drawn.get(root, set()) - drawn:  # a task without a result in this frame: its overlays go
+            rec.log(path, rr.Clear(recursive=True))
+            self._shown = {p for p in self._shown if p != path and not p.startswith(path + "/")}
+        self._drawn[root] = drawn
 
         stages = {stage: float(ms) for stage, ms in timings_ms.items()}
         stages["log"] = (time.perf_counter() - t0) * 1e3
@@ -220,19 +217,48 @@ class RerunLogger:
         if len(self._timings) >= self._timing_batch:
             self._send_timings()
 
-    def _log_geometry(self, source: SourceFrame, root: str, dets, ids: list[int], labels: list[str]) -> None:
-        """The camera's pose and intrinsics at the topic's root (the image and overlays then
-        sit in its frustum) and the detections' ground positions on the field."""
-        view = source.camera
-        if view is not None:
-            self.rec.log(root, rr.Transform3D(translation=view.translation, mat3x3=view.rotation),
-                         rr.Pinhole(image_from_camera=view.K, resolution=[view.width, view.height], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.5))
-        on_ground = [i for i, d in enumerate(dets) if d.ground is not None]
+    def _log_detections(self, path: str, dets) -> None:
+        """Anchors as Points2D at `path`, boxes at `path`/boxes, ground positions at /field`path`."""
+        self._context(path, "detections")
+        ids = [self._class_id(d.cls) for d in dets]
+        labels = [f"{d.cls} {d.score:.2f}" for d in dets]
+        self.rec.log(path, rr.Points2D(np.array([[d.x, d.y] for d in dets], dtype=np.float32).reshape(-1, 2), class_ids=ids, labels=labels, radii=4.0))
+        boxed = [i for i, d in enumerate(dets) if d.box is not None]
+        boxes = None
+        if boxed:
+            boxes = rr.Boxes2D(array=np.array([dets[i].box for i in boxed], dtype=np.float32), array_format=rr.Box2DFormat.XYXY, class_ids=[ids[i] for i in boxed], labels=[labels[i] for i in boxed])
+        self._log_or_clear(f"{path}/boxes", boxes)
+        if self.field is not None:
+            self._context(f"{FIELD_ROOT}{path}", "detections")
+            on_ground = [i for i, d in enumerate(dets) if d.ground is not None]
+            points = np.array([[*dets[i].ground, 0.0] for i in on_ground], dtype=np.float32).reshape(-1, 3)
+            self.rec.log(f"{FIELD_ROOT}{path}", rr.Points3D(points, class_ids=[ids[i] for i in on_ground], labels=[labels[i] for i in on_ground], radii=0.08))
+
+    def _log_poses(self, path: str, robots) -> None:
+        """All robots as one Points2D: class id n = the n-th robot of the frame, keypoint ids."""
+        self._context(path, "poses")
+        if len(robots) > self._robot_classes:  # more robots than the legend has skeletons
+            self._robot_classes = len(robots)
+            self._resend("poses")
+        present = [np.flatnonzero(robot.present()) for robot in robots]
         self.rec.log(
-            f"{FIELD_ROOT}{root}/ball_goal",
-            rr.Points3D(np.array([[*dets[i].ground, 0.0] for i in on_ground], dtype=np.float32).reshape(-1, 3),
-                        class_ids=[ids[i] for i in on_ground], labels=[labels[i] for i in on_ground], radii=0.08),
+            path,
+            rr.Points2D(
+                np.concatenate([robot.keypoints[p, :2] for robot, p in zip(robots, present)]) if present else np.zeros((0, 2), np.float32),
+                class_ids=np.repeat(np.arange(len(present)), [len(p) for p in present]),
+                keypoint_ids=np.concatenate(present) if present else np.zeros(0, np.int64),
+                radii=3.0,
+            ),
         )
+
+    def _log_segmentation(self, path: str, result: Segmentation) -> None:
+        """The label map at `path` (SegmentationImage), the field boundary at `path`/boundary."""
+        self._context(path, "segmentation")
+        self._log_or_clear(path, rr.SegmentationImage(result.labels, opacity=0.5))
+        boundary = None
+        if result.boundary is not None and len(result.boundary) >= 2:
+            boundary = rr.LineStrips2D([np.asarray(result.boundary, dtype=np.float32)], colors=_BOUNDARY_RGBA, radii=1.5)
+        self._log_or_clear(f"{path}/boundary", boundary)
 
     def _send_timings(self) -> None:
         """The buffered timing rows, one column per stage (and per set of timelines: frames

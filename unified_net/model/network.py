@@ -58,15 +58,16 @@ def build_model(cfg: Config, tasks: dict[str, Task] | None = None, log=print) ->
 
 
 def inference_model(model: UnifiedNet, cfg: Config) -> UnifiedNet:
-    """The model as exported inference runs it: `model` itself, or, when the pose decoding
-    does not read the stride-2 maps (robot_pose: multi_scale with fuse_s2 False), an eval-mode
-    copy whose pose head skips its stride-2 branch (the same weights; the branch is 21 % of the
-    unified model's multiply-adds at 512x384 and feeds nothing else). Already lean: itself."""
-    task = build_tasks(cfg).get("robot_pose")
-    if task is None or task.opts.fuse_s2 or not model.heads["robot_pose"].multi_scale:
+    """The model as exported inference runs it: `model` itself, or an eval-mode copy whose heads
+    are replaced where a task's `inference_head` hook says its decoding reads less than the head
+    computes (e.g. the pose head without its stride-2 branch when fuse_s2 is off: the same
+    weights, 21 % of the unified model's multiply-adds at 512x384)."""
+    lean_heads = {name: head for name, task in build_tasks(cfg).items() if (head := task.inference_head(model.heads[name])) is not None}
+    if not lean_heads:
         return model
     lean = copy.deepcopy(model).eval()
-    lean.heads["robot_pose"].multi_scale = False
+    for name, head in lean_heads.items():
+        lean.heads[name] = head.eval()
     return lean
 
 
