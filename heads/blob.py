@@ -3,7 +3,8 @@
 Module: stride-4 features (B, C_in, H/4, W/4) -> {"heatmap": (B, C, H/4, W/4),
 "size": (B, 2, H/4, W/4) when box sizes are regressed}. The heatmap is linear (MSE training)
 or a sigmoid probability (focal-loss training); both are read alike. One Gaussian blob per object,
-anchored at the box centre (ball) or the bottom centre (goal post, robot). "size" holds
+anchored at the box centre (the task's `centre_anchored` classes: the ball) or at the bottom
+centre (every other class: goal posts, robots stand on the ground). "size" holds
 the box width and height in input pixels / SIZE_SCALE, read at the anchor cell.
 Codec: boxes -> targets (`encode`), and one image's maps -> `results.Detection`s (`decode`).
 """
@@ -16,24 +17,24 @@ from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, gaussian_peaks, output_conv, pixel_to_cell, pool_mask
 from heads.decoding import cell_to_input, find_peaks_per_map
-from heads.meta import OUTPUT_STRIDE
+from heads.meta import HeadMeta
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import Detection
 
 SIZE_SCALE = 64.0
-CENTRE_ANCHORED = frozenset({"ball"})  # every other class is anchored at its bottom centre
 
 
-def anchor_points(boxes: np.ndarray, classes: list[str]) -> np.ndarray:
-    """(N, 4) xyxy boxes -> (N, 2) anchor points in the same pixels."""
+def anchor_points(boxes: np.ndarray, classes: list[str], centre_anchored: frozenset[str] | set[str]) -> np.ndarray:
+    """(N, 4) xyxy boxes -> (N, 2) anchor points in the same pixels: the box centre for the
+    classes in `centre_anchored`, the bottom centre for the others."""
     boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
     cx = (boxes[:, 0] + boxes[:, 2]) / 2
-    cy = np.where([c in CENTRE_ANCHORED for c in classes], (boxes[:, 1] + boxes[:, 3]) / 2, boxes[:, 3])
+    cy = np.where([c in centre_anchored for c in classes], (boxes[:, 1] + boxes[:, 3]) / 2, boxes[:, 3])
     return np.stack([cx, cy], 1).astype(np.float32)
 
 
-def box_from_anchor(cls: str, x: float, y: float, w: float, h: float) -> tuple[float, float, float, float]:
-    if cls in CENTRE_ANCHORED:
+def box_from_anchor(centred: bool, x: float, y: float, w: float, h: float) -> tuple[float, float, float, float]:
+    if centred:
         return (x - w / 2, y - h / 2, x + w / 2, y + h / 2)
     return (x - w / 2, y - h, x + w / 2, y)
 
@@ -56,20 +57,30 @@ class BlobHead(nn.Module):
 
 
 class BlobCodec:
-    """Boxes <-> blob/size maps. `thresholds` (one per class, the operating points) and
+    """Boxes <-> blob/size maps for the vocabulary `classes` (`centre_anchored`: the classes
+    anchored at their box centre). `thresholds` (one per class, the operating points) and
     `nms_distance` (input pixels) are used by decoding only."""
 
-    stride = OUTPUT_STRIDE
     nms_kernel = 3
 
-    def __init__(self, classes: list[str], sigmas: dict[str, float], box_size: bool, thresholds: tuple[float, ...] | None = None, nms_distance: float = 12.0):
+    def __init__(self, classes: list[str], sigmas: dict[str, float], box_size: bool, thresholds: tuple[float, ...] | None = None, nms_distance: float = 12.0,
+                 centre_anchored: frozenset[str] = frozenset(), stride: int = 4):
         self.classes = list(classes)
+        self.centre_anchored = frozenset(centre_anchored)
+        self.stride = stride
         self.sigmas = np.array([float(sigmas.get(c, 2.0)) for c in self.classes], np.float32)
         self.box_size = box_size
         self.thresholds = tuple(thresholds) if thresholds is not None else (0.3,) * len(self.classes)
         if len(self.thresholds) != len(self.classes):
             raise ValueError(f"{len(self.thresholds)} thresholds for the classes {self.classes}")
         self.nms_distance = float(nms_distance)
+
+    @classmethod
+    def from_meta(cls, meta: HeadMeta, sigmas: dict[str, float], box_size: bool, nms_distance: float = 12.0) -> BlobCodec:
+        """The codec of a task's contract: its classes, their anchors, the heatmap's stride and
+        the "threshold" operating point (one per class)."""
+        thresholds = dict(meta.operating_points).get("threshold")
+        return cls(list(meta.classes), sigmas, box_size, thresholds, nms_distance, frozenset(meta.centre_anchored), meta.map("heatmap").stride)
 
     def encode(self, boxes, box_classes, labelled, valid, hw: tuple[int, int]) -> dict[str, np.ndarray]:
         """Labels on an (H, W) canvas -> targets at stride 4:
@@ -83,7 +94,7 @@ class BlobCodec:
         class_weight = np.array([1.0 if labelled is not None and c in labelled else 0.0 for c in self.classes], np.float32)
         if boxes is not None and len(boxes):
             boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
-            anchors = pixel_to_cell(anchor_points(boxes, box_classes), s)
+            anchors = pixel_to_cell(anchor_points(boxes, box_classes, self.centre_anchored), s)
             for ci, cname in enumerate(self.classes):
                 sel = [i for i, c in enumerate(box_classes) if c == cname]
                 if not sel:
@@ -119,7 +130,8 @@ class BlobCodec:
                 iv = np.clip(np.rint(peaks[:, 1]).astype(np.int64), 0, size.shape[1] - 1)
                 wh = size[:, iv, iu].T.astype(np.float64)  # (n, 2) box width, height in size units
                 wh = np.where(np.isfinite(wh), np.maximum(wh, 0.0), 0.0) * SIZE_SCALE
-                corners = [box_from_anchor(cls, x, y, bw, bh) for (x, y), (bw, bh) in zip(anchors.tolist(), wh.tolist())]
+                centred = cls in self.centre_anchored
+                corners = [box_from_anchor(centred, x, y, bw, bh) for (x, y), (bw, bh) in zip(anchors.tolist(), wh.tolist())]
                 corners = np.clip(lb.to_original(np.array(corners).reshape(-1, 2, 2)), 0, limit)
                 boxes = [tuple(c) for c in corners.reshape(-1, 4).tolist()]
             for score, (ox, oy), box in zip(peaks[:, 2].tolist(), points, boxes):

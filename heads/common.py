@@ -15,10 +15,9 @@ import torch
 from torch import nn
 
 from heads.decoding import input_to_cell as pixel_to_cell  # noqa: F401  (one convention, one place)
-from unified_net.core.vocab import SKELETON
 
 
-def limb_channels(encoding: str, num_limbs: int = len(SKELETON)) -> int:
+def limb_channels(encoding: str, num_limbs: int) -> int:
     """Channels of the limb maps: one heatmap per limb, or an (x, y) PAF pair."""
     return num_limbs * (2 if encoding == "paf" else 1)
 

@@ -36,6 +36,7 @@ class HeadMeta:
     keypoints: tuple[str, ...] = ()
     skeleton: tuple[tuple[int, int], ...] = ()
     flip_order: tuple[int, ...] = ()
+    centre_anchored: tuple[str, ...] = ()  # detection classes anchored at their box centre (the rest at its bottom centre)
     operating_points: tuple[tuple[str, Any], ...] = field(default=())
 
     def map(self, name: str) -> MapSpec:
@@ -50,6 +51,8 @@ class HeadMeta:
         out: dict[str, Any] = {}
         if self.classes:
             out["classes"] = list(self.classes)
+        if self.centre_anchored:
+            out["centre_anchored"] = list(self.centre_anchored)
         if self.keypoints:
             out["keypoints"] = list(self.keypoints)
             out["skeleton"] = [list(limb) for limb in self.skeleton]

@@ -16,11 +16,10 @@ from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, limb_channels, output_conv, pixel_to_cell, pool_mask
 from heads.layers import init_decoder_weights, lateral, step, up2
-from heads.meta import OUTPUT_STRIDE
+from heads.meta import OUTPUT_STRIDE, HeadMeta
 from heads.pose_grouping import group_robots
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.results import RobotPose
-from unified_net.core.vocab import SKELETON
 
 
 def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
@@ -29,9 +28,9 @@ def sigmoid_channels(x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
 
 
 class PoseHead(nn.Module):
-    def __init__(self, in_channels: int, stem_channels: int, num_keypoints: int, limb_encoding: str, multi_scale: bool, s2_planes: int, sigmoid: bool = False):
+    def __init__(self, in_channels: int, stem_channels: int, num_keypoints: int, num_limbs: int, limb_encoding: str, multi_scale: bool, s2_planes: int, sigmoid: bool = False):
         super().__init__()
-        self.num_limb_channels, self.num_keypoints = limb_channels(limb_encoding), num_keypoints
+        self.num_limb_channels, self.num_keypoints = limb_channels(limb_encoding, num_limbs), num_keypoints
         c4 = self.num_limb_channels + num_keypoints + 1
         self.s4 = output_conv(in_channels, c4)
         self.multi_scale = multi_scale
@@ -75,27 +74,35 @@ def _segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarr
 
 
 class PoseCodec:
-    """Keypoints (R, K, 3) on an (H, W) canvas <-> heatmap maps at strides 4 and 2. Decoding
+    """Keypoints (R, K, 3) on an (H, W) canvas <-> heatmap maps at strides 4 and 2, for the
+    vocabulary of `keypoints` (names) joined by the (src, dst) limbs of `skeleton`. Decoding
     groups robots with `grouping`, the task's options (thresholds, top-k, limb rules)."""
 
-    def __init__(self, num_keypoints: int, sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool, grouping=None):
-        self.k = num_keypoints
+    def __init__(self, keypoints: tuple[str, ...], skeleton: tuple[tuple[int, int], ...], sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool, grouping=None):
+        self.keypoints = tuple(keypoints)
+        self.skeleton = tuple(tuple(limb) for limb in skeleton)
+        self.k = len(self.keypoints)
         self.sigma = sigma
         self.limb_sigma = limb_sigma
         self.limb_encoding = limb_encoding
         self.multi_scale = multi_scale
         self.grouping = grouping
 
+    @classmethod
+    def from_meta(cls, meta: HeadMeta, sigma: float, limb_sigma: float, limb_encoding: str, multi_scale: bool, grouping=None) -> PoseCodec:
+        """The codec of a task's contract: its keypoints and skeleton."""
+        return cls(meta.keypoints, meta.skeleton, sigma, limb_sigma, limb_encoding, multi_scale, grouping)
+
     def decode(self, maps: dict[str, np.ndarray], lb: Letterbox) -> dict:
         """{"s4": (L + K + 1, h, w)[, "s2": (K + 1, 2h, 2w)]} of one image -> {"robots": tuple
         of RobotPose in original pixels, best first}. Maps of the wrong shape: ValueError."""
-        grouped = group_robots(maps["s4"], maps.get("s2"), self.grouping)
+        grouped = group_robots(maps["s4"], maps.get("s2"), self.grouping, self.skeleton, self.k)
         if not grouped:
             return {"robots": ()}
         kps = np.stack([r.keypoints for r in grouped])  # (R, K, 3), one mapping for all robots
         present = kps[..., 2] > 0
         kps[..., :2] = np.where(present[..., None], np.clip(lb.to_original(kps[..., :2]), 0, [lb.orig_w, lb.orig_h]), kps[..., :2])
-        return {"robots": tuple(RobotPose(k, r.score) for k, r in zip(kps, grouped))}
+        return {"robots": tuple(RobotPose(k, r.score, self.keypoints) for k, r in zip(kps, grouped))}
 
     def keypoint_maps(self, keypoints: np.ndarray | None, hw: tuple[int, int], stride: int) -> np.ndarray:
         """(K + 1, H/s, W/s): Gaussians (max over robots) + background = 1 - max."""
@@ -116,10 +123,10 @@ class PoseCodec:
         h, w = hw[0] // stride, hw[1] // stride
         xs, ys = cell_centres(w, stride), cell_centres(h, stride)
         paf = self.limb_encoding == "paf"
-        out = np.zeros((limb_channels(self.limb_encoding), h, w), np.float32)
+        out = np.zeros((limb_channels(self.limb_encoding, len(self.skeleton)), h, w), np.float32)
         if keypoints is None:
             return out
-        for li, (a, b) in enumerate(SKELETON):
+        for li, (a, b) in enumerate(self.skeleton):
             total = np.zeros((2 if paf else 1, h, w), np.float32)
             count = np.zeros((h, w), np.float32)
             for robot in keypoints:

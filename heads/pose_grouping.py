@@ -1,9 +1,10 @@
 """Bottom-up multi-robot pose grouping (reference-design section 3), numpy only.
 
-In: one image's raw pose maps, `s4` (L + 6 + 1, h, w) at stride 4 and optionally `s2`
-(6 + 1, 2h, 2w) at stride 2 (layout in the network output contract; L = 5 limb heatmaps
-or L = 10 PAF channels, x then y per limb of vocab.SKELETON).
-Out: a list of `GroupedRobot` (keypoints (6, 3) x, y, score in network-input pixels, score 0 =
+In: one image's raw pose maps, `s4` (L + K + 1, h, w) at stride 4 and optionally `s2`
+(K + 1, 2h, 2w) at stride 2 (layout in the network output contract; K keypoints, L one limb
+heatmap per limb of the skeleton or two PAF channels, x then y), and the task's vocabulary
+(the skeleton and K, from its HeadMeta: 6 keypoints and 5 limbs for the shipped model).
+Out: a list of `GroupedRobot` (keypoints (K, 3) x, y, score in network-input pixels, score 0 =
 missing; robot score), best first. The parser maps them to original-image pixels.
 
 Steps: the keypoint maps are fused on the stride-2 grid (the s4 map resized bilinearly onto it
@@ -23,7 +24,7 @@ Deliberate differences from the reference code (both are bugs there):
 - assembly never overwrites a keypoint a robot already has: a connection that would is skipped.
 Scores: a keypoint attached by a limb gets that limb's connection score; the root (trunk),
 which no limb attaches, gets its own heatmap peak value. Both are clipped to [0, 1].
-Robot score = mean over the 6 keypoint scores, missing = 0.
+Robot score = mean over the K keypoint scores, missing = 0.
 """
 
 from __future__ import annotations
@@ -37,9 +38,7 @@ import numpy as np
 from heads.common import limb_channels
 from heads.decoding import cell_to_input, find_peaks_per_map, finite_or, input_to_cell, resize_maps
 from heads.meta import OUTPUT_STRIDE
-from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 
-NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 MAX_LINE_SAMPLES = 20
 
 class GroupingSettings(Protocol):
@@ -60,7 +59,7 @@ class GroupingSettings(Protocol):
 
 @dataclass(frozen=True)
 class GroupedRobot:
-    """keypoints: (6, 3) float32 x, y, score in network-input pixels (score 0 = missing)."""
+    """keypoints: (K, 3) float32 x, y, score in network-input pixels (score 0 = missing)."""
 
     keypoints: np.ndarray
     score: float
@@ -76,33 +75,33 @@ class Connection:
     match: float  # 0.5 conn + 0.25 peak(src) + 0.25 peak(dst): the greedy order
 
 
-def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> tuple[np.ndarray, int, np.ndarray]:
-    """Raw maps of one image -> (keypoints (6, h', w') fused on the finest grid, its stride,
+def fuse_maps(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings, num_keypoints: int, num_limbs: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """Raw maps of one image -> (keypoints (K, h', w') fused on the finest grid, its stride,
     limbs (L, h, w) at stride 4 as they are)."""
-    nl = limb_channels(opts.limb_encoding)
-    expected = nl + NUM_KEYPOINTS + 1
+    nl = limb_channels(opts.limb_encoding, num_limbs)
+    expected = nl + num_keypoints + 1
     if s4.ndim != 3 or s4.shape[0] != expected:
         raise ValueError(f"robot_pose.s4 must have shape ({expected}, h, w) for limb_encoding {opts.limb_encoding!r}, got {s4.shape}")
     s4 = finite_or(s4, 0.0)
     limbs = s4[:nl]
-    keypoints = s4[nl : nl + NUM_KEYPOINTS]
+    keypoints = s4[nl : nl + num_keypoints]
     if s2 is None:
         return keypoints, 4, limbs
     grid_hw = (s4.shape[1] * 2, s4.shape[2] * 2)
-    if s2.ndim != 3 or s2.shape[0] != NUM_KEYPOINTS + 1 or tuple(s2.shape[1:]) != grid_hw:
-        raise ValueError(f"robot_pose.s2 must have shape ({NUM_KEYPOINTS + 1}, {grid_hw[0]}, {grid_hw[1]}), got {s2.shape}")
+    if s2.ndim != 3 or s2.shape[0] != num_keypoints + 1 or tuple(s2.shape[1:]) != grid_hw:
+        raise ValueError(f"robot_pose.s2 must have shape ({num_keypoints + 1}, {grid_hw[0]}, {grid_hw[1]}), got {s2.shape}")
     # resize_maps samples at the centres of a stride-1 grid; the stride-2 grid is that grid of
     # the s4 maps seen at half their stride. Halving before the sum (exact in binary) takes
     # one pass over the large maps less and cannot overflow.
     fused = resize_maps(keypoints * np.float32(0.5), 2, grid_hw)
-    fine = finite_or(s2[:NUM_KEYPOINTS], 0.0)
-    for k in range(NUM_KEYPOINTS):
+    fine = finite_or(s2[:num_keypoints], 0.0)
+    for k in range(num_keypoints):
         cv2.scaleAdd(fine[k], 0.5, fused[k], dst=fused[k])
     return fused, 2, limbs
 
 
 def keypoint_candidates(keypoints: np.ndarray, stride: int, opts: GroupingSettings) -> list[np.ndarray]:
-    """(6, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
+    """(K, h, w) fused maps on a grid of `stride` -> per keypoint type an (n, 3) array x, y
     (input coordinates), peak value (n <= top_k)."""
     out = find_peaks_per_map(keypoints, opts.peak_threshold, top_k=opts.top_k, kernel=opts.peak_nms_kernel)
     for peaks in out:
@@ -124,7 +123,7 @@ def _sample(maps: np.ndarray, channels: np.ndarray, xs: np.ndarray, ys: np.ndarr
     return top * (1 - fv) + bottom * fv
 
 
-def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: GroupingSettings, skeleton: tuple[tuple[int, int], ...] = SKELETON) -> list[list[Connection]]:
+def score_limbs(limb_maps: np.ndarray, candidates: list[np.ndarray], opts: GroupingSettings, skeleton: tuple[tuple[int, int], ...]) -> list[list[Connection]]:
     """Per limb of `skeleton`, the line-integral scores of all (src, dst) candidate pairs,
     greedily matched one-to-one by match score. limb_maps: (L, h, w) heatmaps or (2L, h, w)
     PAF (x, y per limb) at stride 4; candidates: per keypoint type (n, 3) x, y, peak value.
@@ -208,7 +207,7 @@ def _root_keypoints(skeleton: tuple[tuple[int, int], ...]) -> set[int]:
 def assemble(
     candidates: list[np.ndarray],
     connections: list[list[Connection]],
-    skeleton: tuple[tuple[int, int], ...] = SKELETON,
+    skeleton: tuple[tuple[int, int], ...],
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per-limb accepted connections -> robots as (candidate index per keypoint type (K,) int,
     -1 = missing; keypoint scores (K,) float32). OpenPose-style: extend the robot that owns an
@@ -253,17 +252,18 @@ def assemble(
     return robots
 
 
-def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings) -> list[GroupedRobot]:
-    """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots)."""
-    keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale and opts.fuse_s2 else None, opts)
+def group_robots(s4: np.ndarray, s2: np.ndarray | None, opts: GroupingSettings, skeleton: tuple[tuple[int, int], ...], num_keypoints: int) -> list[GroupedRobot]:
+    """One image's raw pose maps -> robots in network-input pixels, best first (<= max_robots),
+    for the vocabulary of `num_keypoints` keypoints joined by the (src, dst) limbs of `skeleton`."""
+    keypoint_maps, stride, limb_maps = fuse_maps(s4, s2 if opts.multi_scale and opts.fuse_s2 else None, opts, num_keypoints, len(skeleton))
     candidates = keypoint_candidates(keypoint_maps, stride, opts)
-    connections = score_limbs(limb_maps, candidates, opts)
+    connections = score_limbs(limb_maps, candidates, opts, skeleton)
     robots = []
-    for idx, scores in assemble(candidates, connections):
-        kps = np.zeros((NUM_KEYPOINTS, 3), dtype=np.float32)
+    for idx, scores in assemble(candidates, connections, skeleton):
+        kps = np.zeros((num_keypoints, 3), dtype=np.float32)
         for k in np.nonzero(idx >= 0)[0]:
             kps[k, :2] = candidates[k][idx[k], :2]
             kps[k, 2] = scores[k]
-        robots.append(GroupedRobot(kps, float(scores.sum() / NUM_KEYPOINTS)))
+        robots.append(GroupedRobot(kps, float(scores.sum() / num_keypoints)))
     robots.sort(key=lambda r: -r.score)
     return robots[: opts.max_robots]

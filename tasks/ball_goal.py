@@ -29,6 +29,7 @@ class BallGoalOptions(TaskOptions):
     classes: list[str] = Field(default_factory=lambda: list(DETECTION_CLASSES))
     sigma: dict[str, float] = Field(default_factory=lambda: {"ball": 2.0, "goalpost": 2.0, "robot": 3.0})  # output cells
     box_size: bool = True
+    centre_anchored: list[str] = Field(default_factory=lambda: ["ball"])  # anchored at the box centre; the rest at the bottom centre
     size_weight: float = Field(0.1, ge=0, allow_inf_nan=False)
     # "mse": linear maps, the paper's loss; "focal": sigmoid maps, CenterNet's penalty-reduced
     # focal loss, which learns sparse blobs much faster.
@@ -68,7 +69,7 @@ class BallGoalTask(Task):
         super().__init__(name, options)
         o = self.opts
         meta = self.head_meta()
-        self.codec = BlobCodec(list(meta.classes), o.sigma, o.box_size, dict(meta.operating_points)["threshold"], o.nms_distance)
+        self.codec = BlobCodec.from_meta(meta, o.sigma, o.box_size, o.nms_distance)
 
     def thresholds(self) -> tuple[float, ...]:
         """The blob threshold of each class, in the order of `classes`."""
@@ -99,7 +100,8 @@ class BallGoalTask(Task):
     def head_meta(self):
         o = self.opts
         maps = [MapSpec("heatmap", len(o.classes))] + ([MapSpec("size", 2, optional=True)] if o.box_size else [])
-        return HeadMeta(self.name, tuple(maps), classes=tuple(o.classes), operating_points=(("threshold", self.thresholds()),))
+        centred = tuple(c for c in o.classes if c in o.centre_anchored)
+        return HeadMeta(self.name, tuple(maps), classes=tuple(o.classes), centre_anchored=centred, operating_points=(("threshold", self.thresholds()),))
 
     def decode(self, maps, lb):
         return Detections(self.codec.decode(maps, lb)["detections"])
@@ -108,7 +110,7 @@ class BallGoalTask(Task):
         return bool(sample.det_labelled) and any(c in sample.det_labelled for c in self.opts.classes)
 
     def evaluator(self):
-        return BlobEvaluator(self.name, self.opts.classes, self.opts.match_distance)
+        return BlobEvaluator(self.name, self.opts.classes, self.opts.match_distance, self.opts.centre_anchored)
 
     def report_lines(self, result):
         return detection_report(result)
@@ -126,9 +128,9 @@ class BlobEvaluator:
     """Point-distance matches of one detection task's classes; the match distance is set in
     network-input pixels, so it is compared at the image's own scale."""
 
-    def __init__(self, task: str, classes, match_distance: float):
+    def __init__(self, task: str, classes, match_distance: float, centre_anchored=()):
         self.task = task  # the instance whose detections are scored
-        self.metrics = DetectionEvaluator(classes)
+        self.metrics = DetectionEvaluator(classes, centre_anchored)
         self.match_distance = match_distance
 
     def add(self, sample, frame, lb):

@@ -74,12 +74,12 @@ class RobotPoseTask(Task):
     def __init__(self, name, options):
         super().__init__(name, options)
         o = self.opts
-        self.codec = PoseCodec(len(self.head_meta().keypoints), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale, grouping=o)
+        self.codec = PoseCodec.from_meta(self.head_meta(), o.sigma, o.limb_sigma, o.limb_encoding, o.multi_scale, grouping=o)
 
     def build_head(self, in_channels, feature_channels, planes):
         o = self.opts
-        num_keypoints = len(self.head_meta().keypoints)
-        return PoseHead(in_channels, feature_channels["stem"], num_keypoints, o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
+        meta = self.head_meta()
+        return PoseHead(in_channels, feature_channels["stem"], len(meta.keypoints), len(meta.skeleton), o.limb_encoding, o.multi_scale, o.s2_planes or planes, sigmoid=o.keypoint_loss == "focal")
 
     def inference_head(self, head):
         """Without fuse_s2 the decoding reads the stride-4 maps alone: a copy of the head that
@@ -114,7 +114,7 @@ class RobotPoseTask(Task):
 
     def loss(self, outputs, targets):
         w = targets["weight"]
-        nl = limb_channels(self.opts.limb_encoding)
+        nl = limb_channels(self.opts.limb_encoding, len(SKELETON))
         s4 = outputs["s4"]
         losses = {
             "keypoints_s4": masked_mean(self.keypoint_terms(s4[:, nl:], targets["keypoints_s4"], targets["mask_s4"]), w),
@@ -126,7 +126,7 @@ class RobotPoseTask(Task):
 
     def head_meta(self):
         o, k = self.opts, len(KEYPOINT_NAMES)
-        maps = [MapSpec("s4", limb_channels(o.limb_encoding) + k + 1)]
+        maps = [MapSpec("s4", limb_channels(o.limb_encoding, len(SKELETON)) + k + 1)]
         if o.multi_scale:
             maps.append(MapSpec("s2", k + 1, stride=2, optional=True))
         points = tuple((name, getattr(o, name)) for name in POSE_OPERATING_POINTS)
@@ -134,7 +134,7 @@ class RobotPoseTask(Task):
 
     def decode(self, maps, lb):
         decoded = self.codec.decode(maps, lb)
-        return RobotPoses(tuple(r for r in decoded["robots"] if r.score >= self.opts.min_score), SKELETON)
+        return RobotPoses(tuple(r for r in decoded["robots"] if r.score >= self.opts.min_score), self.codec.skeleton)
 
     def evaluation_options(self):
         return self.opts.model_dump() | {"min_score": 0.0}  # the AP ranks all robots; the evaluator applies min_score

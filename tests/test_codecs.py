@@ -11,12 +11,12 @@ from heads.decoding import cell_to_input, find_peaks
 from heads.pose import PoseCodec
 from heads.segmentation import SegmentationCodec
 from unified_net.core.preprocess import Letterbox
-from unified_net.core.vocab import DETECTION_CLASSES, SKELETON
+from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
 from unified_net.decode.parser import FrameParser
 
 
 def test_blob_round_trip_recovers_anchor_and_box():
-    codec = BlobCodec(list(DETECTION_CLASSES), {"ball": 2.0, "goalpost": 2.0, "robot": 3.0}, box_size=True)
+    codec = BlobCodec(list(DETECTION_CLASSES), {"ball": 2.0, "goalpost": 2.0, "robot": 3.0}, box_size=True, centre_anchored=frozenset({"ball"}))
     boxes = np.array([[50.3, 40.7, 70.1, 61.2], [120.0, 30.0, 140.0, 100.0], [200.5, 20.0, 230.0, 110.5]], np.float32)
     classes = ["ball", "goalpost", "robot"]
     t = codec.encode(boxes, classes, frozenset(classes), None, (128, 256))
@@ -25,7 +25,7 @@ def test_blob_round_trip_recovers_anchor_and_box():
     (frame,) = parser.parse({"ball_goal.heatmap": t["heatmap"][None], "ball_goal.size": t["size"][None]}, [Letterbox(128, 256, 128, 256, 1.0)])
     dets = frame.detections
     assert len(dets) == 3
-    anchors = anchor_points(boxes, classes)
+    anchors = anchor_points(boxes, classes, {"ball"})
     for cls, anchor, box in zip(classes, anchors, boxes):
         (d,) = [d for d in dets if d.cls == cls]
         assert np.hypot(d.x - anchor[0], d.y - anchor[1]) < 1.0, (cls, d, anchor)
@@ -35,7 +35,7 @@ def test_blob_round_trip_recovers_anchor_and_box():
 
 
 def test_blob_unlabelled_classes_get_zero_weight():
-    codec = BlobCodec(list(DETECTION_CLASSES), {}, box_size=False)
+    codec = BlobCodec(list(DETECTION_CLASSES), {}, box_size=False, centre_anchored=frozenset({"ball"}))
     t = codec.encode(np.zeros((0, 4)), [], frozenset({"ball"}), None, (64, 64))
     assert t["class_weight"].tolist() == [1.0, 0.0, 0.0]
     t = codec.encode(None, [], None, None, (64, 64))
@@ -44,7 +44,7 @@ def test_blob_unlabelled_classes_get_zero_weight():
 
 @pytest.mark.parametrize("stride", [4, 2])
 def test_pose_keypoint_round_trip_within_one_pixel(stride):
-    codec = PoseCodec(6, 2.0, 8.0, "heatmap", True)
+    codec = PoseCodec(KEYPOINT_NAMES, SKELETON, 2.0, 8.0, "heatmap", True)
     rng = np.random.default_rng(1)
     kps = np.concatenate([rng.uniform(20, 180, (1, 6, 2)), np.ones((1, 6, 1))], 2).astype(np.float32)
     maps = codec.keypoint_maps(kps, (192, 224), stride)
@@ -56,14 +56,14 @@ def test_pose_keypoint_round_trip_within_one_pixel(stride):
 
 
 def test_invisible_keypoints_leave_no_peak():
-    codec = PoseCodec(6, 2.0, 8.0, "heatmap", False)
+    codec = PoseCodec(KEYPOINT_NAMES, SKELETON, 2.0, 8.0, "heatmap", False)
     kps = np.full((1, 6, 3), 50, np.float32)
     kps[0, :, 2] = 0
     assert codec.keypoint_maps(kps, (128, 128), 4)[:6].max() == 0
 
 
 def test_limb_heatmap_follows_the_segment_and_averages_robots():
-    codec = PoseCodec(6, 2.0, 8.0, "heatmap", False)
+    codec = PoseCodec(KEYPOINT_NAMES, SKELETON, 2.0, 8.0, "heatmap", False)
     kps = np.zeros((2, 6, 3), np.float32)
     kps[0, 1] = [40, 40, 1]
     kps[0, 0] = [40, 100, 1]  # vertical head-trunk limb: the reference's bbox quirk would thin it
@@ -81,7 +81,7 @@ def test_limb_heatmap_follows_the_segment_and_averages_robots():
 
 
 def test_paf_holds_unit_vectors_in_the_band():
-    codec = PoseCodec(6, 2.0, 8.0, "paf", False)
+    codec = PoseCodec(KEYPOINT_NAMES, SKELETON, 2.0, 8.0, "paf", False)
     kps = np.zeros((1, 6, 3), np.float32)
     kps[0, 1] = [20, 20, 1]
     kps[0, 2] = [100, 20, 1]
@@ -104,3 +104,40 @@ def test_pool_mask_masks_cells_touching_invalid_pixels():
     valid[0, 0] = 0
     m = pool_mask(valid, (8, 8), 4)
     assert m.tolist() == [[[0.0, 1.0], [1.0, 1.0]]]
+
+
+def test_blob_codec_from_a_contract_with_another_vocabulary_round_trips():
+    """Line intersections, all anchored at their centre, from a HeadMeta (not the module's
+    vocabulary): encode then decode gives the points back within a pixel."""
+    from heads.meta import HeadMeta, MapSpec
+
+    meta = HeadMeta("marks", (MapSpec("heatmap", 3),), classes=("L", "T", "X"), centre_anchored=("L", "T", "X"), operating_points=(("threshold", (0.5, 0.5, 0.5)),))
+    codec = BlobCodec.from_meta(meta, {}, box_size=False)
+    points = np.array([[40, 50], [120, 60], [200, 150]], np.float32)
+    boxes = np.concatenate([points - 10, points + 10], 1)
+    t = codec.encode(boxes, ["L", "T", "X"], frozenset("LTX"), None, (192, 256))
+    lb = Letterbox(orig_h=192, orig_w=256, net_h=192, net_w=256, scale=1.0)
+    found = {d.cls: (d.x, d.y) for d in codec.decode({"heatmap": t["heatmap"]}, lb)["detections"]}
+    assert set(found) == {"L", "T", "X"}
+    for cls, (x, y) in zip("LTX", points):
+        assert np.hypot(found[cls][0] - x, found[cls][1] - y) < 1.0, cls  # the centre, not the bottom
+    bottom = BlobCodec(["L"], {}, box_size=False).encode(boxes[:1], ["L"], frozenset("L"), None, (192, 256))["heatmap"]
+    assert np.unravel_index(bottom[0].argmax(), bottom[0].shape)[0] > np.unravel_index(t["heatmap"][0].argmax(), t["heatmap"][0].shape)[0]
+
+
+def test_pose_codec_from_a_contract_with_another_skeleton_round_trips():
+    """A 4-keypoint chain (not the 6-keypoint star): encoded maps grouped back into the robot."""
+    from heads.meta import HeadMeta, MapSpec
+    from tasks.robot_pose import RobotPoseOptions
+
+    names, chain = ("a", "b", "c", "d"), ((0, 1), (1, 2), (2, 3))
+    meta = HeadMeta("chain", (MapSpec("s4", 3 + 4 + 1),), keypoints=names, skeleton=chain)
+    opts = RobotPoseOptions(multi_scale=False, peak_threshold=0.3)
+    codec = PoseCodec.from_meta(meta, 2.0, 8.0, "heatmap", False, grouping=opts)
+    robot = np.array([[[60, 40, 1], [70, 80, 1], [90, 120, 1], [100, 160, 1]]], np.float32)
+    s4 = np.concatenate([codec.limb_maps(robot, (192, 160)), codec.keypoint_maps(robot, (192, 160), 4)])
+    lb = Letterbox(orig_h=192, orig_w=160, net_h=192, net_w=160, scale=1.0)
+    (found,) = codec.decode({"s4": s4}, lb)["robots"]
+    assert found.names == names and found.keypoints.shape == (4, 3)
+    assert np.abs(found.keypoints[:, :2] - robot[0, :, :2]).max() < 1.5
+    assert list(found.to_dict()["keypoints"]) == list(names)

@@ -213,7 +213,7 @@ def test_greedy_match_gives_what_the_three_old_matchers_gave():
 
 
 def test_detection_counts_and_unlabelled_classes():
-    ev = DetectionEvaluator(["ball", "robot"])
+    ev = DetectionEvaluator(["ball", "robot"], centre_anchored=["ball"])
     gt_boxes = np.array([[10, 10, 20, 20], [100, 50, 140, 150]], np.float32)  # ball centre (15, 15); robot foot (120, 150)
     dets = [
         Detection("ball", 0.9, 16, 15, (11, 10, 21, 20)),
@@ -237,7 +237,7 @@ def test_detection_counts_and_unlabelled_classes():
 def test_box_ap_needs_boxes_and_known_curve():
     assert average_precision([0.9, 0.8, 0.7], [True, False, True], num_gt=2) == pytest.approx(0.5 + 0.5 * 2 / 3)
     assert average_precision([], [], num_gt=0) is None
-    ev = DetectionEvaluator(["ball"])
+    ev = DetectionEvaluator(["ball"], centre_anchored=["ball"])
     ev.add([Detection("ball", 0.9, 15, 15)], np.array([[10, 10, 20, 20]]), ["ball"], {"ball"}, 5)
     assert ev.result()["box_AP50"] is None and ev.result()["F1"] == 1.0
 

@@ -15,7 +15,7 @@ INPUT_HW = (384, 512)
 def decode(outputs, **options):
     opts = RobotPoseOptions(**options)
     s2 = outputs.get("robot_pose.s2")
-    return group_robots(outputs["robot_pose.s4"][0], None if s2 is None else s2[0], opts)
+    return group_robots(outputs["robot_pose.s4"][0], None if s2 is None else s2[0], opts, SKELETON, 6)
 
 
 def assert_same_robots(found, truth, tol=2.0):
@@ -67,7 +67,7 @@ def test_sub_threshold_peaks_never_become_candidates_at_the_origin():
     outputs["robot_pose.s4"][0, 5] *= 0.05  # head channel at s4
     outputs["robot_pose.s2"][0, 0] *= 0.05
     opts = RobotPoseOptions()
-    keypoints, stride, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts)
+    keypoints, stride, _ = fuse_maps(outputs["robot_pose.s4"][0], outputs["robot_pose.s2"][0], opts, 6, len(SKELETON))
     candidates = keypoint_candidates(keypoints, stride, opts)
     assert len(candidates[0]) == 0
     assert all(np.all(c[:, 2] > opts.peak_threshold) for c in candidates)
@@ -84,7 +84,7 @@ def test_assembly_never_overwrites_a_keypoint_a_robot_already_has():
     # Two head connections from the same trunk (greedy matching prevents it, assembly must
     # still be safe): the second must not replace the first head.
     conns = [[Connection(0, 0, 0.9, 0.9), Connection(0, 1, 0.8, 0.8)], [], [], [], []]
-    ((idx, scores),) = assemble(candidates, conns)
+    ((idx, scores),) = assemble(candidates, conns, SKELETON)
     assert idx[0] == 0 and scores[0] == pytest.approx(0.9)
 
 
@@ -148,11 +148,11 @@ def test_all_limbs_at_once_score_as_each_limb_alone(encoding):
     per_limb = 2 if encoding == "paf" else 1
     found = 0
     for _ in range(30):
-        maps = rng.random((limb_channels(opts.limb_encoding), 24, 32)).astype(np.float32)
+        maps = rng.random((limb_channels(opts.limb_encoding, len(SKELETON)), 24, 32)).astype(np.float32)
         if encoding == "paf":
             maps = maps * 2 - 1
         candidates = [np.concatenate([rng.random((k, 2)) * [128, 96], rng.random((k, 1))], 1).astype(np.float32) for k in rng.integers(0, 6, 6)]
-        together = score_limbs(maps, candidates, opts)
+        together = score_limbs(maps, candidates, opts, SKELETON)
         alone = [score_limb(maps[i * per_limb : (i + 1) * per_limb], candidates[s], candidates[d], opts) for i, (s, d) in enumerate(SKELETON)]
         assert together == alone
         found += sum(map(len, together))

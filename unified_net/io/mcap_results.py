@@ -22,8 +22,7 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from unified_net.core.results import Frame
-from unified_net.core.vocab import SKELETON
+from unified_net.core.results import Frame, RobotPoses
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.log_reader import split_ns
@@ -57,10 +56,10 @@ def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
         if d.box is not None:
             x1, y1, x2, y2 = d.box
             ann.points.append(PointsAnnotation(timestamp=ts, type=PointsAnnotation.LINE_LOOP, points=_points([(x1, y1), (x2, y1), (x2, y2), (x1, y2)]), outline_color=_color(color), thickness=2.0))
-    for robot in frame.robots:
+    for robot, skeleton in ((robot, poses.skeleton) for poses in frame.of_type(RobotPoses) for robot in poses.robots):
         kps, present = robot.keypoints, robot.present()
         ann.points.append(PointsAnnotation(timestamp=ts, type=PointsAnnotation.POINTS, points=_points(kps[present, :2]), outline_color=_color(POSE_COLOR), thickness=5.0))
-        pairs = [(kps[a, :2], kps[b, :2]) for a, b in SKELETON if present[a] and present[b]]
+        pairs = [(kps[a, :2], kps[b, :2]) for a, b in skeleton if present[a] and present[b]]
         if pairs:
             ann.points.append(PointsAnnotation(timestamp=ts, type=PointsAnnotation.LINE_LIST, points=_points([p for pair in pairs for p in pair]), outline_color=_color(POSE_COLOR), thickness=2.0))
     if frame.field_boundary is not None and len(frame.field_boundary) >= 2:

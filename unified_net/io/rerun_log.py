@@ -98,6 +98,7 @@ class RerunLogger:
         self._initialised: set[str] = set()
         self._contexts: dict[str, str] = {}  # overlay entity -> the kind of legend logged there
         self._drawn: dict[str, set[str]] = {}  # topic root -> the task entities of its last frame
+        self._pose_vocab: dict[str, tuple] = {}  # pose entity -> (keypoint names, skeleton) of its task
         self._robot_classes = ROBOT_CLASSES
         self._shown: set[str] = set()  # optional overlay entities that hold something
         self._timing_batch = max(1, int(timing_batch))
@@ -134,26 +135,26 @@ class RerunLogger:
         if path in self._contexts:
             return
         self._contexts[path] = kind
-        self.rec.log(path, self._legend(kind), static=True)
+        self.rec.log(path, self._legend(kind, path), static=True)
 
-    def _legend(self, kind: str) -> rr.AnnotationContext:
+    def _legend(self, kind: str, path: str) -> rr.AnnotationContext:
         if kind == "detections":
             return self._class_context()
         if kind == "poses":
-            return self._robot_context()
+            return self._robot_context(*self._pose_vocab[path])
         return rr.AnnotationContext([rr.AnnotationInfo(i, name, SEGMENTATION_COLORS.get(name, (128, 128, 128, 255))) for i, name in enumerate(SEGMENTATION_CLASSES)])
 
     def _resend(self, kind: str) -> None:
         for path, k in self._contexts.items():
             if k == kind:
-                self.rec.log(path, self._legend(kind), static=True)
+                self.rec.log(path, self._legend(kind, path), static=True)
 
-    def _robot_context(self) -> rr.AnnotationContext:
+    def _robot_context(self, names: Sequence[str], skeleton: Sequence[tuple[int, int]]) -> rr.AnnotationContext:
         """One class per robot rank: the viewer connects keypoints of the same class id, so
-        every robot of the one entity gets its own skeleton."""
-        keypoints = [rr.AnnotationInfo(k, name) for k, name in enumerate(KEYPOINT_NAMES)]
+        every robot of the one entity gets its own skeleton (the task's keypoints and limbs)."""
+        keypoints = [rr.AnnotationInfo(k, name) for k, name in enumerate(names)]
         return rr.AnnotationContext(
-            [rr.ClassDescription(info=rr.AnnotationInfo(n, f"robot {n}", POSE_COLOR), keypoint_annotations=keypoints, keypoint_connections=list(SKELETON)) for n in range(self._robot_classes)]
+            [rr.ClassDescription(info=rr.AnnotationInfo(n, f"robot {n}", POSE_COLOR), keypoint_annotations=keypoints, keypoint_connections=list(skeleton)) for n in range(self._robot_classes)]
         )
 
     def _class_id(self, cls: str) -> int:
@@ -200,7 +201,7 @@ class RerunLogger:
             if isinstance(result, Detections):
                 self._log_detections(path, result.items)
             elif isinstance(result, RobotPoses):
-                self._log_poses(path, result.robots)
+                self._log_poses(path, result)
             elif isinstance(result, Segmentation):
                 self._log_segmentation(path, result)
             elif hasattr(result, "to_rerun"):  # a plugin's own type draws itself: [(sub-path, archetype), ...]
@@ -234,8 +235,11 @@ class RerunLogger:
             points = np.array([[*dets[i].ground, 0.0] for i in on_ground], dtype=np.float32).reshape(-1, 3)
             self.rec.log(f"{FIELD_ROOT}{path}", rr.Points3D(points, class_ids=[ids[i] for i in on_ground], labels=[labels[i] for i in on_ground], radii=0.08))
 
-    def _log_poses(self, path: str, robots) -> None:
+    def _log_poses(self, path: str, result: RobotPoses) -> None:
         """All robots as one Points2D: class id n = the n-th robot of the frame, keypoint ids."""
+        robots = result.robots
+        if path not in self._pose_vocab:  # the legend's names and limbs: the task's (a frame without robots: the default vocabulary's)
+            self._pose_vocab[path] = (robots[0].names if robots else KEYPOINT_NAMES, result.skeleton or SKELETON)
         self._context(path, "poses")
         if len(robots) > self._robot_classes:  # more robots than the legend has skeletons
             self._robot_classes = len(robots)

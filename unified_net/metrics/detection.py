@@ -87,8 +87,9 @@ def _ratio(num: int, den: int) -> float | None:
 class DetectionEvaluator:
     """Accumulates point matches (and box matches at IoU 0.5) over a data set."""
 
-    def __init__(self, classes: Iterable[str]):
+    def __init__(self, classes: Iterable[str], centre_anchored: Iterable[str] = ()):
         self.classes = list(classes)
+        self.centre_anchored = frozenset(centre_anchored)  # classes whose anchor is the box centre
         self.tp = dict.fromkeys(self.classes, 0)
         self.fp = dict.fromkeys(self.classes, 0)
         self.fn = dict.fromkeys(self.classes, 0)
@@ -101,7 +102,7 @@ class DetectionEvaluator:
     def add(self, detections: Sequence[Detection], gt_boxes: np.ndarray, gt_classes: Sequence[str], labelled: Iterable[str], match_distance: float) -> None:
         self.images += 1
         gt_boxes = np.asarray(gt_boxes, dtype=np.float64).reshape(-1, 4)
-        anchors = anchor_points(gt_boxes, list(gt_classes)) if len(gt_boxes) else np.zeros((0, 2))
+        anchors = anchor_points(gt_boxes, list(gt_classes), self.centre_anchored) if len(gt_boxes) else np.zeros((0, 2))
         for cls in self.classes:
             if cls not in set(labelled):
                 continue
