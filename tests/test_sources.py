@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import xml.etree.ElementTree as ET
 from collections import Counter
@@ -338,3 +339,19 @@ def test_malformed_yolo_label_names_file_and_line(shared_data, tmp_path):
     label.unlink()  # no label file: a negative for every mapped class, not an error
     samples = load("yolo", tmp_path / "yoeo")
     assert sorted(len(s.boxes) for s in samples)[0] == 0 and all(s.seg is None for s in samples)
+
+
+def test_yolo_classes_outside_the_vocabulary_are_counted_and_named_not_dropped_silently(shared_data, caplog):
+    """MSL names ball, obstacle, human, parking, goal post: without a class_map only 'ball' maps;
+    the others' boxes are dropped with a warning that counts them per name."""
+    root = shared_data / "msl"
+    raw = Counter(line.split()[0] for p in root.rglob("*.txt") for line in p.read_text().splitlines() if line.strip())
+    with caplog.at_level(logging.WARNING):
+        samples = load("yolo", root)
+    assert Counter(c for s in samples for c in s.box_classes) == {"ball": raw["0"]}
+    (warning,) = [r.getMessage() for r in caplog.records if "map to no detection class" in r.getMessage()]
+    assert f"obstacle {raw['1']}, human {raw['2']}, parking {raw['3']}, goal post {raw['4']}" in warning
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        load("yolo", root, options={"class_map": {**MSL_MAP, "human": None, "parking": None}})  # every name mapped or dropped on purpose
+    assert not [r for r in caplog.records if "map to no detection class" in r.getMessage()]

@@ -15,6 +15,8 @@ Options (YoloOptions): names, class_map, root, seg_dir, seg_map, group_by.
 
 from __future__ import annotations
 
+import logging
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
@@ -42,6 +44,8 @@ from unified_net.data.sources.common import (
     read_mask,
 )
 from unified_net.io.image_limits import IMAGE_SUFFIXES
+
+log = logging.getLogger(__name__)
 
 
 class YoloOptions(Options):
@@ -157,6 +161,9 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
     unknown = [k for k in class_map if k not in names]
     if unknown:
         raise DataError(f"options.class_map names {unknown}, not in {names_path} ({names})")
+    # Names the map does not mention (a class_map entry of null drops a class on purpose, in silence).
+    unmapped = [n for n in names if n not in class_map]
+    dropped: Counter[str] = Counter()
     labelled = frozenset(v for v in class_map.values() if v)
 
     if opts.seg_dir:
@@ -171,6 +178,7 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
             label_path = _label_path(image_path)
             boxes, classes = _read_yolo_boxes(label_path, names, h, w) if label_path else ([], [])
             keep = [i for i, c in enumerate(classes) if class_map.get(c)]
+            dropped.update(c for c in classes if c in unmapped)
             fields = {
                 "boxes": boxes_array([boxes[i] for i in keep]),
                 "box_classes": [class_map[classes[i]] for i in keep],
@@ -195,4 +203,8 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
         return rel.as_posix() if folder else image_path.stem
 
     records = [Record(p, p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name, group_of(p), labels_for(p)) for p in images]
-    return materialise(records, cfg, progress, max_bad_fraction)
+    samples = materialise(records, cfg, progress, max_bad_fraction)
+    if unmapped:
+        counts = ", ".join(f"{n} {dropped[n]}" for n in unmapped)
+        log.warning("%s: classes of %s that map to no detection class were dropped (boxes: %s); map them with options.class_map, or to null to drop them on purpose", path, names_path.name, counts)
+    return samples
