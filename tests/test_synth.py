@@ -329,3 +329,52 @@ def test_cli_writes_a_folder_and_reports_bad_arguments(tmp_path, capsys):
 
 def test_bench_synth_reports_a_rate():
     assert bench_synth(2, 64, 48) > 0
+
+
+def test_field_marks_lie_where_the_lines_meet():
+    """L: the end of exactly two segments at a right angle; T: the end of one segment on the
+    inside of another; X: on the halfway line or the penalty/centre marks' crosses."""
+    from unified_net.core.field import LEAGUES, field_lines, field_marks
+
+    for spec in LEAGUES.values():
+        segs = [(np.array(a), np.array(b)) for a, b in field_lines(spec)]
+
+        def ends_at(p, segs=segs):
+            return [s for s in segs if np.allclose(s[0], p) or np.allclose(s[1], p)]
+
+        def inside(p, segs=segs):  # segments that p lies on, strictly between their ends
+            found = []
+            for a, b in segs:
+                d, q = b - a, p - a
+                if abs(d[0] * q[1] - d[1] * q[0]) < 1e-9 and 1e-9 < np.dot(q, d) < np.dot(d, d) - 1e-9:
+                    found.append((a, b))
+            return found
+
+        marks = field_marks(spec)
+        assert [k for k, _ in marks].count("L") == 12 and [k for k, _ in marks].count("T") == 10 and [k for k, _ in marks].count("X") == 5
+        for kind, p in marks:
+            p = np.array(p)
+            if kind == "L":
+                (a, b) = ends_at(p)
+                da, db = a[1] - a[0], b[1] - b[0]
+                assert abs(np.dot(da, db)) < 1e-9, (spec.name, p)
+            elif kind == "T":
+                assert ends_at(p) and inside(p), (spec.name, p)
+            else:
+                assert inside(p) or abs(p[0]) == 0.0, (spec.name, p)
+
+
+def test_synthetic_scenes_label_the_visible_marks_on_request():
+    from unified_net.synth.dataset import SyntheticSource
+
+    plain, marked = SyntheticSource(6, seed=3, width=320, height=240), SyntheticSource(6, seed=3, width=320, height=240, marks=True)
+    seen = 0
+    for a, b in zip(plain, marked):
+        assert np.array_equal(a.image, b.image) and b.box_classes[: len(a.box_classes)] == a.box_classes
+        extra = b.box_classes[len(a.box_classes):]
+        assert set(extra) <= {"L", "T", "X"} and b.det_labelled == a.det_labelled | {"L", "T", "X"}
+        for box in b.boxes[len(a.box_classes):]:
+            u, v = int((box[0] + box[2]) / 2), int((box[1] + box[3]) / 2)
+            assert (b.seg[v - 1 : v + 2, u - 1 : u + 2] == 2).any()  # on a visible line pixel
+        seen += len(extra)
+    assert seen >= 10

@@ -1,9 +1,10 @@
 """The RoboCup humanoid field model: league dimensions and the field markings.
 
 In: a league name ("kid": 9 x 6 m field, "adult": 14 x 9 m) as a key of LEAGUES, or its
-FieldSpec. Out: the FieldSpec (metres, from the league rules) and field_lines(spec): the
+FieldSpec. Out: the FieldSpec (metres, from the league rules), field_lines(spec): the
 markings except the centre circle as line segments (centre lines of the painted lines, world
-metres on the floor; the circle, centre_circle_diameter across the origin, is the callers' to draw).
+metres on the floor; the circle, centre_circle_diameter across the origin, is the callers' to draw),
+and field_marks(spec): the point features (L corners, T junctions, X crossings) where they lie.
 
 World frame: metres, origin at the centre mark, x along the field towards a goal, y to the
 left, z up.
@@ -60,3 +61,25 @@ def field_lines(spec: FieldSpec) -> list[tuple[tuple[float, float], tuple[float,
         segs += [((px - 0.05, 0.0), (px + 0.05, 0.0)), ((px, -0.05), (px, 0.05))]
     segs.append(((-0.05, 0.0), (0.05, 0.0)))  # centre mark across the halfway line
     return segs
+
+
+MARK_KINDS = ("L", "T", "X")  # line corners, line junctions, crossings (penalty and centre marks, the circle on the halfway line)
+
+
+def field_marks(spec: FieldSpec) -> list[tuple[str, tuple[float, float]]]:
+    """The field's point features as (kind, (x, y) world metres on the floor), kinds MARK_KINDS:
+    L the outer corners and the inner corners of the goal and penalty areas; T where the halfway
+    line and the areas' side lines meet an outer line; X the penalty marks, the centre mark and
+    where the centre circle crosses the halfway line. At the centre lines of the painted lines."""
+    half_l, half_w, lw = spec.length / 2, spec.width / 2, spec.line_width / 2
+    xo, yo = half_l - lw, half_w - lw
+    marks: list[tuple[str, tuple[float, float]]] = [("L", (sx * xo, sy * yo)) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+    marks += [("T", (0.0, sy * yo)) for sy in (-1.0, 1.0)]
+    for sx in (-1.0, 1.0):
+        for depth, width in ((spec.goal_area_length, spec.goal_area_width), (spec.penalty_area_length, spec.penalty_area_width)):
+            x_in, y = sx * (half_l - depth + lw), width / 2 - lw
+            marks += [("L", (x_in, sy * y)) for sy in (-1.0, 1.0)] + [("T", (sx * xo, sy * y)) for sy in (-1.0, 1.0)]
+        marks.append(("X", (sx * (half_l - spec.penalty_mark_distance), 0.0)))
+    r = spec.centre_circle_diameter / 2 - lw
+    marks += [("X", (0.0, 0.0)), ("X", (0.0, r)), ("X", (0.0, -r))]
+    return marks

@@ -7,7 +7,7 @@ Every task type, the three built-in ones included, is an entry point of the grou
 `unified_net.tasks` declared in its distribution's pyproject.toml, e.g.
 
     [project.entry-points."unified_net.tasks"]
-    line_marks = "line_marks.task:LineMarksTask"
+    my_marks = "my_marks.task:MyMarksTask"
 
 The group is read once, lazily (importlib.metadata); a type's module is imported only when a
 config asks for that type, so a plugin that fails to import is named in one line and the other

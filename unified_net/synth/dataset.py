@@ -63,13 +63,13 @@ class SyntheticSource(Sequence):
     every time it is asked for (nothing is kept), so a training run can draw as many fresh,
     reproducible scenes as it likes. Slicing gives another lazy SyntheticSource."""
 
-    def __init__(self, count: int, seed: int = 0, width: int = 640, height: int = 480, league: str = "kid", _indices: range | None = None):
+    def __init__(self, count: int, seed: int = 0, width: int = 640, height: int = 480, league: str = "kid", marks: bool = False, _indices: range | None = None):
         if count < 0:
             raise SynthError(f"count must be >= 0, got {count}")
         league_spec(league)
         if width < 16 or height < 16:
             raise SynthError(f"image size {width}x{height} is too small (at least 16x16)")
-        self.count, self.seed, self.width, self.height, self.league = count, seed, width, height, league
+        self.count, self.seed, self.width, self.height, self.league, self.marks = count, seed, width, height, league, marks
         self.indices = range(count) if _indices is None else _indices
 
     def __len__(self) -> int:
@@ -77,9 +77,9 @@ class SyntheticSource(Sequence):
 
     def __getitem__(self, item):
         if isinstance(item, slice):
-            return SyntheticSource(self.count, self.seed, self.width, self.height, self.league, self.indices[item])
+            return SyntheticSource(self.count, self.seed, self.width, self.height, self.league, self.marks, self.indices[item])
         i = self.indices[item]
-        sample = render_scene(np.random.default_rng([self.seed, i]), self.width, self.height, self.league, group=f"synth:{self.seed}:{i}")
+        sample = render_scene(np.random.default_rng([self.seed, i]), self.width, self.height, self.league, group=f"synth:{self.seed}:{i}", marks=self.marks)
         sample.image_id = f"{i:06d}"
         return sample
 
@@ -129,7 +129,7 @@ DEFAULT_SCENES = 100
 
 
 def _generate_options(cfg: SourceConfig) -> dict:
-    allowed = {"count", "seed", "width", "height", "league"}
+    allowed = {"count", "seed", "width", "height", "league", "marks"}
     unknown = sorted(set(cfg.options) - allowed)
     if unknown:
         raise SynthError(f"source synthetic:{cfg.path}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(allowed))})")
@@ -140,12 +140,15 @@ def _generate_options(cfg: SourceConfig) -> dict:
     for key in ("count", "seed", "width", "height"):
         if key in opts and not isinstance(opts[key], int):
             raise SynthError(f"source synthetic:{cfg.path}: options.{key} must be an integer, got {opts[key]!r}")
+    if not isinstance(opts.get("marks", False), bool):
+        raise SynthError(f"source synthetic:{cfg.path}: options.marks must be true or false, got {opts['marks']!r}")
     return opts
 
 
 def load_synthetic(cfg: SourceConfig) -> Sequence[Sample]:
     """A synthetic source. cfg.path "generate": scenes rendered on the fly, options count
-    (default: cfg.limit, else DEFAULT_SCENES), seed, width, height, league -> a lazy SyntheticSource. Otherwise cfg.path
+    (default: cfg.limit, else DEFAULT_SCENES), seed, width, height, league, marks (the field's
+    L/T/X marks labelled as boxes too) -> a lazy SyntheticSource. Otherwise cfg.path
     is a folder written by write_dataset -> the decoded samples (cfg.limit applies)."""
     if cfg.path == "generate":
         source = SyntheticSource(**_generate_options(cfg))

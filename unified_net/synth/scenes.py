@@ -22,8 +22,9 @@ import time
 import cv2
 import numpy as np
 
+from unified_net.core.field import MARK_KINDS, field_marks
 from unified_net.core.sample import Sample
-from unified_net.core.vocab import DETECTION_CLASSES
+from unified_net.core.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
 from unified_net.synth.camera import Camera, sample_camera
 from unified_net.synth.field import STRIPE_WEIGHTS, SynthError, field_texture, league_spec
 from unified_net.synth.objects import Humanoid, sample_ball, sample_pose, sample_robot_look
@@ -77,21 +78,52 @@ def sample_frame(rng: np.random.Generator, width: int = 640, height: int = 480, 
     return Frame(world, cam, robots, ball, blur)
 
 
-def to_sample(frame: Frame, rendered: Rendered, group: str = "", image_id: str = "", source: str = "synthetic") -> Sample:
+MARK_HALF_SIZE = 3.0  # pixels: a field mark is labelled as a small box around its point
+
+
+def visible_marks(frame: Frame, seg: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """The field marks (core.field.field_marks) the camera sees -> (N, 4) xyxy boxes of
+    2 * MARK_HALF_SIZE px around each mark's image point and their kinds. A mark is visible
+    where its point is inside the image and a line pixel of the rendered label map lies within
+    a pixel of it (a robot or the ball in front hides it)."""
+    marks = field_marks(frame.world.spec)
+    if not marks:
+        return np.zeros((0, 4), np.float32), []
+    uv, _ = frame.camera.project(np.array([[x, y, 0.0] for _, (x, y) in marks]))
+    h, w = seg.shape
+    boxes, kinds = [], []
+    for (kind, _), (u, v) in zip(marks, uv):
+        if not (np.isfinite(u) and np.isfinite(v) and 1 <= u < w - 1 and 1 <= v < h - 1):
+            continue
+        j, i = int(u), int(v)
+        if (seg[i - 1 : i + 2, j - 1 : j + 2] == SEGMENTATION_CLASSES.index("lines")).any():
+            boxes.append([u - MARK_HALF_SIZE, v - MARK_HALF_SIZE, u + MARK_HALF_SIZE, v + MARK_HALF_SIZE])
+            kinds.append(kind)
+    return np.asarray(boxes, np.float32).reshape(-1, 4), kinds
+
+
+def to_sample(frame: Frame, rendered: Rendered, group: str = "", image_id: str = "", source: str = "synthetic", marks: bool = False) -> Sample:
+    """A rendered frame as a Sample; with `marks`, the visible field marks (L/T/X) join the boxes
+    as classes of their own (a task that detects them reads them; the others ignore them)."""
+    boxes, classes, labelled = rendered.boxes, list(rendered.box_classes), frozenset(DETECTION_CLASSES)
+    if marks:
+        mark_boxes, kinds = visible_marks(frame, rendered.seg)
+        boxes, classes, labelled = np.concatenate([boxes.reshape(-1, 4), mark_boxes]), classes + kinds, labelled | frozenset(MARK_KINDS)
     return Sample(
         image=rendered.image, source=source, image_id=image_id, group=group,
-        boxes=rendered.boxes, box_classes=rendered.box_classes, det_labelled=frozenset(DETECTION_CLASSES),
+        boxes=boxes, box_classes=classes, det_labelled=labelled,
         keypoints=rendered.keypoints, seg=rendered.seg, valid=None,
         meta={"camera": frame.camera.to_dict(), "league": frame.world.spec.name},
     )
 
 
-def render_scene(rng: np.random.Generator, width: int = 640, height: int = 480, league: str = "kid", group: str = "") -> Sample:
-    """One random labelled scene (see the module docstring); deterministic in the rng state."""
+def render_scene(rng: np.random.Generator, width: int = 640, height: int = 480, league: str = "kid", group: str = "", marks: bool = False) -> Sample:
+    """One random labelled scene (see the module docstring; `marks`: the field marks too);
+    deterministic in the rng state."""
     if width < 16 or height < 16:
         raise SynthError(f"image size {width}x{height} is too small (at least 16x16)")
     frame = sample_frame(rng, width, height, league)
-    return to_sample(frame, render_frame(frame, rng), group=group)
+    return to_sample(frame, render_frame(frame, rng), group=group, marks=marks)
 
 
 def bench_synth(n: int = 50, width: int = 640, height: int = 480, league: str = "kid") -> float:
