@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from mcap.reader import make_reader
 from test_rerun_log import read_rrd
 
 REPO = Path(__file__).resolve().parents[1]
@@ -80,7 +82,9 @@ def test_the_plugin_infers_a_log_to_every_writer_and_exports(plugin_env, trained
     temporal, _ = read_rrd(rrd)
     marks_entities = [path for path in temporal if path.endswith("/line_marks")]
     assert marks_entities and len(temporal[marks_entities[0]]) == 90
-    assert mcap.stat().st_size > 0
+    annotations = [ImageAnnotations.FromString(m.data) for _, c, m in make_reader(open(mcap, "rb")).iter_messages() if c.topic.endswith("/annotations")]
+    assert len(annotations) == 90
+    assert [len(a.circles) for a in annotations] == [len(line["detections"]) + len(line["line_marks"]) for line in lines]  # the marks drawn too
 
     onnx, int8 = tmp_path / "m.onnx", tmp_path / "m_int8.onnx"
     cli(plugin_env, "export", "--checkpoint", run / "best.pt", "--out", onnx)

@@ -22,7 +22,7 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from unified_net.core.results import Frame, RobotPoses
+from unified_net.core.results import Detections, Frame, RobotPoses
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.log_reader import split_ns
@@ -48,7 +48,10 @@ def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
     sec, nsec = split_ns(stamp_ns)
     ts = Timestamp(seconds=sec, nanos=nsec)
     ann = ImageAnnotations()
-    for d in frame.detections:
+    # Every result made of point detections: the built-in Detections (best first over the
+    # tasks, as the JSON line lists them) and then a plugin's own types with `items`.
+    points = list(frame.detections) + [d for r in frame.results.values() if not isinstance(r, Detections) for d in getattr(r, "items", ())]
+    for d in points:
         color = detection_color(d.cls)
         ann.circles.append(CircleAnnotation(timestamp=ts, position=Point2(x=d.x, y=d.y), diameter=10.0, thickness=2.0, outline_color=_color(color), fill_color=_color(color, 0.3)))
         label, white, shade = f"{d.cls} {d.score:.2f}", _color((255, 255, 255)), _color((0, 0, 0), 0.6)
