@@ -41,7 +41,10 @@
 #   equal recipe (run 9, the same recipe in FP32: 61.8), so bf16 is this file's default (auto: FP32
 #   where the CPU has no bf16 units).
 #   Run 13 (not shipped): PAF limbs (--set tasks.robot_pose.limb_encoding=paf), seed 13, stopped at
-#   1196 of 1500 steps: HRP val pose AP 62.0. A next run should set seed 14.
+#   1196 of 1500 steps: HRP val pose AP 62.0.
+#   Run 14 (not shipped): EMA of the weights (train.ema_decay 0.998), seed 14, re-spanned to 750
+#   steps (FP32, the cores were shared): HRP val pose AP 54.2 EMA / 54.5 raw: EMA dropped. A next
+#   run should set seed 15 and keep the full schedule.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -101,12 +104,12 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 100
-  seed: 14                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-13: 9-13)
+  seed: 15                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-14: 9-14)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
   threads: 2
   grad_clip: 5.0
-  ema_decay: 0.998          # run 14: validation and best.pt use the moving average of the weights (horizon about 500 steps)
+  ema_decay: 0.0            # run 14: an EMA (0.998) matched the raw weights at the end of the cosine schedule (HRP val AP 54.2 vs 54.5)
   bf16: auto                # bfloat16 autocast where the CPU/GPU has bf16 units (2.2x per step on AVX-512 BF16; run 12)
   init: unified_net/weights/unified.safetensors
