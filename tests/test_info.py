@@ -90,3 +90,18 @@ def test_info_and_infer_errors_are_one_line(tmp_path, capsys, shared_data, tiny_
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith(f"error: {talker}: no image topic") and err[1] == f"{talker}: MCAP file"
     assert any(line.split()[:3] == ["/topic", "std_msgs/msg/String", "10"] for line in err)
+
+
+def test_counts_are_singular_for_one():
+    from unified_net.cli.info import _count
+
+    assert (_count(1, "topic"), _count(4, "topic"), _count(0, "message")) == ("1 topic", "4 topics", "0 messages")
+
+
+def test_infer_help_names_every_input_and_model_kind():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "unified_net", "infer", "--help"], capture_output=True, text=True, check=True).stdout
+    flat = " ".join(out.split())
+    assert "rosbag2 folder" in flat and ".db3" in flat and ".safetensors" in flat and ".onnx" in flat

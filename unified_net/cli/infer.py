@@ -31,7 +31,7 @@ from unified_net.synth.field import league_spec
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", type=Path, help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images or a video file")
-    p.add_argument("--model", type=Path, default=None, help="checkpoint (.pt) or ONNX file; default: the shipped model")
+    p.add_argument("--model", type=Path, default=None, help="training checkpoint (.pt), shipped model (.safetensors) or ONNX file (.onnx); default: the shipped model")
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
     p.add_argument("--jsonl", type=Path, default=None, help="write one JSON line of results per frame")

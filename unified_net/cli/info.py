@@ -50,15 +50,20 @@ def summary(reader: LogReader) -> dict:
     }
 
 
+def _count(n: int, noun: str) -> str:
+    """3, "topic" -> "3 topics"; 1 -> "1 topic"."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def listing(reader: LogReader) -> str:
     """The report of one log as text (see the module docstring)."""
     d = summary(reader)
     topics = d["topics"]
     lines = [f"{d['path']}: {d['kind']}"]
     if d["start_ns"] is not None:
-        lines.append(f"duration {d['duration_s']:.2f} s ({_time(d['start_ns'])} .. {_time(d['end_ns'])}), {d['messages']} messages, {len(topics)} topics")
+        lines.append(f"duration {d['duration_s']:.2f} s ({_time(d['start_ns'])} .. {_time(d['end_ns'])}), {_count(d['messages'], 'message')}, {_count(len(topics), 'topic')}")
     else:
-        lines.append(f"no messages, {len(topics)} topics")
+        lines.append(f"no messages, {_count(len(topics), 'topic')}")
     width_t = max([len(t) for t in topics] + [5])
     width_s = max([len(r["type"]) for r in topics.values()] + [4])
     lines.append(f"{'topic':<{width_t}}  {'type':<{width_s}}  {'count':>7}  {'rate':>9}")
