@@ -94,7 +94,8 @@ def test_infer_refuses_a_folder_or_an_unwritable_place_before_the_run(log_copy, 
 def test_infer_without_outputs_or_frames_warns(log_copy, tiny_ckpt, capsys):
     assert main(["infer", str(log_copy), "--model", str(tiny_ckpt), "--start", "1000", "--no-progress"]) == 0
     err = capsys.readouterr().err
-    assert "warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted" in err
+    # said first, before the log is read (it used to come after the whole log was processed)
+    assert err.splitlines()[0] == "warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted"
     assert "warning: no frame was processed (no frame in the chosen window, topics and --every)" in err
 
 

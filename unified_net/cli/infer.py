@@ -115,6 +115,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
 
 def run(args: argparse.Namespace) -> int:
+    if not any(getattr(args, k) is not None for k in ("rrd", "jsonl", "mcap_out")):  # said before the work, not after it
+        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
     try:
         summary = infer(args)
     except NoImageTopicError as err:  # the error line, then what the log does hold
@@ -125,8 +127,6 @@ def run(args: argparse.Namespace) -> int:
             pass
         return 2
     print(summary.report(), file=sys.stderr)
-    if not any(getattr(args, k) is not None for k in ("rrd", "jsonl", "mcap_out")):
-        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
     if summary.processed == 0 and not summary.interrupted:
         print("warning: no frame was processed" + (" (every frame was skipped)" if summary.read else " (no frame in the chosen window, topics and --every)"), file=sys.stderr)
     if summary.nonfinite:
