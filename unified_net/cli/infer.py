@@ -92,6 +92,9 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
     from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
 
+    if not outputs:  # said once the input and model are known good, before the work (not after it)
+        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
+
     # Each output is written to a temporary beside it; the writers close first (LIFO), then
     # the temporaries are renamed into place, or removed when the run failed.
     with ExitStack() as stack:
@@ -115,8 +118,6 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
 
 def run(args: argparse.Namespace) -> int:
-    if not any(getattr(args, k) is not None for k in ("rrd", "jsonl", "mcap_out")):  # said before the work, not after it
-        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
     try:
         summary = infer(args)
     except NoImageTopicError as err:  # the error line, then what the log does hold
