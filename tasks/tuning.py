@@ -124,7 +124,7 @@ def sweep_operating_points(evaluate: Evaluate, options: dict, points: tuple[tupl
     whose value is a number in [0, 1] (a threshold) swept over GENERIC_GRID in turn, at the best
     values so far, keeping the one with the best first headline number (ties: the higher)."""
     chosen: dict[str, Any] = {}
-    lines = ["| option | value | " + "headline |", "|---|---|---|"]
+    lines = ["| option | value | headline |", "|---|---|---|"]
     for name, value in points:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
             continue

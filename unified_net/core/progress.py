@@ -64,24 +64,9 @@ class PlainProgress:
         self.close()
 
 
-class _Off:
-    def update(self, n: int = 1) -> None: ...
-
-    def set_postfix(self, values: dict, refresh: bool = False) -> None: ...
-
-    def close(self) -> None: ...
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None: ...
-
-
 def progress(desc: str, total: int | None = None, enabled: bool = True, initial: int = 0, unit: str = "it", stream: IO | None = None, every_s: float = 30.0):
     """A bar on a terminal, periodic lines elsewhere, nothing when not `enabled`."""
     stream = stream or sys.stderr
-    if not enabled:
-        return _Off()
-    if getattr(stream, "isatty", lambda: False)():
-        return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=stream, dynamic_ncols=True)
+    if not enabled or getattr(stream, "isatty", lambda: False)():  # tqdm's own disabled bar is the no-op one
+        return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=stream, dynamic_ncols=True, disable=not enabled)
     return PlainProgress(desc, total, initial, unit, every_s, stream)

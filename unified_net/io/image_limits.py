@@ -142,12 +142,13 @@ def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tupl
     fit None at k = 1. ImageTooLarge when the image is above the limit (see the module docstring)."""
     if not data:
         return None, 1, None
-    size = image_size(data) if fit is not None and is_jpeg(data) else None
-    factor = 1 if size is None else reduction(size[0], size[1], fit)
-    if factor == 1:
-        return decode(data), 1, None
+    size = image_size(data)  # read once: the header walk (or libjpeg's 1/8 look) is per frame
     _check_pixels(size)
-    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _REDUCED_COLOR[factor]), factor, size
+    if size is None:
+        return None, 1, None
+    factor = reduction(size[0], size[1], fit) if fit is not None and is_jpeg(data) else 1
+    flags = _REDUCED_COLOR[factor] if factor > 1 else cv2.IMREAD_COLOR
+    return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags), factor, size if factor > 1 else None
 
 
 def decode(data: bytes, flags: int = cv2.IMREAD_COLOR) -> np.ndarray | None:
