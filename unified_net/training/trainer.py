@@ -519,7 +519,7 @@ class Trainer:
                 self.log(line)
             if better:
                 self.save("best")
-            self.save("last")  # with the new best value
+                self.save("last")  # with the new best value (otherwise it holds this state already)
         elif self.val_set is None:
             if self.best is None:
                 self.best = float("nan")
