@@ -135,7 +135,7 @@ def test_fit_sample_matches_preprocess_letterbox(shared_data):
     np.testing.assert_array_equal(out.image, expected)
     np.testing.assert_allclose(out.boxes, s.boxes * lb.scale, atol=1e-3)
     content_h, content_w = lb.content_hw
-    assert (out.valid[:content_h - 1, :content_w - 1] == 1).all() and (out.valid[content_h + 1 :] == 0).all()
+    assert (out.valid[: content_h - 1, : content_w - 1] == 1).all() and (out.valid[content_h + 1 :] == 0).all()
     assert (out.seg[content_h + 1 :] == SEG_IGNORE).all()
     off = Augmenter(AugmentConfig(enabled=False), OUT, seed=0)(s, np.random.default_rng(5))
     np.testing.assert_array_equal(off.image, out.image)
@@ -159,12 +159,33 @@ def test_real_sample_augmentation_is_seeded(shared_data):
     np.testing.assert_array_equal(aug(s, np.random.default_rng([7, 2, 5])).image, a.image)
 
 
-@pytest.mark.parametrize("field", ["brightness", "contrast", "saturation", "hue", "noise"])
+@pytest.mark.parametrize("field", ["brightness", "contrast", "saturation", "hue", "noise", "gamma", "white_balance", "darken", "motion_blur"])
 def test_each_photometric_change_alters_only_colours(shared_data, field):
     image = cv2.imread(str(shared_data / "frames" / "frame0256.jpg"))
-    cfg = AugmentConfig(**{**GEOMETRY_ONLY, field: 0.5 if field != "hue" else 0.2}, flip=0.0, scale=(1.0, 1.0), rotation=0.0, translation=0.0)
+    amount = {"hue": 0.2, "darken": 1.0, "motion_blur": 1.0}.get(field, 0.5)
+    cfg = AugmentConfig(**{**GEOMETRY_ONLY, field: amount}, flip=0.0, scale=(1.0, 1.0), rotation=0.0, translation=0.0)
     base = Augmenter(AugmentConfig(**GEOMETRY_ONLY, flip=0.0, scale=(1.0, 1.0), rotation=0.0, translation=0.0), OUT, 0)
     out = Augmenter(cfg, OUT, seed=0)(Sample(image=image), np.random.default_rng(4))
     ref = base(Sample(image=image), np.random.default_rng(4))
     assert np.abs(out.image.astype(int) - ref.image.astype(int)).mean() > 1.0
     np.testing.assert_array_equal(out.valid, ref.valid)
+
+
+def test_hall_options_darken_tint_and_smear(shared_data):
+    """darken lowers the mean, white_balance changes the channel ratios, motion_blur removes
+    fine detail; each one alone, the rest of the jitter off."""
+    image = cv2.imread(str(shared_data / "frames" / "frame0256.jpg"))
+    fixed = dict(GEOMETRY_ONLY, flip=0.0, scale=(1.0, 1.0), rotation=0.0, translation=0.0)
+    ref = Augmenter(AugmentConfig(**fixed), OUT, 0)(Sample(image=image), np.random.default_rng(1)).image.astype(np.float32)
+
+    def run(**opt):
+        return Augmenter(AugmentConfig(**fixed, **opt), OUT, 0)(Sample(image=image), np.random.default_rng(1)).image.astype(np.float32)
+
+    assert run(darken=1.0).mean() < 0.75 * ref.mean()
+    ratios = run(white_balance=0.5).reshape(-1, 3).mean(0) / ref.reshape(-1, 3).mean(0)
+    assert ratios.max() - ratios.min() > 0.02
+
+    def detail(img):
+        return float(np.abs(cv2.Laplacian(img.mean(axis=2), cv2.CV_32F)).mean())
+
+    assert detail(run(motion_blur=1.0)) < 0.9 * detail(ref)

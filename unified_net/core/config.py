@@ -86,6 +86,11 @@ class AugmentConfig(Strict):
     hue: float = Field(0.03, ge=0, le=0.5)  # share of the hue circle
     blur: float = Field(0.2, ge=0, le=1)  # probability of a Gaussian blur
     noise: float = Field(0.02, ge=0, le=1)  # std of additive noise in [0, 1] units
+    # Halls unlike the training ones (all off by default, so earlier recipes replay draw for draw):
+    gamma: float = Field(0.0, ge=0, le=2)  # gamma drawn log-uniformly in [1/(1+g), 1+g]
+    white_balance: float = Field(0.0, ge=0, le=0.5)  # per-channel gain in [1-w, 1+w] (bluer, redder light)
+    darken: float = Field(0.0, ge=0, le=1)  # probability of a dim hall: brightness times 0.35-0.7
+    motion_blur: float = Field(0.0, ge=0, le=1)  # probability of a linear motion blur, 3-9 px long
 
     @field_validator("scale")
     @classmethod

@@ -97,10 +97,29 @@ def fit_sample(sample: Sample, out_hw: tuple[int, int]) -> Sample:
     return warp_sample(sample, np.diag([lb.scale, lb.scale, 1.0]), out_hw, flipped=False, image=image)
 
 
+def _motion_kernel(rng: np.random.Generator) -> np.ndarray:
+    """A normalised line kernel (odd size 3-9 px) at a random angle: a camera panning or a robot walking."""
+    size = int(rng.choice([3, 5, 7, 9]))
+    kernel = np.zeros((size, size), np.float32)
+    kernel[size // 2, :] = 1.0
+    rot = cv2.getRotationMatrix2D(((size - 1) / 2, (size - 1) / 2), float(rng.uniform(0, 180)), 1.0)
+    kernel = cv2.warpAffine(kernel, rot, (size, size))
+    return kernel / max(float(kernel.sum()), 1e-6)
+
+
 def _jitter(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
-    """Brightness, contrast, saturation, hue, blur, noise on a uint8 BGR image."""
+    """Brightness, contrast, saturation, hue, blur, noise on a uint8 BGR image (and, where the
+    config enables them, gamma, white balance, a dim hall and motion blur)."""
     img = image.astype(np.float32)
     img *= rng.uniform(1 - cfg.brightness, 1 + cfg.brightness)
+    # The hall options draw from rng only when enabled, so a recipe without them replays exactly.
+    if cfg.darken > 0 and rng.random() < cfg.darken:
+        img *= rng.uniform(0.35, 0.7)
+    if cfg.white_balance > 0:
+        img *= rng.uniform(1 - cfg.white_balance, 1 + cfg.white_balance, size=3).astype(np.float32)
+    if cfg.gamma > 0:
+        gamma = float(np.exp(rng.uniform(-np.log1p(cfg.gamma), np.log1p(cfg.gamma))))
+        img = 255.0 * (np.clip(img, 0, 255) / 255.0) ** gamma
     grey_mean = float(img.mean())
     img = (img - grey_mean) * rng.uniform(1 - cfg.contrast, 1 + cfg.contrast) + grey_mean
     img = np.clip(img, 0, 255).astype(np.uint8)
@@ -113,6 +132,8 @@ def _jitter(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> 
         img = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR_FULL)
     if rng.random() < cfg.blur:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=rng.uniform(0.3, 1.5))
+    if cfg.motion_blur > 0 and rng.random() < cfg.motion_blur:
+        img = cv2.filter2D(img, -1, _motion_kernel(rng))
     if cfg.noise > 0:
         std = rng.uniform(0, cfg.noise) * 255  # cfg.noise is the largest std, in [0, 1] units
         img = np.clip(img.astype(np.float32) + rng.normal(0, std, img.shape), 0, 255).astype(np.uint8)
