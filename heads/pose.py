@@ -10,11 +10,15 @@ background maps are always linear.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from heads.common import FOCAL_PRIOR_BIAS, cell_centres, gaussian_peaks, limb_channels, output_conv, pixel_to_cell, pool_mask
+from heads.folding import CHANNEL_MULTIPLE, bn_as_depthwise, convt_as_conv, depthwise_head_bns, fold_into_pair, padded_bn, padded_input, padded_output
 from heads.layers import init_decoder_weights, lateral, step, up2
 from heads.meta import OUTPUT_STRIDE, HeadMeta
 from heads.pose_grouping import group_robots
@@ -170,3 +174,38 @@ class PoseCodec:
         """(B, C, h, w) maps, (B, 1, h, w) mask -> (B,) mean squared error over all cells, masked
         cells counting zero (the paper's masked MSE)."""
         return (mask * (pred - target) ** 2).mean((1, 2, 3))
+
+
+class CpuPoseHead(nn.Module):
+    """PoseHead with the fed-back concat padded to a multiple of 16 channels: the s4 conv
+    computes zero extra channels (zero weights) that the concat takes along and the s4
+    output drops; the stride-1 step as a plain conv; the s2 head's BN folded into the two
+    convs feeding it; BNs before ReLUs as depthwise convs. Outputs: the same s4 (and s2)."""
+
+    # The keypoint activation has no weights: the same methods, on the attributes copied below.
+    activate_s4 = PoseHead.activate_s4
+    activate_s2 = PoseHead.activate_s2
+
+    def __init__(self, head: PoseHead):
+        super().__init__()
+        self.multi_scale = head.multi_scale
+        self.sigmoid, self.num_limb_channels, self.num_keypoints = head.sigmoid, head.num_limb_channels, head.num_keypoints
+        bn4, _, conv4 = head.s4
+        self.c4 = conv4.out_channels
+        if not head.multi_scale:
+            self.s4 = depthwise_head_bns(copy.deepcopy(head.s4))
+            return
+        bn, conv_t = head.s2_step[0], head.s2_step[-1]
+        total = -(-bn.num_features // CHANNEL_MULTIPLE) * CHANNEL_MULTIPLE
+        self.s4 = nn.Sequential(bn_as_depthwise(bn4), nn.ReLU(inplace=True), padded_output(conv4, self.c4 + total - bn.num_features))
+        self.s2_bn = bn_as_depthwise(padded_bn(bn, total))
+        step = padded_input(convt_as_conv(conv_t), total)
+        self.s2_step, self.lat_stem = fold_into_pair(head.s2[0], step, head.lat_stem)
+        self.s2_conv = copy.deepcopy(head.s2[-1])
+
+    def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        o4 = self.activate_s4(self.s4(f4))
+        if not self.multi_scale:
+            return {"s4": o4}
+        x = up2(self.s2_step(F.relu(self.s2_bn(torch.cat([f4, o4], 1)))))
+        return {"s4": o4[:, : self.c4], "s2": self.activate_s2(self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1))))}

@@ -1,7 +1,8 @@
 """Ball / goal-post / robot detection as Gaussian blobs, with optional box-size regression.
 
-Labels used: Sample.boxes, box_classes, det_labelled (per-class: unlabelled classes get zero
-weight, labelled classes without a box are real negatives) and Sample.valid.
+Labels used: the sample's boxes (or points) named by the `labels` option, default "boxes"
+(core.labels.Boxes: per class, unlabelled classes get zero weight, labelled classes without a
+box are real negatives) and Sample.valid.
 Outputs: ball_goal.heatmap (C, H/4, W/4), ball_goal.size (2, H/4, W/4).
 """
 
@@ -9,7 +10,6 @@ from __future__ import annotations
 
 from typing import Literal
 
-import numpy as np
 from pydantic import Field, field_validator
 
 from heads.blob import BlobCodec, BlobHead
@@ -17,7 +17,9 @@ from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
 from tasks.base import Task, TaskOptions
 from tasks.tuning import choose_blob_thresholds
+from unified_net.core.labels import Boxes, Points
 from unified_net.core.results import Detections
+from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES
 from unified_net.metrics import pct
 from unified_net.metrics.detection import DetectionEvaluator
@@ -27,6 +29,7 @@ DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
 
 class BallGoalOptions(TaskOptions):
     classes: list[str] = Field(default_factory=lambda: list(DETECTION_CLASSES))
+    labels: str = "boxes"  # the Sample label (boxes or points) the classes are read from
     sigma: dict[str, float] = Field(default_factory=lambda: {"ball": 2.0, "goalpost": 2.0, "robot": 3.0})  # output cells
     box_size: bool = True
     centre_anchored: list[str] = Field(default_factory=lambda: ["ball"])  # anchored at the box centre; the rest at the bottom centre
@@ -55,10 +58,9 @@ class BallGoalOptions(TaskOptions):
 
     @field_validator("classes")
     @classmethod
-    def _known(cls, v):
-        unknown = [c for c in v if c not in DETECTION_CLASSES]
-        if unknown or not v:
-            raise ValueError(f"unknown detection classes {unknown}; known: {list(DETECTION_CLASSES)}")
+    def _named(cls, v):
+        if not v or len(set(v)) != len(v) or not all(isinstance(c, str) and c for c in v):
+            raise ValueError(f"classes must be distinct non-empty names, got {v}")
         return v
 
 
@@ -80,7 +82,13 @@ class BallGoalTask(Task):
         return BlobHead(in_channels, self.head_meta().map("heatmap").channels, self.opts.box_size, sigmoid=self.opts.heatmap_loss == "focal")
 
     def encode(self, sample, hw):
-        return self.codec.encode(sample.boxes, sample.box_classes or [], sample.det_labelled, sample.valid, hw)
+        boxes = boxes_label(sample, self.opts.labels)
+        if boxes is None:
+            return self.codec.encode(None, [], None, sample.valid, hw)
+        return self.codec.encode(boxes.xyxy, boxes.classes, boxes.labelled, sample.valid, hw)
+
+    def reads(self):
+        return {self.opts.labels: frozenset(self.opts.classes)}
 
     def loss(self, outputs, targets):
         cw = targets["class_weight"]  # (B, C)
@@ -107,10 +115,11 @@ class BallGoalTask(Task):
         return Detections(self.codec.decode(maps, lb)["detections"])
 
     def is_labelled(self, sample):
-        return bool(sample.det_labelled) and any(c in sample.det_labelled for c in self.opts.classes)
+        boxes = boxes_label(sample, self.opts.labels)
+        return boxes is not None and any(c in boxes.labelled for c in self.opts.classes)
 
     def evaluator(self):
-        return BlobEvaluator(self.name, self.opts.classes, self.opts.match_distance, self.opts.centre_anchored)
+        return BlobEvaluator(self.name, self.opts.classes, self.opts.match_distance, self.opts.centre_anchored, self.opts.labels)
 
     def report_lines(self, result):
         return detection_report(result)
@@ -124,18 +133,33 @@ class BallGoalTask(Task):
         return out | {f"F1 {c}": m["F1"] for c, m in result.get("per_class", {}).items() if m.get("F1") is not None}
 
 
+def boxes_label(sample: Sample, name: str) -> Boxes | None:
+    """The sample's label `name` as boxes (points as zero-area boxes); None where the sample
+    does not carry it; a label of another kind is a DataError-like ValueError naming it."""
+    label = sample.labels.get(name)
+    if label is None or isinstance(label, Boxes):
+        return label
+    if isinstance(label, Points):
+        return label.as_boxes()
+    raise ValueError(f"sample {sample.source}/{sample.image_id}: label {name!r} holds {type(label).__name__}, not boxes or points")
+
+
 class BlobEvaluator:
     """Point-distance matches of one detection task's classes; the match distance is set in
-    network-input pixels, so it is compared at the image's own scale."""
+    network-input pixels, so it is compared at the image's own scale. `labels`: the name of
+    the sample label that holds the truth (boxes or points)."""
 
-    def __init__(self, task: str, classes, match_distance: float, centre_anchored=()):
+    def __init__(self, task: str, classes, match_distance: float, centre_anchored=(), labels: str = "boxes"):
         self.task = task  # the instance whose detections are scored
+        self.labels = labels
         self.metrics = DetectionEvaluator(classes, centre_anchored)
         self.match_distance = match_distance
 
     def add(self, sample, frame, lb):
-        boxes = np.zeros((0, 4), np.float32) if sample.boxes is None else sample.boxes
-        self.metrics.add(frame.results[self.task].items, boxes, sample.box_classes or [], sample.det_labelled, self.match_distance / lb.scale)
+        truth = boxes_label(sample, self.labels)
+        if truth is None:
+            return  # not labelled here: nothing to score
+        self.metrics.add(frame.results[self.task].items, truth.xyxy, list(truth.classes), truth.labelled, self.match_distance / lb.scale)
 
     def result(self):
         return self.metrics.result()

@@ -12,7 +12,9 @@ tasks and a new task touches its own package only.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import copy
+from collections import Counter
+from collections.abc import Callable, Iterable
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -20,6 +22,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from heads.folding import depthwise_head_bns
 from heads.meta import HeadMeta
 from tasks.tuning import sweep_operating_points
 from unified_net.core.preprocess import Letterbox
@@ -64,6 +67,12 @@ class Task:
         (a new module: `head` itself is left as it is), else None (the default)."""
         return None
 
+    def export_head(self, head: nn.Module) -> nn.Module:
+        """The trained head as the exported graph runs it: a new module with the same outputs (to
+        float rounding) that ONNX Runtime runs faster (heads.folding). Default: a copy with every
+        BN -> ReLU -> conv block's BN as a 1x1 depthwise conv."""
+        return depthwise_head_bns(copy.deepcopy(head))
+
     def head_meta(self) -> HeadMeta:
         """The head's output contract: maps, vocabulary, operating points."""
         raise NotImplementedError
@@ -77,6 +86,12 @@ class Task:
         task's result in original pixels (e.g. `Detections`), stored as Frame.results[name];
         a ValueError means maps that do not fit the task."""
         raise NotImplementedError
+
+    def reads(self) -> dict[str, frozenset[str] | None]:
+        """The Sample labels this task learns from: label name -> the classes it reads there
+        (None: the label as a whole). Loaded sources are checked against the configured tasks'
+        `reads`, so a class no task reads is named, not dropped in silence."""
+        return {}
 
     def is_labelled(self, sample: Sample) -> bool:
         """Whether the sample carries this task's labels (evaluation counts it)."""
@@ -106,3 +121,27 @@ class Task:
         """The few numbers that stand for the task (e.g. {"pose AP": 0.36}), for comparisons
         such as FP32 against INT8; None values are left out."""
         return {}
+
+
+def unread_labels(samples: Iterable[Sample], tasks: Iterable[Task]) -> Counter:
+    """(label name, class or None) -> how many objects of it (or samples, for a label without
+    classes) no configured task reads."""
+    wanted: dict[str, set | None] = {}
+    for task in tasks:
+        for name, classes in task.reads().items():
+            known = wanted.get(name, set())
+            wanted[name] = None if classes is None or known is None else known | set(classes)
+    unread: Counter = Counter()
+    for sample in samples:
+        for name, label in sample.labels.items():
+            if name not in wanted:
+                unread[(name, None)] += 1
+            elif wanted[name] is not None:
+                unread.update((name, c) for c in getattr(label, "classes", ()) if c not in wanted[name])
+    return unread
+
+
+def describe_unread(source: str, unread: Counter) -> str:
+    """One warning line for `unread_labels`' counts of one source."""
+    parts = [f"label {name!r} ({n} samples)" if cls is None else f"{name} class {cls!r} ({n})" for (name, cls), n in sorted(unread.items(), key=str)]
+    return f"source {source}: no configured task reads " + ", ".join(parts) + " (a task's `classes` / `labels` options choose what it reads)"

@@ -1,6 +1,8 @@
 """Multi-robot pose: 6 keypoints, limb heatmaps (or PAFs), multi-scale, the paper's loss.
 
-Labels used: Sample.keypoints (R, 6, 3) and Sample.valid (crowd regions masked out).
+Labels used: the sample's keypoints named by the `labels` option, default "keypoints"
+(core.labels.Keypoints, matched to this task's keypoints by name) and Sample.valid (crowd
+regions masked out).
 Outputs: robot_pose.s4 (limbs + keypoints + background, stride 4), robot_pose.s2.
 """
 
@@ -14,11 +16,13 @@ from pydantic import Field, field_validator
 
 from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
-from heads.pose import PoseCodec, PoseHead
+from heads.pose import CpuPoseHead, PoseCodec, PoseHead
 from tasks.base import Task, TaskOptions
 from tasks.tuning import choose_pose_options
+from unified_net.core.labels import Keypoints, flip_order
 from unified_net.core.results import RobotPoses
-from unified_net.core.vocab import FLIP_ORDER, KEYPOINT_NAMES, SKELETON
+from unified_net.core.sample import Sample
+from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 from unified_net.metrics import pct
 from unified_net.metrics.coco_pose import METRICS, PoseEvaluator
 
@@ -27,6 +31,7 @@ POSE_OPERATING_POINTS = ("peak_threshold", "limb_min_share", "limb_min_value", "
 
 
 class RobotPoseOptions(TaskOptions):
+    labels: str = "keypoints"  # the Sample label (keypoints) the poses are read from
     multi_scale: bool = True  # False: the single-scale ablation (no stride-2 branch)
     limb_encoding: Literal["heatmap", "paf"] = "heatmap"
     sigma: float = Field(2.0, gt=0, allow_inf_nan=False)  # keypoint Gaussian sigma in output cells (both scales)
@@ -90,10 +95,18 @@ class RobotPoseTask(Task):
         lean.multi_scale = False
         return lean
 
+    def export_head(self, head):
+        """The pose head with its fed-back concat padded to 16-channel multiples (heads.pose.CpuPoseHead)."""
+        return CpuPoseHead(head)
+
     def encode(self, sample, hw):
-        t = self.codec.encode(sample.keypoints, sample.valid, hw)
-        t["weight"] = np.float32(1.0 if sample.keypoints is not None else 0.0)
+        keypoints = keypoints_label(sample, self.opts.labels, self.codec.keypoints)
+        t = self.codec.encode(keypoints, sample.valid, hw)
+        t["weight"] = np.float32(1.0 if keypoints is not None else 0.0)
         return t
+
+    def reads(self):
+        return {self.opts.labels: None}
 
     def keypoint_terms(self, pred, target, mask):
         """(B, K + 1, h, w) keypoint + background maps -> (B,) loss: keypoints by the chosen
@@ -130,7 +143,7 @@ class RobotPoseTask(Task):
         if o.multi_scale:
             maps.append(MapSpec("s2", k + 1, stride=2, optional=True))
         points = tuple((name, getattr(o, name)) for name in POSE_OPERATING_POINTS)
-        return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=FLIP_ORDER, operating_points=points)
+        return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=flip_order(KEYPOINT_NAMES), operating_points=points)
 
     def decode(self, maps, lb):
         decoded = self.codec.decode(maps, lb)
@@ -140,14 +153,14 @@ class RobotPoseTask(Task):
         return self.opts.model_dump() | {"min_score": 0.0}  # the AP ranks all robots; the evaluator applies min_score
 
     def is_labelled(self, sample):
-        return sample.keypoints is not None
+        return self.opts.labels in sample.labels
 
     def tune(self, evaluate, options):
         chosen, lines = choose_pose_options(evaluate, options)
         return chosen, [f"{self.name}: grouping thresholds (best AP) and robot min score (best F1): {chosen}", *lines]
 
     def evaluator(self):
-        return KeypointEvaluator(self.name, self.opts.min_score)
+        return KeypointEvaluator(self.name, self.codec.keypoints, self.opts.min_score, self.opts.labels)
 
     def report_lines(self, result):
         return [
@@ -163,16 +176,37 @@ class RobotPoseTask(Task):
         return {} if result.get("AP") is None else {"pose AP": result["AP"]}
 
 
+def keypoints_label(sample: Sample, name: str, names: tuple[str, ...]) -> np.ndarray | None:
+    """The sample's keypoint label `name` as (R, K, 3) in the order of `names` (matched by
+    name); None where the sample does not carry it. ValueError naming the sample when the
+    label is not keypoints or lacks one of `names`."""
+    label = sample.labels.get(name)
+    if label is None:
+        return None
+    where = f"sample {sample.source}/{sample.image_id}: label {name!r}"
+    if not isinstance(label, Keypoints):
+        raise ValueError(f"{where} holds {type(label).__name__}, not keypoints")
+    if label.names == tuple(names):
+        return label.xyv
+    missing = [n for n in names if n not in label.names]
+    if missing:
+        raise ValueError(f"{where} has the keypoints {list(label.names)}, without {missing} that the task predicts")
+    return label.xyv[:, [label.names.index(n) for n in names]]
+
+
 class KeypointEvaluator:
     """COCO keypoint AP; crowd regions (valid == 0) are ignored regions of the ground truth."""
 
-    def __init__(self, task: str, min_score: float = 0.0):
-        self.task = task
+    def __init__(self, task: str, names: tuple[str, ...], min_score: float = 0.0, labels: str = "keypoints"):
+        self.task, self.names, self.labels = task, tuple(names), labels
         self.metrics = PoseEvaluator(min_score)
 
     def add(self, sample, frame, lb):
+        keypoints = keypoints_label(sample, self.labels, self.names)
+        if keypoints is None:
+            return  # not labelled here
         crowd = None if sample.valid is None else (sample.valid == 0)
-        self.metrics.add(sample.width, sample.height, sample.keypoints, frame.results[self.task].robots, crowd)
+        self.metrics.add(sample.width, sample.height, keypoints, frame.results[self.task].robots, crowd)
 
     def result(self):
         return self.metrics.result()

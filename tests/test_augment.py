@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from unified_net.core.config import AugmentConfig, SourceConfig
+from unified_net.core.labels import Boxes, Keypoints, Mask
 from unified_net.core.preprocess import letterbox
 from unified_net.core.sample import Sample
-from unified_net.core.vocab import KEYPOINT_NAMES, SEG_IGNORE
+from unified_net.core.vocab import KEYPOINT_NAMES, SEG_IGNORE, SEGMENTATION_CLASSES
 from unified_net.data.augment import Augmenter, fit_sample, warp_sample
 from unified_net.data.sources import load_source
 
@@ -28,7 +29,7 @@ def pose_sample(image: np.ndarray, xy: tuple[float, float], joint: int = 0) -> S
     kps = np.zeros((1, len(KEYPOINT_NAMES), 3), np.float32)
     kps[0, :, :2] = (10, 10)
     kps[0, joint] = (*xy, 1)
-    return Sample(image=image, keypoints=kps)
+    return Sample(image=image, labels={"keypoints": Keypoints(kps, KEYPOINT_NAMES)})
 
 
 def brightest(image: np.ndarray) -> np.ndarray:
@@ -45,7 +46,7 @@ def test_keypoint_lands_on_the_warped_marker():
         x, y = rng.uniform(60, 580), rng.uniform(60, 420)
         out = aug(pose_sample(marker_image(480, 640, x, y), (x, y)), aug.rng(0, i))
         assert out.image.shape == (*OUT, 3) and out.valid.shape == OUT
-        kp = out.keypoints[0]
+        kp = out.labels["keypoints"].xyv[0]
         visible = kp[:, 2] > 0
         if not visible.any():
             continue  # warped out of view: v = 0 is the right answer, nothing to find
@@ -59,7 +60,7 @@ def test_keypoints_warped_out_of_view_become_invisible():
     s = pose_sample(marker_image(480, 640, 320, 240), (320, 240))
     shift = np.array([[1.0, 0, 1000], [0, 1, 0], [0, 0, 1]])
     out = warp_sample(s, shift, OUT, flipped=False)
-    assert (out.keypoints[..., 2] == 0).all()
+    assert (out.labels["keypoints"].xyv[..., 2] == 0).all()
     assert (out.valid == 0).all()
 
 
@@ -70,11 +71,11 @@ def test_flip_swaps_left_and_right_and_mirrors():
     x, y = 150.0, 200.0
     s = pose_sample(marker_image(480, 640, x, y), (x, y), joint=right_hand)
     out = Augmenter(cfg, OUT, seed=0)(s, np.random.default_rng(0))
-    kp = out.keypoints[0]
+    kp = out.labels["keypoints"].xyv[0]
     # The marker that was the right hand is where the left hand is now (the mirrored robot).
     assert kp[left_hand, 2] > 0 and kp[right_hand, 2] == 0
     assert np.linalg.norm(brightest(out.image) - kp[left_hand, :2]) <= 1.5
-    fitted = fit_sample(s, OUT).keypoints[0, right_hand, :2]
+    fitted = fit_sample(s, OUT).labels["keypoints"].xyv[0, right_hand, :2]
     assert kp[left_hand, 0] > OUT[1] / 2 > fitted[0]  # left half of the image went right
 
 
@@ -84,45 +85,45 @@ def test_boxes_follow_the_content_under_rotation():
     cx, cy, r = 300, 220, 40
     cv2.circle(image, (cx, cy), r, (255, 255, 255), -1, lineType=cv2.LINE_AA)
     box = np.array([[cx - r + 0.5, cy - r + 0.5, cx + r + 0.5, cy + r + 0.5]], np.float32)
-    s = Sample(image=image, boxes=box, box_classes=["ball"], det_labelled=frozenset({"ball"}))
+    s = Sample(image=image, labels={"boxes": Boxes(box, ["ball"], {"ball"})})
     aug = Augmenter(AugmentConfig(**GEOMETRY_ONLY, translation=0.2), OUT, seed=3)
     checked = 0
     for i in range(20):
         out = aug(s, aug.rng(0, i))
         ys, xs = np.nonzero(out.image[..., 0] > 127)
-        if len(out.boxes) == 0:
+        if len(out.labels["boxes"].xyxy) == 0:
             continue
         seen = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
         if (seen[:2] <= 0).any() or seen[2] >= OUT[1] or seen[3] >= OUT[0]:
             continue  # clipped by the canvas border
-        assert np.abs(out.boxes[0] - seen).max() <= 1.5
-        assert out.box_classes == ["ball"]
+        assert np.abs(out.labels["boxes"].xyxy[0] - seen).max() <= 1.5
+        assert out.labels["boxes"].classes == ("ball",)
         checked += 1
     assert checked >= 8
 
 
 def test_boxes_mostly_outside_are_dropped():
     boxes = np.array([[10, 10, 110, 110], [500, 300, 600, 400]], np.float32)
-    s = Sample(image=np.zeros((480, 640, 3), np.uint8), boxes=boxes, box_classes=["robot", "ball"])
+    s = Sample(image=np.zeros((480, 640, 3), np.uint8), labels={"boxes": Boxes(boxes, ["robot", "ball"], {"robot", "ball"})})
     shift = np.array([[1.0, 0, -80], [0, 1, 0], [0, 0, 1]])  # first box 70 % out on the left
     out = warp_sample(s, shift, (480, 640), flipped=False)
-    assert out.box_classes == ["ball"]
-    np.testing.assert_allclose(out.boxes, [[420, 300, 520, 400]])
+    assert out.labels["boxes"].classes == ("ball",)
+    np.testing.assert_allclose(out.labels["boxes"].xyxy, [[420, 300, 520, 400]])
 
 
 def test_seg_and_valid_masks_are_padded_with_ignore_and_zero():
     seg = np.ones((480, 640), np.uint8)
     valid = np.ones((480, 640), np.uint8)
     valid[100:200, 100:200] = 0  # a crowd region
-    s = Sample(image=np.full((480, 640, 3), 200, np.uint8), seg=seg, valid=valid)
+    s = Sample(image=np.full((480, 640, 3), 200, np.uint8), labels={"segmentation": Mask(seg, SEGMENTATION_CLASSES)}, valid=valid)
     aug = Augmenter(AugmentConfig(**GEOMETRY_ONLY, scale=(0.5, 0.6), translation=0.0), OUT, seed=0)
     out = aug(s, aug.rng(0, 0))
-    assert set(np.unique(out.seg)) == {1, SEG_IGNORE}
+    assert set(np.unique(out.labels["segmentation"].values)) == {1, SEG_IGNORE}
     content = out.image[..., 0] > 100
     # Same nearest warp: padding is ignore in seg and 0 in valid, content is labelled.
-    assert ((out.seg == SEG_IGNORE) == ~content).mean() > 0.99
-    assert (out.valid[out.seg == SEG_IGNORE] == 0).all()
-    crowd_left = ((out.valid == 0) & (out.seg == 1)).sum()
+    assert ((out.labels["segmentation"].values == SEG_IGNORE) == ~content).mean() > 0.99
+    assert (out.valid[out.labels["segmentation"].values == SEG_IGNORE] == 0).all()
+    crowd_left = ((out.valid == 0) & (out.labels["segmentation"].values == 1)).sum()
     expected = 100 * 100 * np.abs(np.linalg.det(out.meta["affine"][:, :2]))
     assert abs(crowd_left - expected) < 0.1 * expected
 
@@ -133,10 +134,10 @@ def test_fit_sample_matches_preprocess_letterbox(shared_data):
     out = fit_sample(s, OUT)
     expected, lb = letterbox(s.image, OUT)
     np.testing.assert_array_equal(out.image, expected)
-    np.testing.assert_allclose(out.boxes, s.boxes * lb.scale, atol=1e-3)
+    np.testing.assert_allclose(out.labels["boxes"].xyxy, s.labels["boxes"].xyxy * lb.scale, atol=1e-3)
     content_h, content_w = lb.content_hw
     assert (out.valid[: content_h - 1, : content_w - 1] == 1).all() and (out.valid[content_h + 1 :] == 0).all()
-    assert (out.seg[content_h + 1 :] == SEG_IGNORE).all()
+    assert (out.labels["segmentation"].values[content_h + 1 :] == SEG_IGNORE).all()
     off = Augmenter(AugmentConfig(enabled=False), OUT, seed=0)(s, np.random.default_rng(5))
     np.testing.assert_array_equal(off.image, out.image)
 
@@ -146,10 +147,10 @@ def test_real_sample_augmentation_is_seeded(shared_data):
     aug = Augmenter(AugmentConfig(), OUT, seed=7)
     a, b, c = aug(s, aug.rng(2, 5)), aug(s, aug.rng(2, 5)), aug(s, aug.rng(3, 5))
     np.testing.assert_array_equal(a.image, b.image)
-    np.testing.assert_array_equal(a.boxes, b.boxes)
+    np.testing.assert_array_equal(a.labels["boxes"].xyxy, b.labels["boxes"].xyxy)
     assert not np.array_equal(a.image, c.image)
-    assert a.image.dtype == np.uint8 and a.seg.shape == OUT and a.valid.shape == OUT
-    assert len(a.boxes) == len(a.box_classes) and a.det_labelled == s.det_labelled
+    assert a.image.dtype == np.uint8 and a.labels["segmentation"].values.shape == OUT and a.valid.shape == OUT
+    assert len(a.labels["boxes"].xyxy) == len(a.labels["boxes"].classes) and a.labels["boxes"].labelled == s.labels["boxes"].labelled
     # The training dataset draws item i of an epoch from Augmenter.rng: seeded by (seed, epoch, i).
     from unified_net.data.dataset import TaskDataset
 

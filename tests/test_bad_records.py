@@ -78,7 +78,7 @@ def test_a_mask_of_another_shape_is_a_bad_record_not_stretched(tmp_path):
     cv2.imwrite(str(tmp_path / "target" / "half.png"), np.zeros((240, 310), np.uint8))  # the same picture at half size
     samples = load("seg_masks", tmp_path, fraction=0.5, encoding="index")
     assert sorted(s.image_id for s in samples) == ["image/good.png", "image/half.png"]
-    assert all(s.seg.shape == (480, 620) for s in samples)
+    assert all(s.labels["segmentation"].values.shape == (480, 620) for s in samples)
     assert samples.skipped == [f"{tmp_path / 'target' / 'tiny.png'}: mask is 10x10, the image 620x480: not the same picture"]
 
 

@@ -2,6 +2,7 @@
 precision/recall/F1 and box AP, segmentation IoU from a known confusion matrix."""
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -11,6 +12,7 @@ from synthetic_outputs import codec_outputs, robot
 
 from unified_net.cli.main import main
 from unified_net.core.config import SourceConfig, load_config
+from unified_net.core.labels import Mask
 from unified_net.core.preprocess import letterbox
 from unified_net.core.registry import task_class
 from unified_net.core.results import Detection, RobotPose
@@ -282,14 +284,13 @@ def oracle_runner(samples):
             out[:ch, :cw] = cv2.resize(mask, (cw, ch), interpolation=cv2.INTER_NEAREST)
             return out
 
-        kps = None if s.keypoints is None else np.concatenate([s.keypoints[..., :2] * lb.scale, s.keypoints[..., 2:]], -1)
-        moved = s.copy_with(
-            image=canvas,
-            keypoints=kps,
-            boxes=None if s.boxes is None else s.boxes * lb.scale,
-            seg=None if s.seg is None else on_canvas(s.seg, 255),
-            valid=None if s.valid is None else on_canvas(s.valid, 0),
-        )
+        labels = {}
+        for name, label in s.labels.items():
+            if isinstance(label, Mask):
+                labels[name] = replace(label, values=on_canvas(label.values, 255))
+            else:
+                labels[name] = label.warp(np.diag([lb.scale, lb.scale, 1.0]), hw, False)
+        moved = s.copy_with(image=canvas, labels=labels, valid=None if s.valid is None else on_canvas(s.valid, 0))
         return codec_outputs([moved], hw, OPTIONS)
 
     return run
@@ -361,7 +362,7 @@ def test_eval_cli_bad_input_gives_one_clear_line(tiny_checkpoint, shared_data, t
     empty.write_text(json.dumps({"images": [], "annotations": [], "categories": []}))
     (tmp_path / "images").mkdir()
     cases = [
-        (["--checkpoint", str(tiny_checkpoint[1]), "--data", f"coco_keypoints:{hrp}", "--limit", "2"], "the data labels pose, which none of the checkpoint's tasks predicts"),
+        (["--checkpoint", str(tiny_checkpoint[1]), "--data", f"coco_keypoints:{hrp}", "--limit", "2"], "the data labels keypoints, which none of the checkpoint's tasks learns from"),
         (["--checkpoint", str(tiny_checkpoint[0]), "--data", f"coco_keypoints:{empty}"], "no images"),
         (["--checkpoint", str(tiny_checkpoint[0])], "no validation sources"),
         (["--checkpoint", str(tmp_path / "missing.pt"), "--data", f"coco_keypoints:{hrp}"], "not found"),

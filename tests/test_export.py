@@ -13,12 +13,13 @@ import torch
 from torch import nn
 from toy_data import make_toy_samples
 
+from heads.folding import RewriteError, convt_as_conv
 from unified_net.cli import export as export_cli
 from unified_net.core.config import load_config, validate_tree
 from unified_net.core.preprocess import prepare
 from unified_net.core.vocab import KEYPOINT_NAMES, SKELETON
 from unified_net.decode.parser import FrameParser
-from unified_net.export.onnx_export import ExportError, check_cpu_friendly, compare_outputs, convt_as_conv, cpu_friendly, export_onnx, read_metadata, torch_outputs
+from unified_net.export.onnx_export import check_cpu_friendly, compare_outputs, cpu_friendly, export_onnx, read_metadata, torch_outputs
 from unified_net.model.checkpoint import CheckpointError, save_checkpoint
 from unified_net.model.network import build_model
 from unified_net.runtime.onnx_runner import OnnxRunner
@@ -86,7 +87,7 @@ def test_convt_as_conv_is_exact():
     x = torch.randn(2, 5, 9, 11)
     with torch.no_grad():
         assert torch.allclose(convt_as_conv(ct)(x), ct(x), atol=1e-6)
-    with pytest.raises(ExportError, match="stride-1"):
+    with pytest.raises(RewriteError, match="stride-1"):
         convt_as_conv(nn.ConvTranspose2d(5, 7, 2, 2))
 
 
@@ -107,7 +108,7 @@ def test_cpu_friendly_matches_model(overrides):
     cfg = validate_tree(tree)
     torch.manual_seed(1)
     model = lively(build_model(cfg), seed=1)
-    fast = cpu_friendly(model)
+    fast = cpu_friendly(model, cfg)
     errors = check_cpu_friendly(model, fast, HW)
     assert set(errors) == set(torch_outputs(model, np.zeros((1, 3, *HW), np.float32)))
     assert max(errors.values()) < 1e-5
@@ -119,9 +120,9 @@ def test_cpu_friendly_matches_model(overrides):
 
 
 def test_cpu_friendly_rewrite_changes_nothing_in_the_original(tiny):
-    model, _ = tiny
+    model, cfg = tiny
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    cpu_friendly(model)
+    cpu_friendly(model, cfg)
     assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
 
 

@@ -28,10 +28,10 @@ def test_pack_round_trip_scales_labels_and_keeps_masks(tmp_path):
     back = read_pack(tmp_path / "p.zip")
     for a, b in zip(samples, back):
         assert b.image.shape == (64, 80, 3)
-        assert np.allclose(b.boxes, a.boxes * 0.5, atol=1e-4)
-        assert np.allclose(b.keypoints[..., :2], a.keypoints[..., :2] * 0.5, atol=1e-4)
-        assert b.seg.shape == (64, 80) and set(np.unique(b.seg)) <= set(np.unique(a.seg))
-        assert b.det_labelled == a.det_labelled and b.box_classes == a.box_classes
+        assert np.allclose(b.labels["boxes"].xyxy, a.labels["boxes"].xyxy * 0.5, atol=1e-4)
+        assert np.allclose(b.labels["keypoints"].xyv[..., :2], a.labels["keypoints"].xyv[..., :2] * 0.5, atol=1e-4)
+        assert b.labels["segmentation"].values.shape == (64, 80) and set(np.unique(b.labels["segmentation"].values)) <= set(np.unique(a.labels["segmentation"].values))
+        assert b.labels["boxes"].labelled == a.labels["boxes"].labelled and b.labels["boxes"].classes == a.labels["boxes"].classes
     names = zipfile.ZipFile(tmp_path / "p.zip").namelist()
     assert "index.json" in names and all(n.endswith((".jpg", ".png", ".json")) for n in names)  # plain data only
 
@@ -57,7 +57,7 @@ def test_tiny_schedule_from_a_pack_on_cpu_writes_bounded_shards(tmp_path):
     for i, s in enumerate(make_toy_samples(4, seed=6)):
         cv2.imwrite(str(folder / "images" / f"{i}.jpg"), s.image)
         h, w = s.image.shape[:2]
-        lines = [f"0 {(b[0] + b[2]) / 2 / w} {(b[1] + b[3]) / 2 / h} {(b[2] - b[0]) / w} {(b[3] - b[1]) / h}" for b in s.boxes[:1]]
+        lines = [f"0 {(b[0] + b[2]) / 2 / w} {(b[1] + b[3]) / 2 / h} {(b[2] - b[0]) / w} {(b[3] - b[1]) / h}" for b in s.labels["boxes"].xyxy[:1]]
         (folder / "labels" / f"{i}.txt").write_text("\n".join(lines) + "\n")
     config = tmp_path / "cfg.yaml"
     config.write_text(yaml.safe_dump({

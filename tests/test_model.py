@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
 from unified_net.core.config import load_config, validate_tree
+from unified_net.core.labels import Boxes
 from unified_net.core.registry import task_types
 from unified_net.model.backbone import PretrainedMismatch, ResNet, load_pretrained
 from unified_net.model.network import build_model, count_parameters, split_outputs
@@ -75,12 +77,7 @@ def test_unlabelled_task_gets_zero_loss_and_gradient(unlabelled):
     model = build_model(cfg)
     samples = make_toy_samples(2)
     for s in samples:
-        if unlabelled == "robot_pose":
-            s.keypoints = None
-        elif unlabelled == "ball_goal":
-            s.det_labelled, s.boxes, s.box_classes = None, None, None
-        else:
-            s.seg = None
+        s.labels.pop({"robot_pose": "keypoints", "ball_goal": "boxes", "field_lines": "segmentation"}[unlabelled])
     tasks, (images, targets) = _batch(samples, cfg)
     total, logged, per_task = compute_losses(model(images), targets, tasks)
     assert per_task[unlabelled].item() == 0.0
@@ -99,7 +96,7 @@ def test_no_ball_is_a_real_negative_but_unlabelled_class_counts_zero():
 
     cfg = _tiny(["ball_goal"])
     s = make_toy_samples(1)[0]
-    s.boxes, s.box_classes, s.det_labelled = s.boxes[:0], [], frozenset({"ball"})
+    s.labels["boxes"] = Boxes(np.zeros((0, 4)), [], {"ball"})
     tasks, (images, targets) = _batch([s], cfg)
     t = targets["ball_goal"]
     assert t["class_weight"].tolist() == [[1.0, 0.0, 0.0]]

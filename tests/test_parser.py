@@ -2,6 +2,7 @@
 drawn on the letterboxed canvas and must come back in original-image pixels."""
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -10,9 +11,11 @@ from synthetic_outputs import codec_outputs, robot
 
 from heads.common import cell_centres
 from heads.decoding import cell_to_input, input_to_cell
+from unified_net.core.labels import Boxes, Keypoints, Mask
 from unified_net.core.preprocess import letterbox
 from unified_net.core.registry import task_class
 from unified_net.core.sample import Sample
+from unified_net.core.vocab import KEYPOINT_NAMES, SEGMENTATION_CLASSES
 from unified_net.decode.parser import FrameParser, ParseError
 
 OPTIONS = {name: task_class(name).Options().model_dump() for name in ("robot_pose", "ball_goal", "field_lines")}
@@ -37,11 +40,11 @@ def scene(orig_hw, net_hw):
     canvas_seg[h:, :] = 2  # padding labelled "lines": must never leak into the result
     sample = Sample(
         image=np.zeros(net_hw + (3,), np.uint8),
-        boxes=lb.to_network(boxes.reshape(-1, 2)).reshape(-1, 4),
-        box_classes=classes,
-        det_labelled=frozenset(classes),
-        keypoints=canvas_kps,
-        seg=canvas_seg,
+        labels={
+            "boxes": Boxes(lb.to_network(boxes.reshape(-1, 2)).reshape(-1, 4), classes, classes),
+            "keypoints": Keypoints(canvas_kps, KEYPOINT_NAMES),
+            "segmentation": Mask(canvas_seg, SEGMENTATION_CLASSES),
+        },
     )
     return lb, robots, boxes, classes, seg, sample
 
@@ -85,7 +88,8 @@ def test_a_batch_keeps_images_apart():
     net_hw = (256, 320)
     lb1, _, _, _, _, s1 = scene((240, 320), net_hw)
     lb2, _, _, _, _, s2 = scene((200, 300), net_hw)
-    s2 = s2.copy_with(keypoints=s2.keypoints[:1], boxes=s2.boxes[:1], box_classes=["ball"])
+    kps, boxes = s2.labels["keypoints"], s2.labels["boxes"]
+    s2 = s2.copy_with(labels={**s2.labels, "keypoints": replace(kps, xyv=kps.xyv[:1]), "boxes": boxes.keep(np.arange(len(boxes.classes)) < 1)})
     f1, f2 = FrameParser(OPTIONS).parse(codec_outputs([s1, s2], net_hw, OPTIONS), [lb1, lb2], topics=["/a", "/b"], stamps=[1, 2])
     assert (len(f1.robots), len(f2.robots)) == (2, 1)
     assert [d.cls for d in f2.detections] == ["ball"]

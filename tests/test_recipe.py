@@ -11,6 +11,7 @@ from toy_data import make_toy_samples
 
 from heads.common import focal_loss, gaussian_peaks, heatmap_peaks, weighted_mse
 from unified_net.core.config import AugmentConfig, SourceConfig, validate_tree
+from unified_net.core.labels import Boxes
 from unified_net.core.preprocess import Letterbox
 from unified_net.core.sample import Sample
 from unified_net.data.augment import Augmenter
@@ -113,7 +114,7 @@ def test_limb_weight_scales_only_the_limb_term():
     cfg = validate_tree(tiny_tree())
     model = build_model(cfg).eval()
     sample = make_toy_samples(1)[0]
-    assert sample.keypoints is not None and len(sample.keypoints)
+    assert "keypoints" in sample.labels and len(sample.labels["keypoints"].xyv)
     terms = {}
     for weight in (1.0, 3.0):
         task = task_class("robot_pose")("robot_pose", {**FOCAL_TASKS["robot_pose"], "limb_weight": weight})
@@ -158,17 +159,17 @@ def test_per_class_thresholds_are_operating_points_of_the_parser():
 def test_crops_at_the_inference_scale_keep_object_sizes():
     image = np.zeros((480, 640, 3), np.uint8)
     box = np.array([[300, 200, 320, 220]], np.float32)  # a 20 px ball near the centre
-    sample = Sample(image=image, boxes=box, box_classes=["ball"], det_labelled=frozenset({"ball"}))
+    sample = Sample(image=image, labels={"boxes": Boxes(box, ["ball"], {"ball"})})
     fixed = dict(flip=0.0, scale=(1.0, 1.0), rotation=0.0, translation=0.0, brightness=0, contrast=0, saturation=0, hue=0, blur=0, noise=0)
     canvas = Augmenter(AugmentConfig(**fixed), (192, 256), seed=0)(sample, np.random.default_rng(0))
     crop = Augmenter(AugmentConfig(**fixed, scale_reference="inference"), (192, 256), seed=0, test_short_side=288)(sample, np.random.default_rng(0))
-    size = lambda s: float(s.boxes[0, 2] - s.boxes[0, 0])  # noqa: E731
+    size = lambda s: float(s.labels["boxes"].xyxy[0, 2] - s.labels["boxes"].xyxy[0, 0])  # noqa: E731
     assert size(canvas) == pytest.approx(20 * 0.4, abs=0.1)  # letterbox fit: 640 -> 256
     assert size(crop) == pytest.approx(20 * 0.6, abs=0.1)  # inference size: 480 -> 288
     # The window roams over the whole 384x288 image: over many draws the ball lands all over the
     # canvas and sometimes outside it (cropped away).
     aug = Augmenter(AugmentConfig(**fixed, scale_reference="inference"), (192, 256), seed=0, test_short_side=288)
-    xs = [aug(sample, np.random.default_rng(i)).boxes for i in range(40)]
+    xs = [aug(sample, np.random.default_rng(i)).labels["boxes"].xyxy for i in range(40)]
     centres = [float(b[0, 0] + b[0, 2]) / 2 for b in xs if len(b)]
     assert max(centres) - min(centres) > 80
     # whole_share: that share of the samples is letterboxed whole, as with "canvas".
@@ -205,13 +206,13 @@ def test_hrp_poses_become_robot_boxes_where_the_whole_robot_is_labelled(shared_d
 
     spec = SourceConfig(kind="coco_keypoints", path=str(shared_data / "hrp" / "robot_keypoints_train.json"), limit=60, options={"robot_boxes": True})
     samples = load_source(spec, max_bad_fraction=0.05)
-    labelled = [s for s in samples if s.det_labelled]
+    labelled = [s for s in samples if s.labels["boxes"].labelled]
     assert 0 < len(labelled) <= len(samples)
     for s in labelled:
-        assert s.det_labelled == frozenset({"robot"}) and len(s.boxes) == len(s.keypoints)
-        feet = s.keypoints[:, 4:6]
-        bottoms = s.boxes[:, 3]
+        assert s.labels["boxes"].labelled == frozenset({"robot"}) and len(s.labels["boxes"].xyxy) == len(s.labels["keypoints"].xyv)
+        feet = s.labels["keypoints"].xyv[:, 4:6]
+        bottoms = s.labels["boxes"].xyxy[:, 3]
         lowest = np.where(feet[..., 2] > 0, feet[..., 1], -np.inf).max(1)
         assert np.all(bottoms >= lowest - 1e-3)  # the anchor (bottom centre) is at the feet or below
     plain = load_source(SourceConfig(kind="coco_keypoints", path=spec.path, limit=5), max_bad_fraction=0.05)
-    assert all(s.det_labelled is None for s in plain)
+    assert all(not s.labels["boxes"].labelled for s in plain)

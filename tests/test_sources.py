@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import logging
 import shutil
 import xml.etree.ElementTree as ET
 from collections import Counter
@@ -36,10 +35,10 @@ def test_hrp_counts(hrp):
     crowd = sum(1 for a in raw["annotations"] if a["iscrowd"])
     assert len(samples) == len(raw["images"]) == 1004
     assert len(raw["annotations"]) == 1797
-    assert sum(len(s.keypoints) for s in samples) == 1797 - crowd
+    assert sum(len(s.labels["keypoints"].xyv) for s in samples) == 1797 - crowd
     assert sum(s.meta["crowd"] for s in samples) == crowd > 0
     for s in samples:
-        assert s.keypoints.shape[1:] == (6, 3) and s.det_labelled is None and s.seg is None
+        assert s.labels["keypoints"].xyv.shape[1:] == (6, 3) and not s.labels["boxes"].labelled and "segmentation" not in s.labels
         assert s.image.shape == (480, 640, 3)
 
 
@@ -49,8 +48,9 @@ def test_hrp_boxes_recomputed_from_keypoints(hrp):
     files = {im["id"]: im["file_name"] for im in raw["images"]}
     ann = next(a for a in raw["annotations"] if not a["iscrowd"] and a["bbox"][2] != a["bbox"][3])
     s = by_file[files[ann["image_id"]]]
+    assert s.labels["boxes"].labelled == frozenset()  # without robot_boxes the spans label no class
     x, y, stored_h, stored_w = ann["bbox"]  # HRP stores [x, y, h, w]
-    assert [x, y, x + stored_w, y + stored_h] in s.boxes.tolist()
+    assert [x, y, x + stored_w, y + stored_h] in s.labels["boxes"].xyxy.tolist()
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # pycocotools under numpy 2
@@ -90,17 +90,17 @@ def test_yoeo_list_file_and_masks(shared_data):
     assert len(samples) == 2
     for s in samples:
         lines = (root / "labels" / (Path(s.image_id).stem + ".txt")).read_text().split()
-        assert len(s.boxes) == len(lines) // 5
-        assert s.det_labelled == frozenset({"ball", "goalpost", "robot"})
+        assert len(s.labels["boxes"].xyxy) == len(lines) // 5
+        assert s.labels["boxes"].labelled == frozenset({"ball", "goalpost", "robot"})
         raw = cv2.imread(str(root / "yoeo_segmentations" / (Path(s.image_id).stem + ".png")))[..., 0]
-        assert s.seg.shape == s.image.shape[:2]
+        assert s.labels["segmentation"].values.shape == s.image.shape[:2]
         # YOEO: 0 background, 1 lines, 2 field -> vocab order background, field, lines.
-        assert (s.seg == LINES).sum() == (raw == 1).sum() > 0
-        assert (s.seg == FIELD).sum() == (raw == 2).sum() > 0
+        assert (s.labels["segmentation"].values == LINES).sum() == (raw == 1).sum() > 0
+        assert (s.labels["segmentation"].values == FIELD).sum() == (raw == 2).sum() > 0
         first = lines[:5]
         h, w = s.image.shape[:2]
         cx, cy = float(first[1]) * w, float(first[2]) * h
-        box = s.boxes[0]
+        box = s.labels["boxes"].xyxy[0]
         assert abs((box[0] + box[2]) / 2 - cx) < 1 and abs((box[1] + box[3]) / 2 - cy) < 1
 
 
@@ -109,9 +109,10 @@ def test_msl_class_map_and_groups(shared_data):
     samples = load("yolo", root, options={"class_map": MSL_MAP})
     assert len(samples) == 133
     raw = Counter(line.split()[0] for p in root.rglob("*.txt") for line in p.read_text().splitlines() if line.strip())
-    got = Counter(c for s in samples for c in s.box_classes)
-    assert got == {"ball": raw["0"], "robot": raw["1"], "goalpost": raw["4"]}
-    assert all(s.det_labelled == frozenset(MSL_MAP.values()) for s in samples)
+    got = Counter(c for s in samples for c in s.labels["boxes"].classes)
+    # names the map does not mention stay as they are (a task that does not read them ignores them)
+    assert got == {"ball": raw["0"], "robot": raw["1"], "goalpost": raw["4"], "human": raw["2"], "parking": raw["3"]}
+    assert all(s.labels["boxes"].labelled == frozenset(MSL_MAP.values()) | {"human", "parking"} for s in samples)
     for s in samples:
         assert s.group == str(Path(s.image_id).parent) and s.group.count("/") == 1
         assert s.image.shape == (800, 608, 3)
@@ -122,13 +123,13 @@ def test_voc_bonn_ball_robot(shared_data):
     samples = load("voc", folder, options={"missing_xml": "negative_all"})
     without_xml = [p for p in folder.glob("*.jpg") if not p.with_suffix(".xml").exists()]
     assert len(samples) == 250
-    negatives = [s for s in samples if len(s.boxes) == 0]
+    negatives = [s for s in samples if len(s.labels["boxes"].xyxy) == 0]
     assert len(negatives) >= len(without_xml) > 0
-    assert all(s.det_labelled == frozenset({"ball", "robot"}) for s in samples)
+    assert all(s.labels["boxes"].labelled == frozenset({"ball", "robot"}) for s in samples)
     s = next(s for s in samples if s.image_id == "00001.jpg")
     objs = ET.parse(folder / "00001.xml").getroot().findall("object")
     expected = sorted([float(o.find("bndbox").findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax")] for o in objs)
-    assert sorted(s.boxes.tolist()) == expected
+    assert sorted(s.labels["boxes"].xyxy.tolist()) == expected
     groups = Counter(s.group for s in samples)
     assert len(groups) == 10 and set(groups.values()) == {25}
     assert len(load("voc", folder, options={"missing_xml": "skip"})) == 250 - len(without_xml)
@@ -138,8 +139,8 @@ def test_voc_bonn_ball_negatives_only_for_the_ball(shared_data):
     folder = shared_data / "bonn_ball" / "train"
     samples = load("voc", folder, options={"missing_xml": "negative_ball"})
     assert len(samples) == 260
-    assert all(s.det_labelled == frozenset({"ball"}) for s in samples)
-    assert sum(len(s.boxes) == 0 for s in samples) == 64
+    assert all(s.labels["boxes"].labelled == frozenset({"ball"}) for s in samples)
+    assert sum(len(s.labels["boxes"].xyxy) == 0 for s in samples) == 64
     assert {s.group for s in samples} == {n for p in folder.glob("*.jpg") for n in [p.stem[p.stem.index("imageset_"):]]}
 
 
@@ -149,10 +150,10 @@ def test_seg_masks_bonn_colours(shared_data):
     assert len(samples) == 5 and len(load("seg_masks", root)) == 84
     for s in samples:
         raw = cv2.imread(str(root / "target" / (Path(s.image_id).stem + ".png")))
-        assert s.det_labelled is None and s.keypoints is None
-        assert (s.seg == LINES).sum() == (raw == (0, 128, 0)).all(axis=2).sum() > 0
-        assert (s.seg == FIELD).sum() == (raw == (0, 128, 128)).all(axis=2).sum() > 0
-        assert set(np.unique(s.seg)) <= {BACKGROUND, FIELD, LINES}
+        assert "boxes" not in s.labels and "keypoints" not in s.labels
+        assert (s.labels["segmentation"].values == LINES).sum() == (raw == (0, 128, 0)).all(axis=2).sum() > 0
+        assert (s.labels["segmentation"].values == FIELD).sum() == (raw == (0, 128, 128)).all(axis=2).sum() > 0
+        assert set(np.unique(s.labels["segmentation"].values)) <= {BACKGROUND, FIELD, LINES}
 
 
 def test_seg_masks_mixed_encodings_and_sizes(shared_data):
@@ -162,14 +163,14 @@ def test_seg_masks_mixed_encodings_and_sizes(shared_data):
     assert len(samples) == len(masks) == 13
     resized = 0
     for s in samples:
-        assert s.seg.shape == s.image.shape[:2]
+        assert s.labels["segmentation"].values.shape == s.image.shape[:2]
         mask_path = root / s.image_id.replace("/input/", "/output/")
         raw = cv2.imread(str(mask_path.with_suffix(".png")), cv2.IMREAD_UNCHANGED)
         resized += raw.shape[:2] != s.image.shape[:2]
         if raw.ndim == 2:  # index mask: 0 background, 1 ball (-> field), 2 lines, 3 field
-            assert (s.seg == LINES).sum() == (raw == 2).sum()
-            assert (s.seg == FIELD).sum() == ((raw == 1) | (raw == 3)).sum()
-        assert (s.seg != SEG_IGNORE).all()
+            assert (s.labels["segmentation"].values == LINES).sum() == (raw == 2).sum()
+            assert (s.labels["segmentation"].values == FIELD).sum() == ((raw == 1) | (raw == 3)).sum()
+        assert (s.labels["segmentation"].values != SEG_IGNORE).all()
     assert resized >= 1
 
 
@@ -177,7 +178,7 @@ def test_images_folder_has_no_labels(shared_data):
     samples = load("images", shared_data / "frames")
     assert len(samples) == 9
     assert {s.image.shape[:2] for s in samples} == {(360, 640), (600, 800)}
-    assert all(s.boxes is None and s.keypoints is None and s.seg is None and s.det_labelled is None for s in samples)
+    assert all(not s.labels for s in samples)
 
 
 def test_unknown_kind_and_option_are_clear_errors(shared_data):
@@ -185,8 +186,8 @@ def test_unknown_kind_and_option_are_clear_errors(shared_data):
         load("cocoo", shared_data / "hrp")
     with pytest.raises(DataError, match="missing_xmll: unknown option"):
         load("voc", shared_data / "bonn_ball" / "train", options={"missing_xmll": "skip"})
-    with pytest.raises(DataError, match="not a detection class"):
-        load("yolo", shared_data / "msl", options={"class_map": {"ball": "football"}})
+    with pytest.raises(DataError, match=r"class_map names \['football'\], not in"):
+        load("yolo", shared_data / "msl", options={"class_map": {"football": "ball"}})
     with pytest.raises(DataNotFoundError, match="not found"):
         load("images", shared_data / "no_such_folder")
     assert "synthetic" in LOADERS
@@ -196,9 +197,9 @@ def test_invalid_options_list_one_line_each(shared_data):
     # The pydantic error lines come from config.validation_lines; this source message keeps
     # its own header, "unknown option" and pydantic's "Value error, " text.
     with pytest.raises(DataError) as err:
-        load("yolo", shared_data / "msl", options={"class_mapp": {}, "class_map": {"ball": "football"}})
+        load("yolo", shared_data / "msl", options={"class_mapp": {}, "class_map": {"ball": 7}})
     assert str(err.value).split("\n")[1:] == [
-        "  options.class_map: Value error, class_map['ball']: 'football' is not a detection class (ball, goalpost, robot)",
+        "  options.class_map.ball: Input should be a valid string",
         "  options.class_mapp: unknown option (check the spelling)",
     ]
     assert str(err.value).split("\n")[0].endswith("msl: invalid options")
@@ -281,10 +282,10 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
     assert [s.image_id for s in samples] == sorted(names)
     for s in samples:
         anns = [a for a in raw[s.image_id]["annotations"] if a["type"] in ("ball", "robot", "goalpost")]
-        assert s.det_labelled == {a["type"] for a in anns}
-        assert Counter(s.box_classes) == Counter(a["type"] for a in anns if a["in_image"])
-        assert s.meta["box_attrs"]["blurred"] == [bool(a["blurred"]) for a in anns if a["in_image"]]
-        for box, a in zip(s.boxes, [a for a in anns if a["in_image"]]):
+        assert s.labels["boxes"].labelled == {a["type"] for a in anns}
+        assert Counter(s.labels["boxes"].classes) == Counter(a["type"] for a in anns if a["in_image"])
+        assert s.labels["boxes"].attrs["blurred"] == tuple(bool(a["blurred"]) for a in anns if a["in_image"])
+        for box, a in zip(s.labels["boxes"].xyxy, [a for a in anns if a["in_image"]]):
             pts = np.asarray(a["vector"], np.float32)
             if a["type"] == "goalpost":  # the box's bottom centre is the post's foot
                 foot = pts[np.argsort(pts[:, 1])[-2:]].mean(axis=0)
@@ -292,10 +293,10 @@ def test_torso21_boxes_and_loader_with_images(torso21_raw, tmp_path):
             else:
                 np.testing.assert_allclose(box, [*pts.min(0), *pts.max(0)])
         fitted = fit_sample(s, (384, 384))
-        assert len(fitted.meta["box_attrs"]["concealed"]) == len(fitted.boxes) == len(s.boxes)
+        assert len(fitted.labels["boxes"].attrs["concealed"]) == len(fitted.labels["boxes"].xyxy) == len(s.labels["boxes"].xyxy)
         assert s.group == s.image_id.split("-")[0]
     ball_free = next(s for s in samples if s.image_id == names[-1])
-    assert "ball" in ball_free.det_labelled and "ball" not in ball_free.box_classes
+    assert "ball" in ball_free.labels["boxes"].labelled and "ball" not in ball_free.labels["boxes"].classes
 
 
 def test_hand_labelled_boxes(shared_data, repo_root):
@@ -314,20 +315,20 @@ def test_hand_labelled_boxes(shared_data, repo_root):
     val_images = sorted(Path(s.image_id).name for s in load("seg_masks", shared_data / "bonn_seg", split="val"))
     assert sorted(s.image_id for s in val) == val_images
     assert not {minute(s.image_id) for s in train} & {minute(n) for n in val_images}
-    assert Counter(c for s in val for c in s.box_classes) == {"ball": 7, "goalpost": 8, "robot": 4}
-    assert Counter(c for s in train for c in s.box_classes) == {"ball": 53, "goalpost": 29, "robot": 21}
+    assert Counter(c for s in val for c in s.labels["boxes"].classes) == {"ball": 7, "goalpost": 8, "robot": 4}
+    assert Counter(c for s in train for c in s.labels["boxes"].classes) == {"ball": 53, "goalpost": 29, "robot": 21}
     frames = labelled("frames_boxes", shared_data / "frames")
     hrp, hrp_labelled_val = (labelled(f"hrp_{split}_boxes", shared_data / "hrp" / "images") for split in ("train", "val"))
     hrp_val = {s.image_id for s in load("coco_keypoints", shared_data / "hrp" / "robot_keypoints_train.json", split="val")}
     assert not {s.image_id for s in hrp} & hrp_val  # training videos only
     assert {s.image_id for s in hrp_labelled_val} <= hrp_val
-    assert Counter(c for s in hrp for c in s.box_classes) == {"ball": 70, "goalpost": 53}
-    assert Counter(c for s in hrp_labelled_val for c in s.box_classes) == {"ball": 14, "goalpost": 8}
-    assert all(s.det_labelled <= {"ball", "goalpost"} for s in [*hrp, *hrp_labelled_val])
-    assert len(frames) == 9 and Counter(c for s in frames for c in s.box_classes) == {"ball": 9, "goalpost": 10, "robot": 14}
+    assert Counter(c for s in hrp for c in s.labels["boxes"].classes) == {"ball": 70, "goalpost": 53}
+    assert Counter(c for s in hrp_labelled_val for c in s.labels["boxes"].classes) == {"ball": 14, "goalpost": 8}
+    assert all(s.labels["boxes"].labelled <= {"ball", "goalpost"} for s in [*hrp, *hrp_labelled_val])
+    assert len(frames) == 9 and Counter(c for s in frames for c in s.labels["boxes"].classes) == {"ball": 9, "goalpost": 10, "robot": 14}
     for s in [*val, *train, *frames, *hrp, *hrp_labelled_val]:
-        assert set(s.box_classes) <= s.det_labelled
-        assert (s.boxes[:, :2] >= 0).all() and (s.boxes[:, 2] <= s.width).all() and (s.boxes[:, 3] <= s.height).all()
+        assert set(s.labels["boxes"].classes) <= s.labels["boxes"].labelled
+        assert (s.labels["boxes"].xyxy[:, :2] >= 0).all() and (s.labels["boxes"].xyxy[:, 2] <= s.width).all() and (s.labels["boxes"].xyxy[:, 3] <= s.height).all()
 
 
 def test_malformed_yolo_label_names_file_and_line(shared_data, tmp_path):
@@ -338,20 +339,25 @@ def test_malformed_yolo_label_names_file_and_line(shared_data, tmp_path):
         load("yolo", tmp_path / "yoeo")
     label.unlink()  # no label file: a negative for every mapped class, not an error
     samples = load("yolo", tmp_path / "yoeo")
-    assert sorted(len(s.boxes) for s in samples)[0] == 0 and all(s.seg is None for s in samples)
+    assert sorted(len(s.labels["boxes"].xyxy) for s in samples)[0] == 0 and all("segmentation" not in s.labels for s in samples)
 
 
-def test_yolo_classes_outside_the_vocabulary_are_counted_and_named_not_dropped_silently(shared_data, caplog):
-    """MSL names ball, obstacle, human, parking, goal post: without a class_map only 'ball' maps;
-    the others' boxes are dropped with a warning that counts them per name."""
+def test_yolo_classes_no_task_reads_are_kept_and_named_not_dropped_silently(shared_data):
+    """MSL names ball, obstacle, human, parking, goal post: without a class_map every name is
+    kept as it is; the configured tasks' check names the boxes no task reads, per class."""
+    from tasks.base import describe_unread, unread_labels
+    from unified_net.core.registry import build_task
+
     root = shared_data / "msl"
     raw = Counter(line.split()[0] for p in root.rglob("*.txt") for line in p.read_text().splitlines() if line.strip())
-    with caplog.at_level(logging.WARNING):
-        samples = load("yolo", root)
-    assert Counter(c for s in samples for c in s.box_classes) == {"ball": raw["0"]}
-    (warning,) = [r.getMessage() for r in caplog.records if "map to no detection class" in r.getMessage()]
-    assert f"obstacle {raw['1']}, human {raw['2']}, parking {raw['3']}, goal post {raw['4']}" in warning
-    caplog.clear()
-    with caplog.at_level(logging.WARNING):
-        load("yolo", root, options={"class_map": {**MSL_MAP, "human": None, "parking": None}})  # every name mapped or dropped on purpose
-    assert not [r for r in caplog.records if "map to no detection class" in r.getMessage()]
+    samples = load("yolo", root)
+    assert Counter(c for s in samples for c in s.labels["boxes"].classes) == {"ball": raw["0"], "obstacle": raw["1"], "human": raw["2"], "parking": raw["3"], "goal post": raw["4"]}
+    tasks = [build_task("ball_goal", {}), build_task("field_lines", {})]
+    unread = unread_labels(samples, tasks)
+    assert unread == {("boxes", "obstacle"): raw["1"], ("boxes", "human"): raw["2"], ("boxes", "parking"): raw["3"], ("boxes", "goal post"): raw["4"]}
+    line = describe_unread("msl", unread)
+    assert line.startswith("source msl: no configured task reads") and f"boxes class 'human' ({raw['2']})" in line
+    mapped = load("yolo", root, options={"class_map": {**MSL_MAP, "human": None, "parking": None}})  # every name mapped or dropped on purpose
+    assert not unread_labels(mapped, tasks)
+    # a label no task reads at all is counted per sample
+    assert unread_labels(mapped, [build_task("field_lines", {})]) == {("boxes", None): len(mapped)}

@@ -54,8 +54,8 @@ def test_pixel_rays_invert_the_projection_with_distortion():
 
 
 def _same(a, b) -> bool:
-    return (np.array_equal(a.image, b.image) and np.array_equal(a.seg, b.seg) and np.array_equal(a.boxes, b.boxes)
-            and a.box_classes == b.box_classes and np.array_equal(a.keypoints, b.keypoints))
+    return (np.array_equal(a.image, b.image) and np.array_equal(a.labels["segmentation"].values, b.labels["segmentation"].values) and np.array_equal(a.labels["boxes"].xyxy, b.labels["boxes"].xyxy)
+            and a.labels["boxes"].classes == b.labels["boxes"].classes and np.array_equal(a.labels["keypoints"].xyv, b.labels["keypoints"].xyv))
 
 
 def test_render_is_deterministic_by_seed():
@@ -64,9 +64,9 @@ def test_render_is_deterministic_by_seed():
     c = render_scene(np.random.default_rng(12), 160, 120)
     assert _same(a, b)
     assert not np.array_equal(a.image, c.image)
-    assert a.image.shape == (120, 160, 3) and a.seg.shape == (120, 160) and a.keypoints.shape[1:] == (6, 3)
-    assert a.det_labelled == frozenset({"ball", "goalpost", "robot"}) and a.valid is None
-    assert set(np.unique(a.seg)) <= {0, 1, 2}
+    assert a.image.shape == (120, 160, 3) and a.labels["segmentation"].values.shape == (120, 160) and a.labels["keypoints"].xyv.shape[1:] == (6, 3)
+    assert a.labels["boxes"].labelled == frozenset({"ball", "goalpost", "robot"}) and a.valid is None
+    assert set(np.unique(a.labels["segmentation"].values)) <= {0, 1, 2}
 
 
 def _quiet(frame: Frame) -> Frame:
@@ -107,8 +107,8 @@ def test_line_mask_is_bright_and_on_the_field_lines():
     for seed in range(8):
         s = render_scene(np.random.default_rng(seed), 320, 240)
         grey = cv2.cvtColor(s.image, cv2.COLOR_BGR2GRAY).astype(float)
-        if (s.seg == 2).sum() > 200 and (s.seg == 1).sum() > 200:
-            brighter.append(np.median(grey[s.seg == 2]) - np.median(grey[s.seg == 1]))
+        if (s.labels["segmentation"].values == 2).sum() > 200 and (s.labels["segmentation"].values == 1).sum() > 200:
+            brighter.append(np.median(grey[s.labels["segmentation"].values == 2]) - np.median(grey[s.labels["segmentation"].values == 1]))
     assert len(brighter) >= 3 and min(brighter) > 25
     # Known geometry: points on the halfway line (x = 0) of an empty field project onto line pixels.
     frame = _quiet(sample_frame(np.random.default_rng(3), 320, 240))
@@ -170,11 +170,11 @@ def test_boxes_lie_in_the_image_for_both_leagues():
     for league in ("kid", "adult"):
         for seed in range(3):
             s = render_scene(np.random.default_rng(seed), 200, 150, league=league)
-            assert s.boxes.shape == (len(s.box_classes), 4)
-            if len(s.boxes):
-                assert (s.boxes[:, 0] >= 0).all() and (s.boxes[:, 2] <= 200).all() and (s.boxes[:, 3] <= 150).all()
-                assert (s.boxes[:, 2] > s.boxes[:, 0]).all() and (s.boxes[:, 3] > s.boxes[:, 1]).all()
-            assert s.keypoints.shape[0] == s.box_classes.count("robot")
+            assert s.labels["boxes"].xyxy.shape == (len(s.labels["boxes"].classes), 4)
+            if len(s.labels["boxes"].xyxy):
+                assert (s.labels["boxes"].xyxy[:, 0] >= 0).all() and (s.labels["boxes"].xyxy[:, 2] <= 200).all() and (s.labels["boxes"].xyxy[:, 3] <= 150).all()
+                assert (s.labels["boxes"].xyxy[:, 2] > s.labels["boxes"].xyxy[:, 0]).all() and (s.labels["boxes"].xyxy[:, 3] > s.labels["boxes"].xyxy[:, 1]).all()
+            assert s.labels["keypoints"].xyv.shape[0] == s.labels["boxes"].classes.count("robot")
     with pytest.raises(SynthError, match="unknown league 'mini'"):
         render_scene(np.random.default_rng(0), league="mini")
 
@@ -215,13 +215,13 @@ def test_coco_folder_round_trip(tmp_path):
     fresh = SyntheticSource(5, seed=4, width=160, height=120)
     assert len(loaded) == 5
     for a, b in zip(loaded, fresh):
-        assert a.box_classes == b.box_classes and a.group == b.group
-        assert np.allclose(a.boxes, b.boxes, atol=1e-3) and np.allclose(a.keypoints, b.keypoints, atol=1e-3)
-        assert np.array_equal(a.seg, b.seg)
+        assert a.labels["boxes"].classes == b.labels["boxes"].classes and a.group == b.group
+        assert np.allclose(a.labels["boxes"].xyxy, b.labels["boxes"].xyxy, atol=1e-3) and np.allclose(a.labels["keypoints"].xyv, b.labels["keypoints"].xyv, atol=1e-3)
+        assert np.array_equal(a.labels["segmentation"].values, b.labels["segmentation"].values)
         assert np.abs(a.image.astype(int) - b.image.astype(int)).mean() < 8  # JPEG
     for image_id in range(1, 6):  # bbox is [x, y, w, h] of the sample's xyxy box, in order
         bboxes = [a["bbox"] for a in data["annotations"] if a["image_id"] == image_id]
-        xyxy = fresh[image_id - 1].boxes
+        xyxy = fresh[image_id - 1].labels["boxes"].xyxy
         assert np.allclose(np.asarray(bboxes).reshape(-1, 4), np.concatenate([xyxy[:, :2], xyxy[:, 2:] - xyxy[:, :2]], axis=1), atol=1e-3)
     with pytest.raises(SynthError, match="already exists"):
         write_dataset(tmp_path / "ds", 1, seed=0, width=64, height=48, progress=False)
@@ -370,11 +370,11 @@ def test_synthetic_scenes_label_the_visible_marks_on_request():
     plain, marked = SyntheticSource(6, seed=3, width=320, height=240), SyntheticSource(6, seed=3, width=320, height=240, marks=True)
     seen = 0
     for a, b in zip(plain, marked):
-        assert np.array_equal(a.image, b.image) and b.box_classes[: len(a.box_classes)] == a.box_classes
-        extra = b.box_classes[len(a.box_classes):]
-        assert set(extra) <= {"L", "T", "X"} and b.det_labelled == a.det_labelled | {"L", "T", "X"}
-        for box in b.boxes[len(a.box_classes):]:
-            u, v = int((box[0] + box[2]) / 2), int((box[1] + box[3]) / 2)
-            assert (b.seg[v - 1 : v + 2, u - 1 : u + 2] == 2).any()  # on a visible line pixel
-        seen += len(extra)
+        assert np.array_equal(a.image, b.image)
+        assert "marks" not in a.labels and b.labels["boxes"].classes == a.labels["boxes"].classes
+        marks = b.labels["marks"]
+        assert set(marks.classes) <= {"L", "T", "X"} and marks.labelled == {"L", "T", "X"}
+        for u, v in marks.xy.astype(int):
+            assert (b.labels["segmentation"].values[v - 1 : v + 2, u - 1 : u + 2] == 2).any()  # on a visible line pixel
+        seen += len(marks.classes)
     assert seen >= 10

@@ -8,8 +8,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from unified_net.core.labels import Boxes, Keypoints, Mask
 from unified_net.core.sample import Sample
-from unified_net.core.vocab import DETECTION_CLASSES
+from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SEGMENTATION_CLASSES
 
 
 def make_toy_sample(rng: np.random.Generator, w: int = 160, h: int = 128, labels: str = "all") -> Sample:
@@ -46,11 +47,11 @@ def make_toy_sample(rng: np.random.Generator, w: int = 160, h: int = 128, labels
         classes.append("robot")
     s = Sample(image=img, source="toy", image_id=str(rng.integers(1 << 30)), group="toy")
     if labels in ("all", "det"):
-        s.boxes, s.box_classes, s.det_labelled = np.array(boxes, np.float32), classes, frozenset(DETECTION_CLASSES)
+        s.labels["boxes"] = Boxes(np.array(boxes, np.float32), classes, DETECTION_CLASSES)
     if labels in ("all", "pose"):
-        s.keypoints = kp
+        s.labels["keypoints"] = Keypoints(kp, KEYPOINT_NAMES)
     if labels in ("all", "seg"):
-        s.seg = seg
+        s.labels["segmentation"] = Mask(seg, SEGMENTATION_CLASSES)
     return s
 
 

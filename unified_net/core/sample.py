@@ -1,8 +1,8 @@
-"""One training/evaluation sample: an image plus the labels of every task it carries.
+"""One training/evaluation sample: an image plus its labels, by name and geometric kind.
 
-Coordinates are pixels of `image`, x right, y down. A field set to None means
-"this source does not label that task" (zero loss weight); an empty array means
-"labelled, nothing there" (a real negative).
+Coordinates are pixels of `image`, x right, y down. A label name missing from `labels`
+means "this source does not label it" (zero loss weight for the tasks that read it); a label
+with nothing in it means "labelled, nothing there" (a real negative).
 """
 
 from __future__ import annotations
@@ -11,16 +11,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from unified_net.core.labels import Label
+
 
 @dataclass
 class Sample:
     """image: (H, W, 3) uint8 BGR (OpenCV order).
 
-    boxes: (N, 4) float32 xyxy pixels, box_classes: N class names (see vocab.DETECTION_CLASSES);
-    det_labelled: the detection classes this image labels; a labelled class without a box is a
-    real negative, a class outside the set is unlabelled (e.g. bonn_ball labels only "ball").
-    keypoints: (R, K, 3) float32 x, y, v (v > 0: labelled) in vocab.KEYPOINT_NAMES order.
-    seg: (H, W) uint8 with vocab.SEGMENTATION_CLASSES indices, 255 = ignore.
+    labels: label name -> `core.labels` Boxes / Points / Keypoints / Mask. The built-in
+    loaders write "boxes" (ball, goal post, robot boxes), "keypoints" (robot poses) and
+    "segmentation" (field / line masks); the tasks read the names their `labels` option gives.
     valid: (H, W) uint8, 1 where pose/detection targets count, 0 in unlabelled regions
     (crowd robots, augmentation padding). None = everything valid.
     """
@@ -29,11 +29,7 @@ class Sample:
     source: str = ""
     image_id: str = ""
     group: str = ""  # video / sequence id: validation splits never cut a group
-    boxes: np.ndarray | None = None
-    box_classes: list[str] | None = None
-    det_labelled: frozenset[str] | None = None
-    keypoints: np.ndarray | None = None
-    seg: np.ndarray | None = None
+    labels: dict[str, Label] = field(default_factory=dict)
     valid: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
@@ -45,14 +41,5 @@ class Sample:
     def width(self) -> int:
         return int(self.image.shape[1])
 
-    def has_detection(self) -> bool:
-        return self.det_labelled is not None and len(self.det_labelled) > 0
-
-    def has_pose(self) -> bool:
-        return self.keypoints is not None
-
-    def has_segmentation(self) -> bool:
-        return self.seg is not None
-
-    def copy_with(self, **changes) -> "Sample":
+    def copy_with(self, **changes) -> Sample:
         return replace(self, **changes)

@@ -10,5 +10,4 @@ SEG_IGNORE = 255
 KEYPOINT_NAMES = ("head", "trunk", "right_hand", "left_hand", "right_foot", "left_foot")
 # Limbs as (src, dst) keypoint indices: a star rooted at the trunk (paper, section 3).
 SKELETON = ((1, 0), (1, 2), (1, 3), (1, 4), (1, 5))
-# Index of each keypoint after a horizontal flip (left <-> right swap).
-FLIP_ORDER = (0, 1, 3, 2, 5, 4)
+# The flip order (left <-> right) follows from the names: core.labels.flip_order.

@@ -1,9 +1,9 @@
 """Training augmentation: one affine per sample for the image and every label, then colour jitter.
 
 In: a `Sample` of any size (image (h, w, 3) uint8 BGR, labels in its pixels). Out: a `Sample`
-on the (out_h, out_w) canvas with boxes, keypoints, seg and `valid` (always set: padding and
-content warped out of view are 0) moved by the same affine as the image; meta["affine"] is
-the 2x3 matrix (original pixels -> canvas) and meta["box_attrs"] lists follow kept boxes.
+on the (out_h, out_w) canvas with every label (each by its kind, see core.labels) and `valid`
+(always set: padding and content warped out of view are 0) moved by the same affine as the
+image; meta["affine"] is the 2x3 matrix (original pixels -> canvas).
 
 Coordinates follow the grid convention (see heads.common), as preprocess.Letterbox does, so the
 letterbox fit is a plain scale xy * s. OpenCV samples at integer pixel centres, so the matrix
@@ -18,76 +18,30 @@ import cv2
 import numpy as np
 
 from unified_net.core.config import AugmentConfig
+from unified_net.core.labels import to_cv
 from unified_net.core.preprocess import letterbox
 from unified_net.core.sample import Sample
-from unified_net.core.vocab import FLIP_ORDER, SEG_IGNORE
-
-# A box keeps at least this share of its area on the canvas, or it is dropped: a sliver at
-# the border is no longer a recognisable ball or robot.
-MIN_VISIBLE_SHARE = 0.4
 
 
 def _translate(tx: float, ty: float) -> np.ndarray:
     return np.array([[1, 0, tx], [0, 1, ty], [0, 0, 1]], dtype=np.float64)
 
 
-def _to_cv(affine: np.ndarray) -> np.ndarray:
-    """Affine in continuous pixel coordinates -> 2x3 matrix in OpenCV's pixel-centre ones."""
-    return (_translate(-0.5, -0.5) @ affine @ _translate(0.5, 0.5))[:2]
-
-
-def _warp_boxes(boxes: np.ndarray, affine: np.ndarray, out_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 4) xyxy -> (boxes on the canvas, kept mask). Each box is taken as the ellipse it
-    encloses: exact for a ball under rotation, where warping the 4 corners would inflate the
-    box by up to sqrt(2)."""
-    if len(boxes) == 0:
-        return boxes.reshape(0, 4).astype(np.float32), np.zeros(0, dtype=bool)
-    lin, shift = affine[:2, :2], affine[:2, 2]
-    centres = (boxes[:, :2] + boxes[:, 2:]) / 2 @ lin.T + shift
-    semi = (boxes[:, 2:] - boxes[:, :2]) / 2  # (N, 2) semi-axes a, b
-    half = np.sqrt(((semi[:, None, :] * lin[None]) ** 2).sum(-1))  # (N, 2) half-extents in x, y
-    warped = np.concatenate([centres - half, centres + half], axis=1)
-    h, w = out_hw
-    clipped = np.clip(warped, 0, [w, h, w, h])
-    area = np.prod(warped[:, 2:] - warped[:, :2], axis=1)
-    visible = np.prod(np.maximum(clipped[:, 2:] - clipped[:, :2], 0), axis=1)
-    inside = (centres[:, 0] >= 0) & (centres[:, 0] <= w) & (centres[:, 1] >= 0) & (centres[:, 1] <= h)
-    # Degenerate boxes (a single labelled keypoint's span) have no area: keep them while inside.
-    keep = np.where(area > 0, visible >= MIN_VISIBLE_SHARE * np.maximum(area, 1e-9), inside)
-    return clipped[keep].astype(np.float32), keep
-
-
 def warp_sample(sample: Sample, affine: np.ndarray, out_hw: tuple[int, int], flipped: bool, image: np.ndarray | None = None) -> Sample:
-    """Apply a 3x3 affine (original pixels -> canvas pixels) to every label of `sample`;
-    `image` is the already warped image (warped here with linear interpolation if None).
-    `flipped`: the affine mirrors x, so left/right keypoints swap names."""
+    """Apply a 3x3 affine (original pixels -> canvas pixels) to every label of `sample`, each
+    by its kind (core.labels); `image` is the already warped image (warped here with linear
+    interpolation if None). `flipped`: the affine mirrors x, so left/right keypoints swap."""
     h, w = out_hw
-    cv_matrix = _to_cv(affine)
+    cv_matrix = to_cv(affine)
     if image is None:
         image = cv2.warpAffine(sample.image, cv_matrix, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    changes: dict = {"image": image, "meta": {**sample.meta, "affine": affine[:2].astype(np.float32)}}
-
     valid = sample.valid if sample.valid is not None else np.ones(sample.image.shape[:2], np.uint8)
-    changes["valid"] = cv2.warpAffine(valid, cv_matrix, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    if sample.seg is not None:
-        changes["seg"] = cv2.warpAffine(sample.seg, cv_matrix, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=SEG_IGNORE)
-    if sample.boxes is not None:
-        boxes, keep = _warp_boxes(np.asarray(sample.boxes, np.float64).reshape(-1, 4), affine, out_hw)
-        changes["boxes"] = boxes
-        changes["box_classes"] = [c for c, k in zip(sample.box_classes or [], keep) if k]
-        if "box_attrs" in sample.meta:  # per-box lists (e.g. TORSO-21 blurred/concealed) follow the boxes
-            attrs = {k: [a for a, kept in zip(v, keep) if kept] for k, v in sample.meta["box_attrs"].items()}
-            changes["meta"] = {**changes["meta"], "box_attrs": attrs}
-    if sample.keypoints is not None:
-        kps = np.asarray(sample.keypoints, np.float32).copy()
-        if kps.size:
-            kps[..., :2] = kps[..., :2] @ affine[:2, :2].T.astype(np.float32) + affine[:2, 2].astype(np.float32)
-            outside = (kps[..., 0] < 0) | (kps[..., 1] < 0) | (kps[..., 0] >= w) | (kps[..., 1] >= h)
-            kps[outside, 2] = 0
-            if flipped:
-                kps = kps[:, list(FLIP_ORDER)]
-        changes["keypoints"] = kps
-    return sample.copy_with(**changes)
+    return sample.copy_with(
+        image=image,
+        labels={name: label.warp(affine, out_hw, flipped) for name, label in sample.labels.items()},
+        valid=cv2.warpAffine(valid, cv_matrix, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0),
+        meta={**sample.meta, "affine": affine[:2].astype(np.float32)},
+    )
 
 
 def fit_sample(sample: Sample, out_hw: tuple[int, int]) -> Sample:

@@ -32,10 +32,11 @@ def tasks_to_evaluate(parser: FrameParser, samples: Sequence[Sample], where: str
     chosen = [t for t in parser.tasks if (only is None or t.name in only) and any(t.is_labelled(s) for s in samples)]
     if chosen:
         return chosen
-    labels = [name for name, has in (("pose", Sample.has_pose), ("detection", Sample.has_detection), ("segmentation", Sample.has_segmentation)) if any(has(s) for s in samples)]
+    labels = sorted({name for s in samples for name, label in s.labels.items() if getattr(label, "labelled", True)})  # boxes labelling no class: none
     if not labels:
-        raise EvaluationError(f"{where}: the data carries no pose, detection or segmentation labels")
-    raise EvaluationError(f"{where}: the data labels {' and '.join(labels)}, which none of the checkpoint's tasks predicts (checkpoint tasks: {', '.join(t.name for t in parser.tasks)})")
+        raise EvaluationError(f"{where}: the data carries no labels (no boxes, keypoints, masks or points)")
+    reads = ", ".join(f"{t.name} reads {'/'.join(t.reads()) or 'nothing'}" for t in parser.tasks)
+    raise EvaluationError(f"{where}: the data labels {' and '.join(labels)}, which none of the checkpoint's tasks learns from ({reads})")
 
 
 def evaluate_samples(

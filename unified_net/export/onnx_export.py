@@ -6,10 +6,11 @@ per network map, named as the model's dict keys ("robot_pose.s4", ...), plus met
 (class/keypoint names, skeleton, normalisation, input size, resolved config JSON) so a
 runner needs no other file.
 
-`cpu_friendly(model)` returns an equivalent module that runs faster on CPUs: BatchNorm
+`cpu_friendly(model, cfg)` returns an equivalent module that runs faster on CPUs: BatchNorm
 folded into the convs next to it (a BN before a ReLU whose input also feeds other heads
-becomes a 1x1 depthwise conv), the stride-1 transposed convs as plain convs, and the pose
-feedback concat padded to a multiple of 16 channels.
+becomes a 1x1 depthwise conv), the stride-1 transposed convs as plain convs, and each head as
+its task's `export_head` hook rewrites it (the pose head pads its feedback concat to a multiple
+of 16 channels); the layer rewrites themselves are in heads.folding.
 """
 
 from __future__ import annotations
@@ -28,85 +29,26 @@ from torch import nn
 from torch.export import Dim
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from heads.folding import RewriteError, convt_as_conv, fold_into_pair
 from heads.layers import up2
-from heads.pose import PoseHead
 from unified_net.core.config import Config
 from unified_net.core.outputs import staged
 from unified_net.core.preprocess import MEAN_RGB, STD_RGB, fit_size
 from unified_net.model.checkpoint import task_metadata
 from unified_net.model.neck import PyramidDecoder
-from unified_net.model.network import UnifiedNet, inference_model
+from unified_net.model.network import UnifiedNet, build_tasks, inference_model
 from unified_net.runtime.onnx_runner import METADATA_PREFIX, OnnxRunner
 
 INPUT_NAME = "image"
-CHANNEL_MULTIPLE = 16  # ONNX Runtime's blocked (AVX-512) conv kernels want multiples of 16
 
 
 class ExportError(ValueError):
-    """The model cannot be exported (or the exported graph disagrees with torch)."""
+    """The model cannot be exported (or the exported graph disagrees with torch); a layer
+    rewrite that cannot apply (heads.folding.RewriteError) is one."""
 
 
 # ---------------------------------------------------------------------------------------
 # CPU-friendly rewrite (exact up to float rounding)
-
-
-def convt_as_conv(ct: nn.ConvTranspose2d) -> nn.Conv2d:
-    """A stride-1 ConvTranspose2d as the equivalent Conv2d: kernel flipped in space,
-    in/out channels swapped, padding k - 1 - p."""
-    if ct.stride != (1, 1) or ct.dilation != (1, 1) or ct.groups != 1 or ct.output_padding != (0, 0):
-        raise ExportError(f"only stride-1, ungrouped transposed convs can become plain convs, got {ct}")
-    k = ct.kernel_size
-    conv = nn.Conv2d(ct.in_channels, ct.out_channels, k, 1, (k[0] - 1 - ct.padding[0], k[1] - 1 - ct.padding[1]), bias=ct.bias is not None)
-    with torch.no_grad():
-        conv.weight.copy_(ct.weight.flip(2, 3).transpose(0, 1))
-        if ct.bias is not None:
-            conv.bias.copy_(ct.bias)
-    return conv
-
-
-def bn_affine(bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eval-mode BatchNorm as y = scale * x + shift, per channel."""
-    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-    return scale, bn.bias - bn.running_mean * scale
-
-
-def bn_as_depthwise(bn: nn.BatchNorm2d) -> nn.Conv2d:
-    """A BN that cannot be folded (it sits before a ReLU and its input feeds other heads) as a
-    1x1 depthwise conv: the same affine, but ONNX Runtime keeps it in the blocked FP32 layout
-    and quantizes it to INT8 with its neighbours instead of leaving a float island there."""
-    scale, shift = bn_affine(bn)
-    conv = nn.Conv2d(bn.num_features, bn.num_features, 1, groups=bn.num_features, bias=True)
-    with torch.no_grad():
-        conv.weight.copy_(scale.view(-1, 1, 1, 1))
-        conv.bias.copy_(shift)
-    return conv
-
-
-def depthwise_head_bns(head: nn.Module) -> nn.Module:
-    """Every BN -> ReLU -> conv block (heads.common.output_conv) of a head with its BN as a
-    depthwise conv, in place."""
-    for block in head.modules():
-        if isinstance(block, nn.Sequential) and len(block) == 3 and isinstance(block[0], nn.BatchNorm2d) and isinstance(block[1], nn.ReLU):
-            block[0] = bn_as_depthwise(block[0])
-    return head
-
-
-def scale_output(conv: nn.Conv2d, scale: torch.Tensor, shift: torch.Tensor) -> nn.Conv2d:
-    """conv followed by a per-output-channel affine, as one conv (gains a bias if needed)."""
-    out = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, conv.dilation, conv.groups, bias=True)
-    with torch.no_grad():
-        out.weight.copy_(conv.weight * scale.view(-1, 1, 1, 1))
-        bias = conv.bias if conv.bias is not None else torch.zeros_like(scale)
-        out.bias.copy_(bias * scale + shift)
-    return out
-
-
-def fold_into_pair(bn: nn.BatchNorm2d, upsampled: nn.Conv2d, lateral: nn.Conv2d) -> tuple[nn.Conv2d, nn.Conv2d]:
-    """BN over cat([up2(upsampled(x)), lateral(y)]) folded into both convs: bilinear
-    interpolation weights sum to 1, so a per-channel affine commutes with up2."""
-    scale, shift = bn_affine(bn)
-    n = upsampled.out_channels
-    return scale_output(upsampled, scale[:n], shift[:n]), scale_output(lateral, scale[n:], shift[n:])
 
 
 def fold_backbone(backbone: nn.Module) -> nn.Module:
@@ -145,86 +87,17 @@ class CpuDecoder(nn.Module):
         return torch.cat([up2(self.conv2(F.relu(x))), self.lat1(feats["layer1"])], 1)
 
 
-def padded_bn(bn: nn.BatchNorm2d, channels: int) -> nn.BatchNorm2d:
-    """The same eval-mode BN with zero-output channels appended up to `channels`."""
-    scale, shift = bn_affine(bn)
-    pad = channels - bn.num_features
-    out = nn.BatchNorm2d(channels, eps=0.0).eval()
-    with torch.no_grad():
-        out.weight.copy_(F.pad(scale, (0, pad)))
-        out.bias.copy_(F.pad(shift, (0, pad)))
-        out.running_mean.zero_()
-        out.running_var.fill_(1.0)
-    return out
-
-
-def padded_input(conv: nn.Conv2d, channels: int) -> nn.Conv2d:
-    """The same conv with zero-weight input channels appended up to `channels`."""
-    out = nn.Conv2d(channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, bias=conv.bias is not None)
-    with torch.no_grad():
-        out.weight.zero_()
-        out.weight[:, : conv.in_channels] = conv.weight
-        if conv.bias is not None:
-            out.bias.copy_(conv.bias)
-    return out
-
-
-def padded_output(conv: nn.Conv2d, channels: int) -> nn.Conv2d:
-    """The same conv with zero-weight, zero-bias output channels appended up to `channels`."""
-    out = nn.Conv2d(conv.in_channels, channels, conv.kernel_size, conv.stride, conv.padding, bias=True)
-    with torch.no_grad():
-        out.weight.zero_()
-        out.bias.zero_()
-        out.weight[: conv.out_channels] = conv.weight
-        if conv.bias is not None:
-            out.bias[: conv.out_channels] = conv.bias
-    return out
-
-
-class CpuPoseHead(nn.Module):
-    """PoseHead with the fed-back concat padded to a multiple of 16 channels: the s4 conv
-    computes zero extra channels (zero weights) that the concat takes along and the s4
-    output drops; the stride-1 step as a plain conv; the s2 head's BN folded into the two
-    convs feeding it; BNs before ReLUs as depthwise convs. Outputs: the same s4 (and s2)."""
-
-    # The keypoint activation has no weights: the same methods, on the attributes copied below.
-    activate_s4 = PoseHead.activate_s4
-    activate_s2 = PoseHead.activate_s2
-
-    def __init__(self, head: PoseHead):
-        super().__init__()
-        self.multi_scale = head.multi_scale
-        self.sigmoid, self.num_limb_channels, self.num_keypoints = head.sigmoid, head.num_limb_channels, head.num_keypoints
-        bn4, _, conv4 = head.s4
-        self.c4 = conv4.out_channels
-        if not head.multi_scale:
-            self.s4 = depthwise_head_bns(copy.deepcopy(head.s4))
-            return
-        bn, conv_t = head.s2_step[0], head.s2_step[-1]
-        total = -(-bn.num_features // CHANNEL_MULTIPLE) * CHANNEL_MULTIPLE
-        self.s4 = nn.Sequential(bn_as_depthwise(bn4), nn.ReLU(inplace=True), padded_output(conv4, self.c4 + total - bn.num_features))
-        self.s2_bn = bn_as_depthwise(padded_bn(bn, total))
-        step = padded_input(convt_as_conv(conv_t), total)
-        self.s2_step, self.lat_stem = fold_into_pair(head.s2[0], step, head.lat_stem)
-        self.s2_conv = copy.deepcopy(head.s2[-1])
-
-    def forward(self, f4: torch.Tensor, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        o4 = self.activate_s4(self.s4(f4))
-        if not self.multi_scale:
-            return {"s4": o4}
-        x = up2(self.s2_step(F.relu(self.s2_bn(torch.cat([f4, o4], 1)))))
-        return {"s4": o4[:, : self.c4], "s2": self.activate_s2(self.s2_conv(F.relu(torch.cat([x, self.lat_stem(feats["stem"])], 1))))}
-
-
-def cpu_friendly(model: UnifiedNet) -> UnifiedNet:
+def cpu_friendly(model: UnifiedNet, cfg: Config) -> UnifiedNet:
     """An eval-mode copy of `model` with the same outputs (to float rounding) and a graph
-    that ONNX Runtime runs faster; heads without a CPU rewrite are copied as they are."""
+    that ONNX Runtime runs faster: the backbone and decoder rewritten here, each head by its
+    task's `export_head` hook (default: its BN -> ReLU -> conv blocks with depthwise BNs)."""
     fast = copy.deepcopy(model).eval()
+    tasks = build_tasks(cfg)
     with torch.no_grad():
         fast.backbone = fold_backbone(model.backbone)
         fast.decoder = CpuDecoder(model.decoder)
         for name, head in model.heads.items():
-            fast.heads[name] = CpuPoseHead(head) if isinstance(head, PoseHead) else depthwise_head_bns(copy.deepcopy(head))
+            fast.heads[name] = tasks[name].export_head(head)
     return fast.eval()
 
 
@@ -360,7 +233,10 @@ def export_onnx(
     graph_model = model
     if fast:  # without the outputs that the decoding does not read
         model = inference_model(model, cfg)
-        graph_model = cpu_friendly(model)
+        try:
+            graph_model = cpu_friendly(model, cfg)
+        except RewriteError as err:
+            raise ExportError(f"the CPU-friendly rewrite does not apply: {err}") from None
         check_cpu_friendly(model, graph_model, hw)
     with torch.no_grad():
         names = list(graph_model(torch.zeros(1, 3, *hw)).keys())

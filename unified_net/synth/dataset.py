@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from unified_net.core.config import SourceConfig
+from unified_net.core.labels import scene_labels
 from unified_net.core.outputs import staged
 from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
@@ -42,7 +43,8 @@ def coco_annotations(sample: Sample, image_id: int, first_id: int) -> list[dict]
     """The COCO annotations of one sample: bbox [x, y, w, h], robots with flat keypoints
     [x, y, v] * 6 (in the order of the sample's robot boxes)."""
     anns, robot = [], 0
-    for box, cls in zip(sample.boxes, sample.box_classes):
+    boxes, keypoints = sample.labels["boxes"], sample.labels["keypoints"].xyv
+    for box, cls in zip(boxes.xyxy, boxes.classes):
         x0, y0, x1, y1 = (float(v) for v in box)
         ann = {
             "id": first_id + len(anns), "image_id": image_id, "category_id": CATEGORY_IDS[cls],
@@ -50,7 +52,7 @@ def coco_annotations(sample: Sample, image_id: int, first_id: int) -> list[dict]
             "area": round((x1 - x0) * (y1 - y0), 3), "iscrowd": 0,
         }
         if cls == "robot":
-            kps = sample.keypoints[robot]
+            kps = keypoints[robot]
             robot += 1
             ann["keypoints"] = [round(float(v), 3) if j % 3 < 2 else int(v) for j, v in enumerate(kps.reshape(-1))]
             ann["num_keypoints"] = int((kps[:, 2] > 0).sum())
@@ -114,7 +116,7 @@ def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, 
             name = f"{i:06d}"
             if not cv2.imwrite(str(tmp / "images" / f"{name}.jpg"), sample.image, [cv2.IMWRITE_JPEG_QUALITY, quality]):
                 raise SynthError(f"{out / 'images' / (name + '.jpg')}: could not write the image")
-            if not cv2.imwrite(str(tmp / "masks" / f"{name}.png"), sample.seg):
+            if not cv2.imwrite(str(tmp / "masks" / f"{name}.png"), sample.labels["segmentation"].values):
                 raise SynthError(f"{out / 'masks' / (name + '.png')}: could not write the mask")
             images.append({"id": i + 1, "file_name": f"{name}.jpg", "mask_file": f"{name}.png", "width": width, "height": height, "group": sample.group, "camera": sample.meta["camera"]})
             annotations += coco_annotations(sample, i + 1, len(annotations) + 1)
@@ -203,8 +205,7 @@ def load_synthetic(cfg: SourceConfig) -> Sequence[Sample]:
                 keypoints.append(kps.reshape(-1, 3))
         samples.append(Sample(
             image=image, source=name, image_id=Path(im["file_name"]).stem, group=im.get("group", im["file_name"]),
-            boxes=np.asarray(boxes, np.float32).reshape(-1, 4), box_classes=classes, det_labelled=frozenset(DETECTION_CLASSES),
-            keypoints=np.asarray(keypoints, np.float32).reshape(-1, len(KEYPOINT_NAMES), 3), seg=seg, valid=None,
+            labels=scene_labels(np.asarray(boxes, np.float32).reshape(-1, 4), classes, np.asarray(keypoints, np.float32).reshape(-1, len(KEYPOINT_NAMES), 3), seg),
             meta={"camera": im.get("camera")},
         ))
     return samples

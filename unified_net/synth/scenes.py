@@ -2,10 +2,11 @@
 
 In: a numpy Generator (every random choice comes from it), image width/height in pixels,
 league "kid" (9 x 6 m field) or "adult" (14 x 9 m). Out: a `Sample` with image (H, W, 3)
-uint8 BGR, boxes (N, 4) float32 xyxy pixels of the *visible* projection of each ball /
-goal post / robot, keypoints (R, 6, 3) float32 (x, y, v) in vocab.KEYPOINT_NAMES order
-aligned with the robot boxes, seg (H, W) uint8 (0 background, 1 field, 2 lines), meta with
-the camera model and the league. bench_synth: images per second of render_scene on one core.
+uint8 BGR and labels (core.labels): "boxes" (N, 4) float32 xyxy pixels of the *visible*
+projection of each ball / goal post / robot, "keypoints" (R, 6, 3) float32 (x, y, v) in
+vocab.KEYPOINT_NAMES order aligned with the robot boxes, "segmentation" (H, W) uint8 (0
+background, 1 field, 2 lines), optionally "marks" (points); meta with the camera model and
+the league. bench_synth: images per second of render_scene on one core.
 
 The synth package by stage: field (league dimensions, field texture), camera (projection),
 objects (solids, humanoids, ball, goals), world (the hall and its lighting), ground (floor and
@@ -23,8 +24,9 @@ import cv2
 import numpy as np
 
 from unified_net.core.field import MARK_KINDS, field_marks
+from unified_net.core.labels import Points, scene_labels
 from unified_net.core.sample import Sample
-from unified_net.core.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
+from unified_net.core.vocab import SEGMENTATION_CLASSES
 from unified_net.synth.camera import Camera, sample_camera
 from unified_net.synth.field import STRIPE_WEIGHTS, SynthError, field_texture, league_spec
 from unified_net.synth.objects import Humanoid, sample_ball, sample_pose, sample_robot_look
@@ -78,41 +80,35 @@ def sample_frame(rng: np.random.Generator, width: int = 640, height: int = 480, 
     return Frame(world, cam, robots, ball, blur)
 
 
-MARK_HALF_SIZE = 3.0  # pixels: a field mark is labelled as a small box around its point
-
-
 def visible_marks(frame: Frame, seg: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    """The field marks (core.field.field_marks) the camera sees -> (N, 4) xyxy boxes of
-    2 * MARK_HALF_SIZE px around each mark's image point and their kinds. A mark is visible
+    """The field marks (core.field.field_marks) the camera sees -> (N, 2) image points (pixels)
+    and their kinds. A mark is visible
     where its point is inside the image and a line pixel of the rendered label map lies within
     a pixel of it (a robot or the ball in front hides it)."""
     marks = field_marks(frame.world.spec)
     if not marks:
-        return np.zeros((0, 4), np.float32), []
+        return np.zeros((0, 2), np.float32), []
     uv, _ = frame.camera.project(np.array([[x, y, 0.0] for _, (x, y) in marks]))
     h, w = seg.shape
-    boxes, kinds = [], []
+    points, kinds = [], []
     for (kind, _), (u, v) in zip(marks, uv):
         if not (np.isfinite(u) and np.isfinite(v) and 1 <= u < w - 1 and 1 <= v < h - 1):
             continue
         j, i = int(u), int(v)
         if (seg[i - 1 : i + 2, j - 1 : j + 2] == SEGMENTATION_CLASSES.index("lines")).any():
-            boxes.append([u - MARK_HALF_SIZE, v - MARK_HALF_SIZE, u + MARK_HALF_SIZE, v + MARK_HALF_SIZE])
+            points.append([u, v])
             kinds.append(kind)
-    return np.asarray(boxes, np.float32).reshape(-1, 4), kinds
+    return np.asarray(points, np.float32).reshape(-1, 2), kinds
 
 
 def to_sample(frame: Frame, rendered: Rendered, group: str = "", image_id: str = "", source: str = "synthetic", marks: bool = False) -> Sample:
-    """A rendered frame as a Sample; with `marks`, the visible field marks (L/T/X) join the boxes
-    as classes of their own (a task that detects them reads them; the others ignore them)."""
-    boxes, classes, labelled = rendered.boxes, list(rendered.box_classes), frozenset(DETECTION_CLASSES)
+    """A rendered frame as a Sample; with `marks`, the visible field marks (L/T/X) as the points
+    labels["marks"] (a task that detects them reads them; the others ignore them)."""
+    labels = scene_labels(rendered.boxes, rendered.box_classes, rendered.keypoints, rendered.seg)
     if marks:
-        mark_boxes, kinds = visible_marks(frame, rendered.seg)
-        boxes, classes, labelled = np.concatenate([boxes.reshape(-1, 4), mark_boxes]), classes + kinds, labelled | frozenset(MARK_KINDS)
+        labels["marks"] = Points(*visible_marks(frame, rendered.seg), MARK_KINDS)
     return Sample(
-        image=rendered.image, source=source, image_id=image_id, group=group,
-        boxes=boxes, box_classes=classes, det_labelled=labelled,
-        keypoints=rendered.keypoints, seg=rendered.seg, valid=None,
+        image=rendered.image, source=source, image_id=image_id, group=group, labels=labels, valid=None,
         meta={"camera": frame.camera.to_dict(), "league": frame.world.spec.name},
     )
 

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
+from tasks.base import describe_unread, unread_labels
 from unified_net.core.config import Config, dump_config
 from unified_net.core.outputs import stale_temps
 from unified_net.core.progress import progress
@@ -146,6 +147,16 @@ def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
     return sources
 
 
+def warn_unread_labels(sources, tasks, log) -> None:
+    """One warning line per loaded source with labels or classes no configured task reads
+    (rendered-on-demand sources are not walked: their labels are the built-in ones)."""
+    for spec, samples in sources:
+        if isinstance(samples, list):
+            unread = unread_labels(samples, tasks)
+            if unread:
+                log(f"warning: {describe_unread(spec.name or Path(spec.path).stem, unread)}")
+
+
 def make_sampler(sizes: list[int], weights: list[float], seed: int, rank: int, world: int):
     return MixedSampler(sizes, weights, num_samples=None, seed=seed, rank=rank, world_size=world)
 
@@ -207,6 +218,9 @@ class Trainer:
         if not train_sources:
             raise TrainingError("no training data: list sources under data.train in the config")
         self.val_sources = val_sources if val_sources is not None else (load_sources(cfg.data.val, cfg.data.max_bad_fraction, log) if cfg.data.val else [])
+        if rank == 0:
+            pairs = [pair for specs, loaded in ((cfg.data.train, train_sources), (cfg.data.val, self.val_sources)) if len(specs) == len(loaded) for pair in zip(specs, loaded)]
+            warn_unread_labels(pairs, self.tasks.values(), log)
         self.train_set = TaskDataset(SourceList(train_sources), self.tasks, hw, cfg.data.augment, t.seed, cfg.model.input.test_short_side)
         weights = [s.weight for s in cfg.data.train] if len(cfg.data.train) == len(train_sources) else [1.0] * len(train_sources)
         self.sampler = make_sampler(self.train_set.samples.sizes, weights, t.seed, rank, world_size)

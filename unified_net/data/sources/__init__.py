@@ -1,12 +1,12 @@
 """Dataset sources: a `SourceConfig` -> a list of `Sample`s with decoded images and labels.
 
 In: SourceConfig (kind, path, images, split, val_fraction, split_seed, limit, options).
-Out: Samples with image (H, W, 3) uint8 BGR decoded once by cv2.imread; boxes (N, 4)
-float32 xyxy pixels; keypoints (R, 6, 3) float32 x, y, v in vocab.KEYPOINT_NAMES order;
-seg (H, W) uint8 vocab.SEGMENTATION_CLASSES indices (255 ignore); valid (H, W) uint8;
-meta["box_attrs"]: optional per-box lists (name -> one value per box) that augmentation
-filters together with the boxes.
-A task a source does not label stays None (unlabelled), never "absent".
+Out: Samples with image (H, W, 3) uint8 BGR decoded once by cv2.imread and labels by name
+(core.labels): "boxes" (N, 4) float32 xyxy pixels with class names and the labelled classes
+(and per-box attrs such as TORSO-21's blurred / concealed, which augmentation keeps with their
+boxes), "keypoints" (R, 6, 3) float32 x, y, v in vocab.KEYPOINT_NAMES order, "segmentation"
+(H, W) uint8 vocab.SEGMENTATION_CLASSES indices (255 ignore), "marks" (points); valid (H, W)
+uint8. A label a source does not give is missing from `labels` (unlabelled), never "absent".
 
 One module per kind (its format, Options model and loader): coco_keypoints, yolo, voc,
 seg_masks, torso21, images, synthetic, packed; `common` holds what they share (errors,

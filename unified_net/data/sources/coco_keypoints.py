@@ -3,9 +3,10 @@
 Reads: cfg.path, a COCO JSON with 'images' (id, file_name, optional width/height/youtube_url),
 'annotations' (keypoints as flat x, y, v triples; iscrowd with an RLE or polygon segmentation)
 and 'categories' (keypoint names); images from cfg.images, default images/ beside the JSON.
-Yields: keypoints (R, 6, 3) in vocab.KEYPOINT_NAMES order; boxes (the keypoint span of each
-pose, class "robot"); det_labelled None, or {"robot"} with options.robot_boxes where every pose
-shows its head and a foot; valid 0 on crowd regions (None without any); meta coco_id, crowd.
+Yields: labels["keypoints"]: core.labels.Keypoints (R, 6, 3) in vocab.KEYPOINT_NAMES order;
+labels["boxes"]: the keypoint span of each pose as class "robot", labelling "robot" only with
+options.robot_boxes where every pose shows its head and a foot (else no class is labelled);
+valid 0 on crowd regions (None without any); meta coco_id, crowd.
 Groups: the YouTube video (youtube_url), else blocks of options.ungrouped_block sorted names.
 Options (CocoKeypointsOptions): keypoint_names, rename, category, ungrouped_block, robot_boxes.
 """
@@ -20,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from unified_net.core.config import SourceConfig
+from unified_net.core.labels import Boxes, Keypoints
 from unified_net.core.vocab import KEYPOINT_NAMES
 from unified_net.data.sources.common import DataError, Options, Record, SampleList, block_groups, boxes_array, existing, materialise, parse_options
 
@@ -73,8 +75,8 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
     """COCO keypoint JSON (HumanoidRobotPose quirks handled) -> pose samples.
 
     boxes: the keypoint span of each pose (the stored bbox is [x, y, h, w] in HRP and is
-    ignored) with class "robot"; det_labelled stays None, so they are no detection labels,
-    unless options.robot_boxes labels the class robot.
+    ignored) with class "robot", labelling no class unless options.robot_boxes labels "robot"
+    (in images where every pose shows its head and a foot).
     Crowd regions (iscrowd RLE: robots nobody labelled) become valid=0 pixels.
     """
     opts = parse_options(CocoKeypointsOptions, cfg)
@@ -144,11 +146,10 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
             spans = [[*p[p[:, 2] > 0, :2].min(axis=0), *p[p[:, 2] > 0, :2].max(axis=0)] for p in keypoints]
             head, feet = KEYPOINT_NAMES.index("head"), [KEYPOINT_NAMES.index("left_foot"), KEYPOINT_NAMES.index("right_foot")]
             whole = all(p[head, 2] > 0 and (p[feet, 2] > 0).any() for p in keypoints)
+            # The spans are kept everywhere; only with robot_boxes, in whole images, do they label "robot".
+            labelled = {"robot"} if opts.robot_boxes and whole else set()
             return {
-                "det_labelled": frozenset({"robot"}) if opts.robot_boxes and whole else None,
-                "keypoints": keypoints,
-                "boxes": boxes_array(spans),
-                "box_classes": ["robot"] * len(spans),
+                "labels": {"keypoints": Keypoints(keypoints, KEYPOINT_NAMES), "boxes": Boxes(boxes_array(spans), ["robot"] * len(spans), labelled)},
                 "valid": (1 - crowd) if crowd.any() else None,
                 "meta": {"coco_id": image_info["id"], "crowd": sum(bool(a.get("iscrowd")) for a in anns)},
             }

@@ -6,8 +6,8 @@ sub-folder), or options.image_dir + mask_dir; masks NAME.png pair with the image
 A mask is colour (BGR per class, options.colors) or index (pixel value -> class,
 options.index), decided per file under encoding auto; another resolution of the same
 aspect ratio is resized (nearest).
-Yields: seg (H, W) uint8 vocab.SEGMENTATION_CLASSES indices, 255 where no class matches;
-every other task None. Groups: the mask's stem.
+Yields: labels["segmentation"]: core.labels.Mask (H, W) uint8 vocab.SEGMENTATION_CLASSES
+indices, 255 where no class matches; no other labels. Groups: the mask's stem.
 Options (SegMasksOptions): encoding, colors, index, image_dir, mask_dir.
 """
 
@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import field_validator
 
 from unified_net.core.config import SourceConfig
+from unified_net.core.labels import Mask
 from unified_net.core.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
 from unified_net.data.sources.common import DataError, Options, Record, SampleList, existing, fit_mask, images_in, mask_lut, materialise, parse_options, read_mask
 
@@ -101,7 +102,7 @@ def load_seg_masks(cfg: SourceConfig, progress: bool = True, max_bad_fraction: f
 
             def labels(image: np.ndarray, mask_path: Path = mask_path) -> dict:
                 mask = read_mask(mask_path)
-                return {"seg": fit_mask(_decode_mask(mask, opts, mask_path), image, mask_path)}
+                return {"labels": {"segmentation": Mask(fit_mask(_decode_mask(mask, opts, mask_path), image, mask_path), SEGMENTATION_CLASSES, SEG_IGNORE)}}
 
             records.append(Record(image_path, image_path.relative_to(root).as_posix(), mask_path.stem, labels))
     if not records:

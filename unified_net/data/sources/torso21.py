@@ -4,10 +4,11 @@ Reads: cfg.path, a YAML with 'images': {file: {width, height, id, metadata, anno
 [{type, in_image, vector, blurred, concealed}]}}; images from cfg.images, default images/
 beside the YAML or the YAML's folder. Balls and robots become their points' bounds, goal
 posts (4-point polygons) a box at the post's foot or the bounds (goalpost_box); obstacles
-and intersections are ignored.
-Yields: boxes (N, 4) xyxy pixels, box_classes, det_labelled = the classes with any entry
-(in_image false: labelled absent), meta torso21_id, metadata and box_attrs {blurred,
-concealed}. Groups: the name prefix before the first "-" (one recording).
+are ignored; L/T/X line intersections become points.
+Yields: labels["boxes"]: core.labels.Boxes (classes ball, goalpost, robot; labelled = the
+classes with any entry, in_image false: labelled absent; attrs blurred, concealed),
+labels["marks"]: Points of the intersections (classes L, T, X) where the image has any; meta
+torso21_id, metadata. Groups: the name prefix before the first "-" (one recording).
 Options (Torso21Options): goalpost_box. Also `load_torso21_annotations` (no images read)
 and `torso21_statistics`.
 """
@@ -22,10 +23,12 @@ import numpy as np
 import yaml
 
 from unified_net.core.config import SourceConfig
+from unified_net.core.labels import Boxes, Points
 from unified_net.core.yaml_io import load_yaml_file
 from unified_net.data.sources.common import DataError, Options, Record, SampleList, boxes_array, existing, materialise, parse_options
 
-TORSO21_CLASSES = {"ball": "ball", "robot": "robot", "goalpost": "goalpost"}  # obstacles, intersections: ignored
+TORSO21_CLASSES = {"ball": "ball", "robot": "robot", "goalpost": "goalpost"}  # obstacles: ignored
+TORSO21_MARKS = {"L-Intersection": "L", "T-Intersection": "T", "X-Intersection": "X"}
 
 
 class Torso21Options(Options):
@@ -57,7 +60,8 @@ def _goalpost_box(points: np.ndarray, mode: str) -> list[float]:
 def load_torso21_annotations(path: str | Path, goalpost_box: str = "foot") -> list[dict]:
     """TORSO-21 YAML -> one dict per image (no images read): file, width, height, id, metadata,
     boxes (N, 4) float32 xyxy, box_classes, det_labelled (classes with any entry: in_image
-    false = labelled absent), box_attrs {blurred, concealed: per-box bools}."""
+    false = labelled absent), box_attrs {blurred, concealed: per-box bools}, marks (M, 2)
+    float32 intersection points, mark_classes (L/T/X) and marks_labelled."""
     path = existing(path, "TORSO-21 annotation YAML", want_dir=False)
     tree = _yaml_load(path)
     images = tree.get("images") if isinstance(tree, dict) else None
@@ -66,8 +70,15 @@ def load_torso21_annotations(path: str | Path, goalpost_box: str = "foot") -> li
     out = []
     for name, entry in images.items():
         boxes, classes, blurred, concealed, labelled = [], [], [], [], set()
+        marks, mark_classes, marks_labelled = [], [], set()
         try:
             for ann in entry.get("annotations") or []:
+                if ann["type"] in TORSO21_MARKS:
+                    marks_labelled.add(TORSO21_MARKS[ann["type"]])
+                    if ann["in_image"]:
+                        marks.append(np.asarray(ann["vector"], dtype=np.float64).reshape(-1, 2)[0])
+                        mark_classes.append(TORSO21_MARKS[ann["type"]])
+                    continue
                 cls = TORSO21_CLASSES.get(ann["type"])
                 if cls is None:
                     continue
@@ -87,6 +98,7 @@ def load_torso21_annotations(path: str | Path, goalpost_box: str = "foot") -> li
                 "id": entry.get("id"), "metadata": entry.get("metadata") or {},
                 "boxes": boxes_array(boxes), "box_classes": classes, "det_labelled": frozenset(labelled),
                 "box_attrs": {"blurred": blurred, "concealed": concealed},
+                "marks": np.asarray(marks, np.float32).reshape(-1, 2), "mark_classes": mark_classes, "marks_labelled": frozenset(marks_labelled),
             })
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise DataError(f"{path}: image {name}: malformed annotation ({type(err).__name__}: {err})") from None
@@ -111,7 +123,7 @@ def torso21_statistics(annotations: list[dict]) -> dict:
 
 def load_torso21(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
     """TORSO-21 YAML + its images (cfg.images, default images/ beside the YAML or the YAML's
-    folder) -> detection samples; blurred/concealed flags in meta["box_attrs"]."""
+    folder) -> detection samples (blurred/concealed flags as the boxes' attrs) and marks."""
     opts = parse_options(Torso21Options, cfg)
     annotations = load_torso21_annotations(cfg.path, opts.goalpost_box)
     yaml_dir = Path(cfg.path).parent
@@ -122,8 +134,10 @@ def load_torso21(cfg: SourceConfig, progress: bool = True, max_bad_fraction: flo
             h, w = image.shape[:2]
             if (ann["height"], ann["width"]) != (h, w):
                 raise DataError(f"{image_dir / ann['file']}: the YAML says {ann['width']}x{ann['height']}, the file is {w}x{h}")
-            meta = {"torso21_id": ann["id"], "metadata": ann["metadata"], "box_attrs": ann["box_attrs"]}
-            return {"boxes": ann["boxes"], "box_classes": ann["box_classes"], "det_labelled": ann["det_labelled"], "meta": meta}
+            found = {"boxes": Boxes(ann["boxes"], ann["box_classes"], ann["det_labelled"], {k: tuple(v) for k, v in ann["box_attrs"].items()})}
+            if ann["marks_labelled"]:
+                found["marks"] = Points(ann["marks"], ann["mark_classes"], ann["marks_labelled"])
+            return {"labels": found, "meta": {"torso21_id": ann["id"], "metadata": ann["metadata"]}}
 
         return labels
 

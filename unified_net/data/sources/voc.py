@@ -2,9 +2,9 @@
 
 Reads: the images of cfg.images or cfg.path (not recursive) and each one's <object> <name>
 and <bndbox> xmin/ymin/xmax/ymax.
-Yields: boxes (N, 4) xyxy pixels clipped to the image, box_classes (object names through
-class_map; names in the vocab map to themselves), det_labelled = labelled_classes (default:
-every class seen in the source's XMLs). An image without an XML is a negative for all labelled
+Yields: labels["boxes"]: core.labels.Boxes, xyxy pixels clipped to the image, classes the
+object names through class_map (other names as they are; the configured tasks' check names
+those no task reads), labelled = labelled_classes (default: every class in the source's XMLs). An image without an XML is a negative for all labelled
 classes, for the ball only, or left out (missing_xml); a broken XML is a bad record.
 Groups: imageset_NNN in the name, else blocks of block_size sorted names, or the file (group_by).
 Options (VocOptions): missing_xml, labelled_classes, class_map, group_by, block_size.
@@ -20,10 +20,9 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import field_validator
 
 from unified_net.core.config import SourceConfig
-from unified_net.core.vocab import DETECTION_CLASSES
+from unified_net.core.labels import Boxes
 from unified_net.data.sources.common import (
     DataError,
     Options,
@@ -32,7 +31,6 @@ from unified_net.data.sources.common import (
     block_groups,
     boxes_array,
     check_box,
-    check_class,
     existing,
     images_in,
     materialise,
@@ -48,41 +46,26 @@ class VocOptions(Options):
     # or not a sample at all.
     missing_xml: Literal["negative_all", "negative_ball", "skip"] = "skip"
     labelled_classes: list[str] | None = None  # None: every class that occurs in the source's XMLs
-    class_map: dict[str, str | None] = {}  # XML object name -> detection class (names in the vocab map to themselves)
+    class_map: dict[str, str | None] = {}  # XML object name -> class name (None: drop; unmapped names stay as they are)
     group_by: Literal["auto", "imageset", "block", "file"] = "auto"  # auto: imageset_NNN if named so, else block
     block_size: int = 25
 
-    @field_validator("labelled_classes")
-    @classmethod
-    def _known_labelled(cls, v):
-        for name in v or []:
-            check_class(name, "labelled_classes")
-        return v
-
-    @field_validator("class_map")
-    @classmethod
-    def _known_mapped(cls, v):
-        for src, dst in v.items():
-            if dst is not None:
-                check_class(dst, f"class_map[{src!r}]")
-        return v
-
 
 def _read_voc(path: Path, class_map: dict[str, str | None]) -> tuple[list[list[float]], list[str], set[str]]:
-    """VOC XML -> (boxes xyxy, mapped classes, unmapped names)."""
+    """VOC XML -> (boxes xyxy, mapped classes, names dropped by class_map)."""
     try:
         root = ET.parse(path).getroot()
-        boxes, classes, unmapped = [], [], set()
+        boxes, classes, dropped = [], [], set()
         for obj in root.iter("object"):
             name = (obj.findtext("name") or "").strip()
-            cls = class_map.get(name, name if name in DETECTION_CLASSES else None)
+            cls = class_map.get(name, name)
             if cls is None:
-                unmapped.add(name)
+                dropped.add(name)
                 continue
             bb = obj.find("bndbox")
             boxes.append([float(bb.findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax")])
             classes.append(cls)
-        return boxes, classes, unmapped
+        return boxes, classes, dropped
     except ET.ParseError as err:
         raise DataError(f"{path}: not valid XML ({err})") from None
     except (AttributeError, TypeError, ValueError):
@@ -107,9 +90,6 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
             parsed[image] = _read_voc(xml, opts.class_map)
         except DataError as err:
             parsed[image] = err
-    unmapped = set().union(*(p[2] for p in parsed.values() if isinstance(p, tuple)))
-    if unmapped:
-        log.warning("%s: object names %s map to no detection class (options.class_map); dropped", folder, sorted(unmapped))
     seen = set().union(*(p[1] for p in parsed.values() if isinstance(p, tuple)))
     labelled = frozenset(opts.labelled_classes if opts.labelled_classes is not None else seen)
     if not labelled:
@@ -131,12 +111,12 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
                 raise entry
             if entry is None:
                 classes = labelled if opts.missing_xml == "negative_all" else frozenset({"ball"})
-                return {"boxes": boxes_array([]), "box_classes": [], "det_labelled": classes}
+                return {"labels": {"boxes": Boxes(boxes_array([]), (), classes)}}
             boxes, classes, _ = entry
             keep = [i for i, c in enumerate(classes) if c in labelled]
             h, w = image.shape[:2]
             boxes = [check_box(b, h, w, str(xml)) for b in boxes]
-            return {"boxes": boxes_array([boxes[i] for i in keep]), "box_classes": [classes[i] for i in keep], "det_labelled": labelled}
+            return {"labels": {"boxes": Boxes(boxes_array([boxes[i] for i in keep]), [classes[i] for i in keep], labelled)}}
 
         return labels
 

@@ -6,9 +6,10 @@ folder; YOEO's repository-relative entries fall back to images/ beside the list)
 `cls cx cy w h` (normalised) in labels/X.txt mirroring images/X.png, or X.txt beside the
 image; class names from a .names/.txt or YAML file; masks NAME.png (class id in every
 channel) in seg_dir, default yoeo_segmentations/ or segmentations/.
-Yields: boxes (N, 4) xyxy pixels clipped to the image, box_classes mapped by class_map,
-det_labelled = every mapped class (an image without a label file is a negative for all of
-them, the YOLO convention); seg (H, W) via seg_map where a mask exists, else None.
+Yields: labels["boxes"]: core.labels.Boxes, xyxy pixels clipped to the image, classes through
+class_map (names it does not mention as they are; null drops a class), labelled = every class
+kept (an image without a label file is a negative for all of them, the YOLO convention);
+labels["segmentation"]: a Mask via seg_map where a mask exists.
 Groups: the sub-folder when images lie in sub-folders (group_by auto/folder), else the file.
 Options (YoloOptions): names, class_map, root, seg_dir, seg_map, group_by.
 """
@@ -16,7 +17,6 @@ Options (YoloOptions): names, class_map, root, seg_dir, seg_map, group_by.
 from __future__ import annotations
 
 import logging
-from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
@@ -26,7 +26,8 @@ import yaml
 from pydantic import field_validator
 
 from unified_net.core.config import SourceConfig
-from unified_net.core.vocab import DETECTION_CLASSES, SEGMENTATION_CLASSES
+from unified_net.core.labels import Boxes, Mask
+from unified_net.core.vocab import SEG_IGNORE, SEGMENTATION_CLASSES
 from unified_net.data.sources.common import (
     DataError,
     Options,
@@ -34,7 +35,6 @@ from unified_net.data.sources.common import (
     SampleList,
     boxes_array,
     check_box,
-    check_class,
     existing,
     fit_mask,
     images_in,
@@ -50,19 +50,11 @@ log = logging.getLogger(__name__)
 
 class YoloOptions(Options):
     names: str | None = None  # names file (.names/.txt lines or YAML); None: found beside the data
-    class_map: dict[str, str | None] | None = None  # source class -> detection class; None: same names
+    class_map: dict[str, str | None] | None = None  # source class -> class name (null: drop); unmentioned names stay
     root: str | None = None  # folder that list-file entries are relative to; None: the list's folder
     seg_dir: str | None = None  # masks NAME.png; None: yoeo_segmentations/ or segmentations/ if present
     seg_map: dict[int, str | None] = {0: "background", 1: "lines", 2: "field"}  # mask value -> class
     group_by: Literal["auto", "file", "folder"] = "auto"  # auto: folder when images lie in sub-folders
-
-    @field_validator("class_map")
-    @classmethod
-    def _known_classes(cls, v):
-        for src, dst in (v or {}).items():
-            if dst is not None:
-                check_class(dst, f"class_map[{src!r}]")
-        return v
 
     @field_validator("seg_map")
     @classmethod
@@ -157,13 +149,10 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
 
     names_path = existing(data_dir / opts.names, "names file") if opts.names else _find_names(data_dir)
     names = _read_names(names_path)
-    class_map = opts.class_map if opts.class_map is not None else {n: n for n in names if n in DETECTION_CLASSES}
+    class_map = {n: n for n in names} | (opts.class_map or {})
     unknown = [k for k in class_map if k not in names]
     if unknown:
         raise DataError(f"options.class_map names {unknown}, not in {names_path} ({names})")
-    # Names the map does not mention (a class_map entry of null drops a class on purpose, in silence).
-    unmapped = [n for n in names if n not in class_map]
-    dropped: Counter[str] = Counter()
     labelled = frozenset(v for v in class_map.values() if v)
 
     if opts.seg_dir:
@@ -178,18 +167,13 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
             label_path = _label_path(image_path)
             boxes, classes = _read_yolo_boxes(label_path, names, h, w) if label_path else ([], [])
             keep = [i for i, c in enumerate(classes) if class_map.get(c)]
-            dropped.update(c for c in classes if c in unmapped)
-            fields = {
-                "boxes": boxes_array([boxes[i] for i in keep]),
-                "box_classes": [class_map[classes[i]] for i in keep],
-                "det_labelled": labelled,
-            }
+            found = {"boxes": Boxes(boxes_array([boxes[i] for i in keep]), [class_map[classes[i]] for i in keep], labelled)}
             mask_path = seg_dir / (image_path.stem + ".png") if seg_dir else None
             if mask_path is not None and mask_path.is_file():
                 mask = read_mask(mask_path)
                 # YOEO masks carry the class id in every channel.
-                fields["seg"] = lut[fit_mask(mask if mask.ndim == 2 else mask[..., 0], image, mask_path)]
-            return fields
+                found["segmentation"] = Mask(lut[fit_mask(mask if mask.ndim == 2 else mask[..., 0], image, mask_path)], SEGMENTATION_CLASSES, SEG_IGNORE)
+            return {"labels": found}
 
         return labels
 
@@ -203,8 +187,4 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
         return rel.as_posix() if folder else image_path.stem
 
     records = [Record(p, p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name, group_of(p), labels_for(p)) for p in images]
-    samples = materialise(records, cfg, progress, max_bad_fraction)
-    if unmapped:
-        counts = ", ".join(f"{n} {dropped[n]}" for n in unmapped)
-        log.warning("%s: classes of %s that map to no detection class were dropped (boxes: %s); map them with options.class_map, or to null to drop them on purpose", path, names_path.name, counts)
-    return samples
+    return materialise(records, cfg, progress, max_bad_fraction)

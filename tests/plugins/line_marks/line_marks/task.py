@@ -1,8 +1,9 @@
 """Field marks as a unified-net task: L corners, T junctions and X crossings of the field lines
 found as centre-anchored blobs, reusing the project's blob head and codec.
 
-Labels: boxes of the classes L, T, X (the synthetic source with `marks: true` labels every
-visible mark). Output: <name>.heatmap (3, H/4, W/4) sigmoid maps. Result: `LineMarks`, one
+Labels: the points of the classes L, T, X in the sample label named by the `labels` option,
+default "marks" (the synthetic source with `marks: true` labels every visible mark there, and
+the TORSO-21 loader its L/T/X intersections). Output: <name>.heatmap (3, H/4, W/4) sigmoid maps. Result: `LineMarks`, one
 per image, written to JSON lines under the instance's name and drawn in rerun as points.
 """
 
@@ -15,7 +16,7 @@ from pydantic import Field
 from heads.blob import BlobCodec, BlobHead
 from heads.common import focal_loss, masked_mean
 from heads.meta import HeadMeta, MapSpec
-from tasks.ball_goal import BlobEvaluator, detection_report
+from tasks.ball_goal import BlobEvaluator, boxes_label, detection_report
 from tasks.base import Task, TaskOptions
 from unified_net.core.results import Detection
 
@@ -44,6 +45,7 @@ class LineMarks:
 
 
 class LineMarksOptions(TaskOptions):
+    labels: str = "marks"  # the Sample label (points) the marks are read from
     threshold: float = Field(0.3, ge=0, le=1)  # blob threshold, one for the three kinds
     sigma: float = Field(1.5, gt=0)  # output cells
     nms_distance: float = Field(8.0, ge=0)  # input pixels
@@ -62,7 +64,13 @@ class LineMarksTask(Task):
         return BlobHead(in_channels, len(KINDS), box_size=False, sigmoid=True)
 
     def encode(self, sample, hw):
-        return self.codec.encode(sample.boxes, sample.box_classes or [], sample.det_labelled, sample.valid, hw)
+        marks = boxes_label(sample, self.opts.labels)  # points, as zero-area boxes
+        if marks is None:
+            return self.codec.encode(None, [], None, sample.valid, hw)
+        return self.codec.encode(marks.xyxy, marks.classes, marks.labelled, sample.valid, hw)
+
+    def reads(self):
+        return {self.opts.labels: frozenset(KINDS)}
 
     def loss(self, outputs, targets):
         per_map = focal_loss(outputs["heatmap"], targets["heatmap"], targets["mask"])
@@ -75,10 +83,11 @@ class LineMarksTask(Task):
         return LineMarks(self.codec.decode(maps, lb)["detections"], self.name)
 
     def is_labelled(self, sample):
-        return bool(sample.det_labelled) and any(k in sample.det_labelled for k in KINDS)
+        marks = boxes_label(sample, self.opts.labels)
+        return marks is not None and any(k in marks.labelled for k in KINDS)
 
     def evaluator(self):
-        return BlobEvaluator(self.name, KINDS, self.opts.match_distance, centre_anchored=KINDS)
+        return BlobEvaluator(self.name, KINDS, self.opts.match_distance, centre_anchored=KINDS, labels=self.opts.labels)
 
     def report_lines(self, result):
         return [f"{self.name} (field marks):", *detection_report(result)]
