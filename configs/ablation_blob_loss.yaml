@@ -15,23 +15,23 @@ tasks:
   ball_goal: {classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
 data:
   train:
-    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.40,
+    - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.40,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.20,
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.20,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.10,
+    - {kind: yolo, path: ../../shared/data/msl, name: msl, split: train, weight: 0.10,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
-    - {kind: yolo, path: ../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.02}
-    - {kind: torso21, path: configs/labels/bonn_seg_train_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.14}
-    - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.14}
+    - {kind: yolo, path: ../../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.02}
+    - {kind: torso21, path: labels/bonn_seg_train_boxes.yaml, images: ../../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.14}
+    - {kind: torso21, path: labels/hrp_train_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_boxes, weight: 0.14}
   val:
-    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
+    - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: val,
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: val,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: torso21, path: configs/labels/hrp_val_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_val_boxes}
-    - {kind: torso21, path: configs/labels/bonn_seg_val_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes}
-    - {kind: torso21, path: configs/labels/frames_boxes.yaml, images: ../shared/data/frames, name: frames_boxes}
+    - {kind: torso21, path: labels/hrp_val_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_val_boxes}
+    - {kind: torso21, path: labels/bonn_seg_val_boxes.yaml, images: ../../shared/data/bonn_seg/image, name: bonn_seg_boxes}
+    - {kind: torso21, path: labels/frames_boxes.yaml, images: ../../shared/data/frames, name: frames_boxes}
   augment: {scale_reference: inference, whole_share: 0.35, flip: 0.5, scale: [0.6, 1.4], rotation: 15, translation: 0.1}
 train:
   epochs: 100
@@ -47,5 +47,5 @@ train:
   threads: 2
   grad_clip: 5.0
   bf16: auto
-  init: unified_net/weights/unified.safetensors
+  init: ../unified_net/weights/unified.safetensors
   init_fresh: [heads.ball_goal]

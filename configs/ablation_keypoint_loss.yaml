@@ -17,9 +17,9 @@ tasks:
                peak_threshold: 0.1, peak_nms_kernel: 5}
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train}
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train}
   val:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val}
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val}
   augment: {scale_reference: inference, whole_share: 0.35, flip: 0.5, scale: [0.6, 1.4], rotation: 15, translation: 0.1}
 train:
   epochs: 100
@@ -35,5 +35,5 @@ train:
   threads: 2
   grad_clip: 5.0
   bf16: auto
-  init: unified_net/weights/unified.safetensors
+  init: ../unified_net/weights/unified.safetensors
   init_fresh: [heads.robot_pose]

@@ -1,7 +1,7 @@
 # The paper's PoseNet (Amini et al., RoboCup 2021): ResNet-18, multi-scale pose head,
 # limb heatmaps, 384x384 training warps, AdamW 1e-4, batch 16, 200 epochs.
 # 12.78 M parameters. Data paths point at the HumanoidRobotPose training split beside the
-# checkout; change them to where your copy lives.
+# checkout (relative to this file's folder, configs/); change them to where your copy lives.
 model:
   backbone: resnet18
   planes: 128
@@ -14,9 +14,9 @@ tasks:
     limb_sigma: 8.0
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, split: train}
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, split: train}
   val:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, split: val}
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, split: val}
   augment:
     flip: 0.5
     scale: [0.5, 1.5]

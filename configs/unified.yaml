@@ -1,6 +1,7 @@
 # The default unified model: ball/goal-post/robot detection, field/line segmentation and
 # multi-robot pose on one ResNet-18, trained on the real data beside the checkout
 # (../shared/data) mixed with synthetic scenes; each source supervises only the tasks it labels.
+# Paths are relative to this file's folder (configs/), so it runs from any working directory.
 #   unified-net train --config configs/unified.yaml --out runs/unified   (add --resume to continue)
 # Recipe for a 2-core CPU (see the README's model card):
 # - 256x192 crops at the inference scale (640x480 -> 384x288, scale jitter around it), so balls
@@ -57,37 +58,37 @@ tasks:
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
   train:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.58,
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: train, weight: 0.58,
        options: {robot_boxes: true}}
-    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.11,
+    - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.11,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.05,
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.05,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.07}
-    - {kind: seg_masks, path: ../shared/data/bonn_seg_extra, name: bonn_seg_extra, split: all, weight: 0.02}
-    - {kind: yolo, path: ../shared/data/msl, name: msl, split: train, weight: 0.03,
+    - {kind: seg_masks, path: ../../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.07}
+    - {kind: seg_masks, path: ../../shared/data/bonn_seg_extra, name: bonn_seg_extra, split: all, weight: 0.02}
+    - {kind: yolo, path: ../../shared/data/msl, name: msl, split: train, weight: 0.03,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
-    - {kind: yolo, path: ../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.01}
+    - {kind: yolo, path: ../../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.01}
     # count sets the epoch length too (an epoch = the sum of the sources' sizes): about 1100 steps.
     # hand-labelled AdultSize frames (bonn_seg's images): real goal posts, robots beside people
-    - {kind: torso21, path: configs/labels/bonn_seg_train_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.04}
+    - {kind: torso21, path: labels/bonn_seg_train_boxes.yaml, images: ../../shared/data/bonn_seg/image, name: bonn_seg_boxes, weight: 0.04}
     # hand-labelled balls and goal posts on HumanoidRobotPose training frames (many teams and halls;
     # run 6 had the first 59 of the 119)
-    - {kind: torso21, path: configs/labels/hrp_train_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_boxes, weight: 0.04}
+    - {kind: torso21, path: labels/hrp_train_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_boxes, weight: 0.04}
     - {kind: synthetic, path: generate, name: synthetic, weight: 0.05, options: {count: 16000, seed: 1, width: 640, height: 480}}
   val:
-    - {kind: coco_keypoints, path: ../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
-    - {kind: voc, path: ../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
+    - {kind: coco_keypoints, path: ../../shared/data/hrp/robot_keypoints_train.json, name: hrp, split: val, options: {robot_boxes: true}}
+    - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../shared/data/bonn_ball/train, name: bonn_ball, split: val,
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: val,
        options: {missing_xml: negative_ball, labelled_classes: [ball]}}
-    - {kind: seg_masks, path: ../shared/data/bonn_seg, name: bonn_seg, split: val}
+    - {kind: seg_masks, path: ../../shared/data/bonn_seg, name: bonn_seg, split: val}
     # hand-labelled balls and goal posts on 16 of those HRP val frames (other halls' posts)
-    - {kind: torso21, path: configs/labels/hrp_val_boxes.yaml, images: ../shared/data/hrp/images, name: hrp_val_boxes}
+    - {kind: torso21, path: labels/hrp_val_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_val_boxes}
     # hand-labelled ball / goal-post / robot boxes on bonn_seg's val images (real AdultSize goal posts)
-    - {kind: torso21, path: configs/labels/bonn_seg_val_boxes.yaml, images: ../shared/data/bonn_seg/image, name: bonn_seg_boxes}
+    - {kind: torso21, path: labels/bonn_seg_val_boxes.yaml, images: ../../shared/data/bonn_seg/image, name: bonn_seg_boxes}
     # the same on ../shared/data/frames: other teams' KidSize robots (9 frames)
-    - {kind: torso21, path: configs/labels/frames_boxes.yaml, images: ../shared/data/frames, name: frames_boxes}
+    - {kind: torso21, path: labels/frames_boxes.yaml, images: ../../shared/data/frames, name: frames_boxes}
     - {kind: synthetic, path: generate, name: synthetic_val, options: {count: 100, seed: 7, width: 640, height: 480}}
   augment:
     scale_reference: inference
@@ -112,4 +113,4 @@ train:
   grad_clip: 5.0
   ema_decay: 0.0            # run 14: an EMA (0.998) matched the raw weights at the end of the cosine schedule (HRP val AP 54.2 vs 54.5)
   bf16: auto                # bfloat16 autocast where the CPU/GPU has bf16 units (2.2x per step on AVX-512 BF16; run 12)
-  init: unified_net/weights/unified.safetensors
+  init: ../unified_net/weights/unified.safetensors

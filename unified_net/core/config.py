@@ -2,22 +2,49 @@
 
 Input: a YAML file path (+ overrides). Output: a validated `Config`. Unknown or misspelt
 keys are errors that name the key and the file.
+
+Paths (model.pretrained, train.init, data.train/val.N.path and .images; _path_places): a relative
+path in a config file is relative to that file's folder, a relative path in a `--set` override
+to the working directory (it is typed in a shell); both are made absolute when the config is
+loaded, so the resolved config a run folder keeps (config.yaml, and the config in its
+checkpoints) holds absolute paths that still hold for `--resume` from any folder. A config read
+from a checkpoint or model (validate_tree) is taken as it is: relative paths there (written
+before paths were resolved) stay relative to the working directory. Each path remembers where it
+came from (PathOrigin), so that a missing one is reported with its key, the path as given, the
+resolved path and the config file (require_path).
 """
 
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Iterator, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from unified_net.core import registry
 from unified_net.core.yaml_io import load_yaml
 
 
+@dataclass(frozen=True)
+class PathOrigin:
+    """Where a path-valued config key came from: its key (e.g. "data.train.0.path"), the path
+    as written, the file or override that wrote it, and the folder a relative one was resolved
+    against (None: taken as it is)."""
+
+    key: str
+    given: str
+    source: str
+    base: str | None
+    resolved: str
+
+
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+    # field name -> PathOrigin, for the path-valued fields set from a config (see _path_places)
+    _origins: dict[str, PathOrigin] = PrivateAttr(default_factory=dict)
 
 
 class InputSize(Strict):
@@ -54,6 +81,12 @@ class SourceConfig(Strict):
     split_seed: int = 0
     limit: int | None = Field(None, ge=1)  # use at most this many samples (smoke tests)
     options: dict[str, Any] = Field(default_factory=dict)
+
+    def path_fields(self) -> list[str]:
+        """The fields of this source that name files or folders: path (not the synthetic
+        renderer's "generate") and images when set."""
+        fields = [] if is_generated(self.kind, self.path) else ["path"]
+        return fields + (["images"] if self.images is not None else [])
 
     @classmethod
     def parse_spec(cls, spec: str) -> "SourceConfig":
@@ -171,6 +204,83 @@ class ConfigError(ValueError):
     """A config file or override that cannot be used; the message names the file and key."""
 
 
+class ConfigPathError(ConfigError, FileNotFoundError):
+    """A path named by a config that does not exist (see require_path)."""
+
+
+GENERATE = "generate"  # the synthetic source's path for scenes rendered on the fly (not a path)
+
+
+def is_generated(kind: Any, path: Any) -> bool:
+    return kind == "synthetic" and path == GENERATE
+
+
+def _path_places(tree: dict) -> Iterator[tuple[str, dict, str]]:
+    """(key, the mapping that holds it, field) of each path-valued key set in a raw config
+    tree: model.pretrained, train.init, data.train/val.N.path and .images."""
+    for section, field in (("model", "pretrained"), ("train", "init")):
+        node = tree.get(section)
+        if isinstance(node, dict) and isinstance(node.get(field), str):
+            yield f"{section}.{field}", node, field
+    data = tree.get("data")
+    for split in ("train", "val"):
+        sources = data.get(split) if isinstance(data, dict) else None
+        for i, src in enumerate(sources if isinstance(sources, list) else []):
+            if not isinstance(src, dict):
+                continue
+            for field in ("path", "images"):
+                value = src.get(field)
+                if isinstance(value, str) and not (field == "path" and is_generated(src.get("kind"), value)):
+                    yield f"data.{split}.{i}.{field}", src, field
+
+
+def resolve_paths(tree: dict, base: Path | None, source: str, origins: dict[str, PathOrigin] | None = None) -> dict[str, PathOrigin]:
+    """Make the relative paths of `tree` absolute against `base` (in place; None: leave them as
+    they are) -> key -> PathOrigin. A key already in `origins` whose value is the one resolved
+    then keeps that origin (a second pass after the overrides touches only what they set)."""
+    out = {}
+    for key, node, field in _path_places(tree):
+        value = node[field]
+        known = (origins or {}).get(key)
+        if known is not None and known.resolved == value:
+            out[key] = known
+            continue
+        relative = base is not None and not os.path.isabs(value)
+        # abspath, not resolve(): `..` is taken as written, beside the folder the user sees.
+        node[field] = os.path.abspath(os.path.join(base, value)) if relative else value
+        out[key] = PathOrigin(key, value, source, str(base) if relative else None, node[field])
+    return out
+
+
+def _attach_origins(cfg: "Config", origins: dict[str, PathOrigin]) -> None:
+    """Hand each PathOrigin to the model object that holds its field."""
+    for key, origin in origins.items():
+        parts = key.split(".")  # model.pretrained, train.init, data.train.0.path
+        owner = getattr(cfg, parts[0]) if len(parts) == 2 else getattr(cfg.data, parts[1])[int(parts[2])]
+        owner._origins[parts[-1]] = origin
+
+
+def require_path(model: Strict, field: str, what: str, error: type[Exception] = ConfigPathError) -> Path:
+    """The path in `model.<field>` (a path-valued config key) if it exists; else `error` (a
+    caller's own FileNotFoundError kind) in one line: the config file, the key, what it should be, the path as given and the resolved
+    path, e.g. "configs/x.yaml: data.train.0.path: voc data ../data/a not found (resolved
+    against the config's folder: /work/data/a)"."""
+    value = getattr(model, field)
+    path = Path(value)
+    if path.exists():
+        return path
+    origin = model._origins.get(field)
+    if origin is not None and origin.resolved != value:  # replaced in code since it was read
+        origin = None
+    if origin is not None and origin.base is not None:
+        folder = "the working directory" if origin.source == "--set" else "the config's folder"
+        where = f" (resolved against {folder}: {value})"
+    else:
+        where = "" if path.is_absolute() else f" (resolved against the working directory: {os.path.abspath(value)})"
+    named = f"{origin.source}: {origin.key}: {what} {origin.given}" if origin is not None else f"{value}: {what}"
+    raise error(f"{named} not found{where}")
+
+
 def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
     keys = dotted.split(".")
     node = tree
@@ -225,14 +335,16 @@ def _format_errors(err: ValidationError, source: str, prefix: str = "") -> str:
     return "\n  ".join([f"{source}: invalid config"] + lines)
 
 
-def validate_tree(tree: dict, source: str = "<config>", recorded: dict | None = None) -> Config:
+def validate_tree(tree: dict, source: str = "<config>", recorded: dict | None = None, origins: dict[str, PathOrigin] | None = None) -> Config:
     """Validate a plain dict as a Config, including every task's options against its type (see
     core.registry). `recorded`: an artefact's per-task metadata (its plugins' distributions),
-    named in the error when a type is not installed."""
+    named in the error when a type is not installed. `origins`: where its paths came from
+    (load_config); without them its paths are taken as they are, from `source`."""
     try:
         cfg = Config.model_validate(tree)
     except ValidationError as err:
         raise ConfigError(_format_errors(err, source)) from None
+    _attach_origins(cfg, origins if origins is not None else resolve_paths(tree, None, source))
     resolved = {}
     for name, opts in cfg.tasks.items():
         try:
@@ -251,7 +363,8 @@ def validate_tree(tree: dict, source: str = "<config>", recorded: dict | None = 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> Config:
     """Read a YAML config (safe constructors, a key given twice refused: core.yaml_io), apply
-    overrides, validate strictly."""
+    overrides, validate strictly. Relative paths of the file resolve against its folder, those
+    of the overrides against the working directory (see the module docstring)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
@@ -263,8 +376,10 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Config:
         raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}); a config is a YAML text file") from None
     if not isinstance(tree, dict):
         raise ConfigError(f"{path}: the top level must be a mapping")
+    origins = resolve_paths(tree, Path(os.path.abspath(path.parent)), str(path))
     tree = apply_overrides(tree, overrides or [])
-    return validate_tree(tree, str(path))
+    origins = resolve_paths(tree, Path.cwd(), "--set", origins)
+    return validate_tree(tree, str(path), origins=origins)
 
 
 def dump_config(cfg: Config) -> str:

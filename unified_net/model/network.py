@@ -15,7 +15,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from tasks.base import Task
 from unified_net.core import registry
-from unified_net.core.config import Config
+from unified_net.core.config import Config, require_path
 from unified_net.model.backbone import ResNet, load_pretrained
 from unified_net.model.neck import PyramidDecoder
 
@@ -48,7 +48,7 @@ def build_model(cfg: Config, tasks: dict[str, Task] | None = None, log=print) ->
     """Model from a config; loads `model.pretrained` into the backbone when set."""
     model = UnifiedNet(cfg, tasks)
     if cfg.model.pretrained:
-        report = load_pretrained(model.backbone, cfg.model.pretrained)
+        report = load_pretrained(model.backbone, require_path(cfg.model, "pretrained", "backbone weights"))
         log(f"loaded backbone weights from {cfg.model.pretrained}: {len(report['missing'])} missing, {len(report['unexpected'])} unexpected keys")
         for key in report["missing"][:10]:
             log(f"  missing: {key}")

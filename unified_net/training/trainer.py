@@ -20,7 +20,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
-from unified_net.core.config import Config, dump_config
+from unified_net.core.config import Config, dump_config, require_path
 from unified_net.core.outputs import stale_temps
 from unified_net.core.progress import progress
 from unified_net.core.sample import Sample
@@ -134,8 +134,6 @@ def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
     loader stops when more than max_bad_fraction of a source is bad."""
     sources = []
     for spec in specs:
-        if not Path(spec.path).exists() and spec.kind != "synthetic":
-            raise TrainingError(f"data source {spec.kind}:{spec.path}: path not found")
         samples = load_source(spec, max_bad_fraction=max_bad_fraction)
         if len(samples) == 0:
             raise TrainingError(f"data source {spec.kind}:{spec.path} (split {spec.split}) has no usable samples")
@@ -185,7 +183,7 @@ class Trainer:
         self.tasks = build_tasks(cfg)
         self.model = build_model(cfg, self.tasks, log=log if rank == 0 else (lambda *_: None)).to(self.device)
         if t.init:
-            report = load_init_weights(self.model, t.init, t.init_fresh)
+            report = load_init_weights(self.model, require_path(t, "init", "weights to start from"), t.init_fresh)
             if rank == 0:
                 kept = {k: len(v) for k, v in report.items() if k != "loaded" and v}
                 log(f"initialised {len(report['loaded'])} tensors from {t.init}" + (f"; kept fresh: {kept} (e.g. {(report['fresh'] + report['missing'] + report['mismatched'])[:3]})" if kept else ""))

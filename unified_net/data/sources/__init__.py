@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from unified_net.core.config import SourceConfig
+from unified_net.core.config import SourceConfig, require_path
 from unified_net.data.sources.coco_keypoints import load_coco_keypoints
 from unified_net.data.sources.common import DataError, DataNotFoundError, SampleList, source_name
 from unified_net.data.sources.images import load_images
@@ -45,8 +45,11 @@ LOADERS: dict[str, Callable[..., SampleList]] = {
 
 
 def load_source(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
-    """Dispatch on cfg.kind; returns the samples (with `.skipped`, the bad files left out)."""
+    """Dispatch on cfg.kind; returns the samples (with `.skipped`, the bad files left out). A
+    missing path or image folder is a DataNotFoundError naming the config key and file."""
     loader = LOADERS.get(cfg.kind)
     if loader is None:
         raise DataError(f"source {cfg.path}: unknown kind {cfg.kind!r}; known kinds: {', '.join(sorted(LOADERS))}")
+    for field in cfg.path_fields():
+        require_path(cfg, field, f"{cfg.kind} data" if field == "path" else "image folder", DataNotFoundError)
     return loader(cfg, progress=progress, max_bad_fraction=max_bad_fraction)

@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 class YoloOptions(Options):
     names: str | None = None  # names file (.names/.txt lines or YAML); None: found beside the data
     class_map: dict[str, str | None] | None = None  # source class -> detection class; None: same names
-    root: str | None = None  # folder that list-file entries are relative to; None: the list's folder
+    root: str | None = None  # folder that list-file entries are relative to (itself relative to the list's folder); None: the list's folder
     seg_dir: str | None = None  # masks NAME.png; None: yoeo_segmentations/ or segmentations/ if present
     seg_map: dict[int, str | None] = {0: "background", 1: "lines", 2: "field"}  # mask value -> class
     group_by: Literal["auto", "file", "folder"] = "auto"  # auto: folder when images lie in sub-folders
@@ -143,7 +143,7 @@ def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float 
     opts = parse_options(YoloOptions, cfg)
     path = existing(cfg.path, "YOLO data (a folder or a list .txt)")
     if path.is_file():
-        root = Path(opts.root) if opts.root else path.parent
+        root = path.parent / opts.root if opts.root else path.parent  # an absolute root is kept
         data_dir = path.parent
         images = [_resolve_listed(e.strip(), root, data_dir) for e in path.read_text().splitlines() if e.strip()]
         if not images:
