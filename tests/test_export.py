@@ -255,8 +255,12 @@ def test_export_cli_with_int8(tiny, tmp_path, capsys):
     args = parser.parse_args(["--checkpoint", str(ckpt), "--out", str(out), "--height", "96", "--width", "128", "--int8", "--calib", str(folder),
                               "--calib", "synthetic:generate", "--calib-frames", "10", "--compare", "synthetic:generate", "--compare-limit", "3"])
     assert export_cli.run(args) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "calibrated on 10 frames; in float: decoder.conv3, decoder.lat2" in text  # 5 from each --calib; the default float convs
+    # The long steps report as plain lines (stderr is not a terminal here): every calibration pass, both comparison passes.
+    for line in ("int8 calibration: 50/50 (100 %) frame", "int8 compare: FP32: 3/3 (100 %) img", "int8 compare: INT8: 3/3 (100 %) img"):
+        assert line in captured.err, captured.err
     assert "INT8 vs FP32 on 3 labelled images (synthetic:generate)" in text and "pose AP" in text and "F1 ball" in text
     assert read_metadata(out)["input"]["height"] == 96
     _, loaded, _ = load_runner(export_cli.int8_path(out))
@@ -276,3 +280,22 @@ def test_export_cli_errors(tmp_path):
         OnnxRunner(bad)
     with pytest.raises(CheckpointError, match="unknown model file type"):
         load_runner(tmp_path / "model.bin")
+
+
+def test_calibration_takes_exactly_calib_frames_shared_over_the_sources(tmp_path):
+    """--calib-frames N is N frames: equal shares, a short source's rest taken by the sources
+    after it, and no source past the count read (16 over 11 sources gave 18 before)."""
+    from unified_net.export.quantize import calibration_frames
+
+    folders = []
+    for n_images, name in ((1, "one"), (9, "nine"), (9, "nine_b")):
+        folder = tmp_path / name
+        folder.mkdir()
+        for i, s in enumerate(make_toy_samples(n_images, seed=3)):
+            cv2.imwrite(str(folder / f"{i:02d}.png"), s.image)
+        folders.append(str(folder))
+    ids = [f.image_id for f in calibration_frames(folders, (64, 64), 9)]
+    assert len(ids) == 9  # 1 (all it has) + 4 + 4
+    assert len(calibration_frames(folders, (64, 64), 2)) == 2  # 1 + 1, the third folder not needed
+    assert len(calibration_frames(folders[1:] * 6, (64, 64), 16)) == 16  # 12 sources: 2 x 4 + 1 x 8
+    assert len(calibration_frames(folders, (64, 64), 100)) == 19  # all there is

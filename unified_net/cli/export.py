@@ -40,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the metrics within a point of FP32 (README); 'none': every layer INT8",
     )
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars for the INT8 calibration and comparison")
 
 
 def int8_path(out: Path) -> Path:
@@ -96,9 +97,9 @@ def run(args: argparse.Namespace) -> int:
 
         frames, samples, where = data
         float_modules = None if args.int8_float is None else [m for m in args.int8_float if m != "none"]
-        q = quantize_int8(out, int8_path(out), frames, float_modules=float_modules)
+        q = quantize_int8(out, int8_path(out), frames, float_modules=float_modules, progress=not args.no_progress)
         kept = read_metadata(q).get("float_modules") or []
         print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames; in float: {', '.join(kept) if kept else 'no module'})")
-        for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where).lines():
+        for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where, progress=not args.no_progress).lines():
             print(line)
     return 0

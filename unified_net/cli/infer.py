@@ -107,7 +107,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         if "mcap_out" in partial:
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
-                               locate=projector.locate if projector else None)
+                               locate=projector.locate if projector else None, total=source.frame_total())
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)
     summary.notes[:0] = source.notes

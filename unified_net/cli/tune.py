@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
     samples = load_samples(sources, progress=not args.no_progress)
     where = ", ".join(s.path for s in sources)
-    chosen, report = choose_operating_points(runner, cfg.tasks, samples, short_side, where)
+    chosen, report = choose_operating_points(runner, cfg.tasks, samples, short_side, where, progress=not args.no_progress)
     print("\n".join(report))
     if not chosen:
         raise ValueError(f"{where}: labels neither detections nor poses; no operating point to choose")

@@ -64,9 +64,12 @@ class PlainProgress:
         self.close()
 
 
-def progress(desc: str, total: int | None = None, enabled: bool = True, initial: int = 0, unit: str = "it", stream: IO | None = None, every_s: float = 30.0):
-    """A bar on a terminal, periodic lines elsewhere, nothing when not `enabled`."""
+def progress(desc: str, total: int | None = None, enabled: bool = True, initial: int = 0, unit: str = "it", stream: IO | None = None, every_s: float = 30.0,
+             leave: bool = True):
+    """A bar on a terminal, periodic lines elsewhere, nothing when not `enabled`. `leave`:
+    False for a step inside another (validation inside training), whose bar is cleared at
+    its end on a terminal; the plain lines stay in a log either way."""
     stream = stream or sys.stderr
     if not enabled or getattr(stream, "isatty", lambda: False)():  # tqdm's own disabled bar is the no-op one
-        return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=stream, dynamic_ncols=True, disable=not enabled)
+        return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=stream, dynamic_ncols=True, disable=not enabled, leave=leave)
     return PlainProgress(desc, total, initial, unit, every_s, stream)

@@ -20,10 +20,12 @@ from unified_net.decode.parser import FrameParser
 from unified_net.evaluation.run import evaluate_samples
 
 
-def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation") -> tuple[dict[str, dict], list[str]]:
-    """-> ({task: chosen options}, report lines). Tasks the data does not label are left out."""
+def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation",
+                            progress: bool = False) -> tuple[dict[str, dict], list[str]]:
+    """-> ({task: chosen options}, report lines). Tasks the data does not label are left out.
+    `progress`: a bar over the network pass (the sweeps after it decode cached maps)."""
     cache: dict[int, dict[str, np.ndarray]] = {}
-    baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache)
+    baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache, progress=progress, desc="tune: network pass")
     chosen: dict[str, dict] = {}
     report: list[str] = []
     for task in FrameParser(task_options).tasks:

@@ -13,12 +13,12 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from tqdm import tqdm
 
 from tasks.base import Task
 from unified_net.core import registry
 from unified_net.core.config import SourceConfig
 from unified_net.core.preprocess import Letterbox, prepare
+from unified_net.core.progress import progress as progress_bar
 from unified_net.core.sample import Sample
 from unified_net.data.sources import load_source
 from unified_net.decode.parser import FrameParser
@@ -47,32 +47,36 @@ def evaluate_samples(
     progress: bool = False,
     cache: dict[int, tuple[dict[str, np.ndarray], Letterbox]] | None = None,
     only: Sequence[str] | None = None,
+    desc: str = "eval",
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
     Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
     index -> raw maps and letterbox) keeps the network's outputs, so that decoding options can be swept
-    without running the network again; `only` restricts the evaluation to some tasks."""
+    without running the network again; `only` restricts the evaluation to some tasks.
+    `progress`: a bar named `desc` over the samples (plain lines in a log: core.progress)."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
     tasks = tasks_to_evaluate(FrameParser(task_options), samples, where, only)
     parser = FrameParser({t.name: t.evaluation_options() for t in tasks})
     evaluators = {t.name: t.evaluator() for t in tasks}
     counted = 0
-    for index, sample in enumerate(tqdm(samples, desc="eval", disable=not progress, dynamic_ncols=True)):
-        wanted = [t.name for t in parser.tasks if t.is_labelled(sample)]
-        if not wanted:
-            continue
-        if cache is not None and index in cache:
-            outputs, lb = cache[index]  # a sweep over decoding options: no network, no resize
-        else:
-            batch, lb = prepare(sample.image, short_side=test_short_side)
-            outputs = runner(batch)
-            if cache is not None:
-                cache[index] = (outputs, lb)
-        (frame,) = parser.parse(outputs, [lb], image_ids=[sample.image_id])
-        counted += 1
-        for name in wanted:
-            evaluators[name].add(sample, frame, lb)
+    with progress_bar(desc, total=len(samples), enabled=progress, unit="img", leave=False) as bar:
+        for index, sample in enumerate(samples):
+            bar.update(1)
+            wanted = [t.name for t in parser.tasks if t.is_labelled(sample)]
+            if not wanted:
+                continue
+            if cache is not None and index in cache:
+                outputs, lb = cache[index]  # a sweep over decoding options: no network, no resize
+            else:
+                batch, lb = prepare(sample.image, short_side=test_short_side)
+                outputs = runner(batch)
+                if cache is not None:
+                    cache[index] = (outputs, lb)
+            (frame,) = parser.parse(outputs, [lb], image_ids=[sample.image_id])
+            counted += 1
+            for name in wanted:
+                evaluators[name].add(sample, frame, lb)
     result: dict = {name: e.result() for name, e in evaluators.items()}
     result["num_images"] = counted
     return result

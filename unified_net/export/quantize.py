@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +22,7 @@ import numpy as np
 from unified_net.core.config import Config, SourceConfig
 from unified_net.core.outputs import staged
 from unified_net.core.preprocess import Letterbox, prepare
+from unified_net.core.progress import progress as progress_bar
 
 
 class QuantizeError(ValueError):
@@ -74,20 +75,23 @@ def _label(source: str | SourceConfig) -> str:
 
 def calibration_frames(sources: Sequence[str | SourceConfig] | str, hw: tuple[int, int], limit: int = 128) -> list[CalibrationFrame]:
     """Up to `limit` frames letterboxed to `hw` = (H, W) and normalised like the runners, an
-    equal share from each source (the first frames of each; a source with fewer gives what it has)."""
+    equal share from each source (the first frames of each; a source with fewer gives what it
+    has, and the sources after it share the rest), so exactly `limit` where the data has them."""
     sources = [sources] if isinstance(sources, (str, SourceConfig)) else list(sources)
     if not sources:
         raise QuantizeError("no calibration sources given")
-    share = math.ceil(limit / len(sources))
-    resolved = [as_source(s, share) for s in sources]  # every spec checked before any frame is read
+    resolved = [as_source(s, math.ceil(limit / len(sources))) for s in sources]  # every spec checked before any frame is read
     frames = []
-    for source in resolved:
+    for i, source in enumerate(resolved):
+        share = -(-(limit - len(frames)) // (len(resolved) - i))  # an equal share of what is left (rounded up)
+        if share == 0:  # more sources than frames: the last ones are not needed
+            break
         got = 0
         for image_id, image, sample in _iter_images(source, share):
             batch, lb = prepare(image, net_hw=hw)
             frames.append(CalibrationFrame(image_id, batch, lb, sample))
             got += 1
-            if got >= share or len(frames) >= limit:
+            if got >= share:
                 break
         if got == 0:
             raise QuantizeError(f"{_label(source)}: no usable frames for calibration")
@@ -111,9 +115,9 @@ def _reader(frames: list[CalibrationFrame], input_name: str):
     return FrameReader()
 
 
-def channel_min_max(model, frames: list[CalibrationFrame], names: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def channel_min_max(model, frames: list[CalibrationFrame], names: Sequence[str], tick: Callable[[int], object] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """An ONNX model (ModelProto), frames and names of its 4-D tensors -> per tensor the per-channel
-    minima and maxima over the frames (FP32)."""
+    minima and maxima over the frames (FP32); tick(1) after each frame (a progress bar's update)."""
     import onnx
     import onnxruntime as ort
 
@@ -128,17 +132,22 @@ def channel_min_max(model, frames: list[CalibrationFrame], names: Sequence[str])
             if value.ndim == 4:
                 lo, hi = value.min(axis=(0, 2, 3)), value.max(axis=(0, 2, 3))
                 ranges[name] = (lo, hi) if name not in ranges else (np.minimum(ranges[name][0], lo), np.maximum(ranges[name][1], hi))
+        if tick is not None:
+            tick(1)
     return ranges
 
 
-def concat_channel_ranges(model, frames: list[CalibrationFrame]) -> dict[str, np.ndarray]:
+def concat_channel_ranges(model, frames: list[CalibrationFrame], tick: Callable[[int], object] | None = None) -> dict[str, np.ndarray]:
     """An ONNX model (ModelProto) and frames -> per channel max |value| of every channel Concat's
     output over the frames (FP32), for int8_graph.equalize_concats."""
     outputs = {o.name for o in model.graph.output}
     names = [n.output[0] for n in model.graph.node if n.op_type == "Concat" and n.output[0] not in outputs]
-    return {k: np.maximum(-lo, hi) for k, (lo, hi) in channel_min_max(model, frames, names).items()}
+    return {k: np.maximum(-lo, hi) for k, (lo, hi) in channel_min_max(model, frames, names, tick).items()}
 
 
+# Passes over the calibration frames in quantize_int8 (int8_ready_graph's four range probes, then
+# ONNX Runtime's calibration), for the progress total.
+CALIBRATION_PASSES = 5
 CALIBRATION_CHUNK = 8  # frames per calibration pass: ORT holds all their intermediate tensors (tens of MB each)
 # The ops quantized (a BatchNormalization left standing, before a ReLU, not foldable, stays FP32).
 OP_TYPES = ["Conv", "Add", "Concat", "Resize", "MaxPool", "Relu", "Pad"]
@@ -216,7 +225,7 @@ def module_float_nodes(model, prefixes: Sequence[str]) -> list[str]:
     return names
 
 
-def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, list[str], list[str]]:
+def int8_ready_graph(model, frames: list[CalibrationFrame], tick: Callable[[int], object] | None = None) -> tuple[object, list[str], list[str]]:
     """An FP32 ONNX model (ModelProto, changed in place) and calibration frames -> (the same function
     as a graph that quantizes well, the head output tensors whose calibrated range is to be [-1, 1],
     the nodes to leave in float between them and the graph outputs). The rewrites are exact in
@@ -227,21 +236,21 @@ def int8_ready_graph(model, frames: list[CalibrationFrame]) -> tuple[object, lis
     model = g.pad_convs_for_int8(model)[0]
     # The decoder concats' channels on one scale: their widest channels reach 50x the median on
     # real frames, which a per-tensor uint8 scale cannot hold beside the rest.
-    model = g.equalize_concats(model, concat_channel_ranges(model, frames))[0]
+    model = g.equalize_concats(model, concat_channel_ranges(model, frames, tick))[0]
     # The shared decoder output cut to what the heads' BN -> ReLU can see, each channel on one
     # scale: the pose head's BN keeps the top twentieth of a channel's range.
     concats = [n.output[0] for n in model.graph.node if n.op_type == "Concat"]
-    model = g.clip_head_inputs(model, channel_min_max(model, frames, concats))[0]
+    model = g.clip_head_inputs(model, channel_min_max(model, frames, concats, tick))[0]
     # The heads' BN -> ReLU outputs, the output convs' inputs, on one scale per channel.
     # (only the ReLUs after a depthwise conv are probed: the backbone's would cost a pass over every activation)
     producer = {o: n for n in model.graph.node for o in n.output}
     relus = [n.output[0] for n in model.graph.node if n.op_type == "Relu" and getattr(producer.get(n.input[0]), "op_type", None) == "Conv"
              and any(a.name == "group" and a.i > 1 for a in producer[n.input[0]].attribute)]
-    model = g.equalize_depthwise_relus(model, channel_min_max(model, frames, relus))[0]
+    model = g.equalize_depthwise_relus(model, channel_min_max(model, frames, relus, tick))[0]
     # Each head output conv's channels on [-1, 1] (a float Mul and Add after it): limb maps of
     # 0..1 beside keypoint logits of -24..6 got 9 levels of the shared scale.
     heads_out = g.output_conv_tensors(model)
-    return g.normalize_output_convs(model, channel_min_max(model, frames, list(heads_out)))
+    return g.normalize_output_convs(model, channel_min_max(model, frames, list(heads_out), tick))
 
 
 def default_float_modules(model) -> list[str]:
@@ -252,11 +261,12 @@ def default_float_modules(model) -> list[str]:
     return list(DEFAULT_FLOAT_MODULES) if found else []
 
 
-def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] | None = None) -> Path:
+def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[CalibrationFrame], log=print, float_modules: Sequence[str] | None = None, progress: bool = False) -> Path:
     """Static QDQ quantization calibrated (min/max) on `frames` of the graph int8_ready_graph makes,
     the bilinear resizes in uint8 (int8_graph), the concats still mixing ranges in float
     (mixed_range_concats), and the nodes of `float_modules` (module_float_nodes, e.g. ["decoder",
-    "heads"]; None: default_float_modules, () for none) in float; metadata copied, graph "int8"."""
+    "heads"]; None: default_float_modules, () for none) in float; metadata copied, graph "int8".
+    `progress`: one bar over the CALIBRATION_PASSES passes over the frames."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.calibrate import TensorData, create_calibrator, save_tensors_data
@@ -271,7 +281,8 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
     props[METADATA_PREFIX + "graph"] = json.dumps("int8")
     props[METADATA_PREFIX + "calibration_frames"] = json.dumps(len(frames))
     props[METADATA_PREFIX + "float_modules"] = json.dumps(float_modules)
-    with staged(out) as final, tempfile.TemporaryDirectory() as tmp:
+    bar = progress_bar("int8 calibration", total=CALIBRATION_PASSES * len(frames), enabled=progress, unit="frame")
+    with staged(out) as final, tempfile.TemporaryDirectory() as tmp, bar:
         # Shape inference + ORT's own graph clean-up first, as onnxruntime recommends.
         from onnxruntime.quantization.shape_inference import quant_pre_process
 
@@ -284,13 +295,14 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
         from unified_net.export.int8_graph import integer_resizes
 
         padded = Path(tmp) / "padded.onnx"
-        padded_model, unit_outputs, output_side = int8_ready_graph(onnx.load(str(pre)), frames)
+        padded_model, unit_outputs, output_side = int8_ready_graph(onnx.load(str(pre)), frames, bar.update)
         onnx.save(padded_model, str(padded))
         # Calibrate once, choose the float nodes from the ranges, quantize with those ranges.
         method = CalibrationMethod.MinMax
         calibrator = create_calibrator(padded, OP_TYPES, augmented_model_path=str(Path(tmp) / "augmented.onnx"), calibrate_method=method)
         for start in range(0, len(frames), CALIBRATION_CHUNK):  # ORT keeps every tensor of the frames of one call
             calibrator.collect_data(_reader(frames[start : start + CALIBRATION_CHUNK], input_name))
+            bar.update(len(frames[start : start + CALIBRATION_CHUNK]))
         ranges = calibrator.compute_data()
         del calibrator
         for name in (n for n in unit_outputs if n in ranges):  # they saturate outside [-1, 1] (sigmoid floor)
@@ -340,12 +352,13 @@ class Comparison:
         return out
 
 
-def compare_int8(fp32_runner, int8_runner, samples: Sequence, cfg: Config, where: str = "comparison data") -> Comparison:
+def compare_int8(fp32_runner, int8_runner, samples: Sequence, cfg: Config, where: str = "comparison data", progress: bool = False) -> Comparison:
     """Evaluate both runners on the labelled `samples` as `unified-net eval` does (test size
-    cfg.model.input.test_short_side) -> a Comparison of their headline numbers."""
+    cfg.model.input.test_short_side) -> a Comparison of their headline numbers; `progress`: a
+    bar for each pass."""
     from unified_net.evaluation.run import evaluate_samples, headline_numbers
 
     size = cfg.model.input.test_short_side
-    a, b = (evaluate_samples(r, cfg.tasks, samples, size, where) for r in (fp32_runner, int8_runner))
+    a, b = (evaluate_samples(r, cfg.tasks, samples, size, where, progress, desc=f"int8 compare: {name}") for name, r in (("FP32", fp32_runner), ("INT8", int8_runner)))
     ha, hb = headline_numbers(a, cfg.tasks), headline_numbers(b, cfg.tasks)
     return Comparison(a["num_images"], where, {k: (ha[k], hb[k]) for k in ha if k in hb})

@@ -201,6 +201,27 @@ class ImageSource:
             return [DEFAULT_TOPIC]
         return self.log.requested or self.log.image_topics()
 
+    def frame_total(self) -> int | None:
+        """How many frames iterating will yield, where known without reading them (for a
+        progress total): a folder's images, a log's messages on the image topics when the log
+        states its counts (as `info` prints them), a video's frame count; None with a
+        --start/--end window or where not known."""
+        if self._start_ns is not None or self._end_ns is not None:
+            return None
+        if self.kind == "folder":
+            counts = [len(self._files)]
+        elif self.kind == "video":
+            cap = cv2.VideoCapture(str(self.path))
+            frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+            cap.release()
+            counts = [frames] if frames > 0 else None  # some containers do not state it
+        else:
+            known = self.log.message_counts()
+            counts = [known.get(t, 0) for t in self.topics] if known is not None and self.log.complete else None
+        if counts is None:
+            return None
+        return sum(-(-n // self.every) for n in counts)  # every Nth frame of each topic, from its first
+
     def _in_window(self, offset_ns: int) -> bool:
         return (self._start_ns is None or offset_ns >= self._start_ns) and (self._end_ns is None or offset_ns <= self._end_ns)
 

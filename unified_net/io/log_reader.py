@@ -199,6 +199,11 @@ class LogReader:
         """Messages of `topics` (None = every topic) in log-time order."""
         raise NotImplementedError
 
+    def message_counts(self) -> dict[str, int] | None:
+        """Topic -> message count where the log states it without being read (an MCAP summary's
+        statistics, a bag's index); None where only a full pass would tell."""
+        return None
+
     def image_topics(self) -> list[str]:
         """The image topics known so far (all of them once the channels are complete)."""
         return sorted(t for t, s in self.channels.items() if s in IMAGE_SCHEMAS)

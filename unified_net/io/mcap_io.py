@@ -320,6 +320,16 @@ class McapImageReader(LogReader):
             if check:
                 self.check_topics()
 
+    def message_counts(self) -> dict[str, int] | None:
+        stats = self._summary.statistics if self._summary is not None else None
+        if stats is None:
+            return None
+        counts: dict[str, int] = {}
+        for channel_id, n in stats.channel_message_counts.items():
+            topic = self._summary.channels[channel_id].topic
+            counts[topic] = counts.get(topic, 0) + n
+        return counts
+
     def _read_summary(self):
         with open(self.path, "rb") as f:
             try:

@@ -49,6 +49,12 @@ class RosbagsReader(LogReader):
         self._store = _typestore()
         with self._open() as reader:
             self.channels = {c.topic: c.msgtype for c in reader.connections}
+            self._counts: dict[str, int] = {}
+            for c in reader.connections:  # the bag's own index: no message read
+                self._counts[c.topic] = self._counts.get(c.topic, 0) + c.msgcount
+
+    def message_counts(self) -> dict[str, int] | None:
+        return dict(self._counts)
 
     @contextmanager
     def _open(self):
@@ -100,6 +106,16 @@ class McapFolderReader(LogReader):
         self.complete = all(p.complete for p in self.parts)
         for p in self.parts:
             self.channels.update(p.channels)
+
+    def message_counts(self) -> dict[str, int] | None:
+        parts = [p.message_counts() for p in self.parts]
+        if any(c is None for c in parts):
+            return None
+        counts: dict[str, int] = {}
+        for part in parts:
+            for topic, n in part.items():
+                counts[topic] = counts.get(topic, 0) + n
+        return counts
 
     def _records(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
         lost = []

@@ -22,9 +22,9 @@ from typing import Protocol
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from unified_net.core.preprocess import Letterbox, fit_size, prepare
+from unified_net.core.progress import progress
 from unified_net.core.results import Frame
 from unified_net.io.image_sources import SourceFrame
 
@@ -144,7 +144,9 @@ class Pipeline:
     it runs. None picks by the spare cores (overlaps_network). locate(source, frame) -> frame
     adds ground positions after parsing (geometry.GroundProjector.locate; counted in "parse").
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
-    be written, and `run` returns with `interrupted` set; the caller closes the writers."""
+    be written, and `run` returns with `interrupted` set; the caller closes the writers.
+    progress / total: a bar (plain lines in a log) over the frames, towards `total` when the
+    source knows it (ImageSource.frame_total)."""
 
     def __init__(
         self,
@@ -158,9 +160,11 @@ class Pipeline:
         queue_size: int = 4,
         overlap: bool | None = None,
         locate: Callable | None = None,
+        total: int | None = None,
     ):
         self.source_iter, self.runner, self.parser, self.writers = source_iter, runner, parser, writers
         self.short_side, self.progress, self.on_frame, self.locate = short_side, progress, on_frame, locate
+        self.total = total
         self.overlap = overlaps_network(runner) if overlap is None else overlap
         self.summary = Summary()
         self.stop = threading.Event()
@@ -207,7 +211,7 @@ class Pipeline:
         return sf, x, lb, {"decode": sf.decode_ms, "preprocess": (time.perf_counter() - t0) * 1e3}
 
     # -- the network (calling thread) ----------------------------------------------------------
-    def run_network(self, bar: tqdm) -> None:
+    def run_network(self, bar) -> None:
         """Prepared frames from `inputs` through the runner into `outputs`, until the reader
         is done or `stop` is set; the reader's error is raised here."""
         n = 0
@@ -288,7 +292,7 @@ class Pipeline:
         start = time.perf_counter()
         producer.start()
         consumer.start()
-        bar = tqdm(unit="frame", desc="infer", disable=None if self.progress else True, dynamic_ncols=True)
+        bar = progress("infer", total=self.total, enabled=self.progress, unit="frame")
         try:
             self.run_network(bar)
         except KeyboardInterrupt:

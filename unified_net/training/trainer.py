@@ -403,12 +403,14 @@ class Trainer:
         n = 0
         part = torch.utils.data.Subset(self.val_set, range(self.rank, len(self.val_set), self.world))
         loader = torch.utils.data.DataLoader(part, batch_size=self.local_batch, collate_fn=collate, num_workers=self.cfg.train.num_workers)
-        for images, targets in loader:
-            images, targets = self.to_device(images, targets)
-            _, logged, _ = compute_losses(model(images), targets, self.tasks)
-            for k, v in logged.items():
-                sums[k] = sums.get(k, 0.0) + v * len(images)
-            n += len(images)
+        with progress("validation losses", total=len(loader), enabled=self.progress and self.rank == 0, unit="batch", leave=False) as bar:
+            for images, targets in loader:
+                images, targets = self.to_device(images, targets)
+                _, logged, _ = compute_losses(model(images), targets, self.tasks)
+                for k, v in logged.items():
+                    sums[k] = sums.get(k, 0.0) + v * len(images)
+                n += len(images)
+                bar.update(1)
         keys = sorted(sums)
         totals = all_reduce_sum(torch.tensor([sums[k] for k in keys] + [n], dtype=torch.float64))
         metrics = {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
@@ -423,7 +425,7 @@ class Trainer:
         samples at the test size, through the same parser as inference: "val.<task>.<metric>"."""
         samples = [s for source in self.val_sources for s in source]
         runner = TorchRunner(self.eval_model, channels_last=self.cfg.train.channels_last, device=self.device)
-        result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation")
+        result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation", progress=self.progress, desc="validation metrics")
         flat: dict[str, float] = {}
 
         def walk(prefix: str, node) -> None:
