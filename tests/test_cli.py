@@ -24,6 +24,8 @@ def test_console_help_runs():
     out = subprocess.run([sys.executable, "-m", "unified_net", "--help"], capture_output=True, text=True, check=True).stdout
     for command in SUBCOMMANDS:
         assert command in out
+    infer_row = " ".join(out.split()).split(" infer ")[1]
+    assert infer_row.startswith("run the network on a log (MCAP, rosbag2 folder, .db3 bag), image folder or video")
 
 
 def test_train_command_writes_checkpoints_and_resolved_config(tmp_path, repo_root, capsys):

@@ -29,7 +29,7 @@ def test_default_model_on_the_sample_log(repo_root, tmp_path):
     frames = [json.loads(line) for line in jsonl.read_text().splitlines()]
     assert len(frames) == 9
     # A trained model finds the field in a match recording and draws a boundary.
-    assert all(f["segmentation_share"][1] > 0.2 for f in frames)
+    assert all(f["segmentation_share"]["field"] > 0.2 for f in frames)
     assert sum(len(f.get("field_boundary", [])) > 0 for f in frames) >= 7
     assert sum(len(f["detections"]) for f in frames) > 0
     # The log carries CameraInfo and TF: robots found land near a robot of the ground truth

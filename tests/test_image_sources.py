@@ -57,6 +57,15 @@ def test_training_and_inference_list_the_same_image_files(tmp_path, shared_data)
     assert [s.image_id for s in load_source(SourceConfig(kind="images", path=str(tmp_path)), progress=False)] == names
 
 
+def test_an_image_folder_plays_in_natural_order(tmp_path, shared_data):
+    image = cv2.imread(str(shared_data / "frames" / "frame0256.jpg"))
+    names = ["1.jpg", "2.jpg", "10.jpg", "10_x.jpg", "11.jpg", "frame2.jpg", "frame10.jpg"]
+    for name in names:
+        assert cv2.imwrite(str(tmp_path / name), image)
+    assert [f.image_id for f in ImageSource(tmp_path)] == names  # not 1, 10, 10_x, 11, 2
+    assert ImageSource(tmp_path, every=3).frame_total() == 3  # the progress total: 1, 10_x, frame10
+
+
 def test_video_source_with_window_and_every(tmp_path, shared_data):
     path = tmp_path / "clip.avi"
     base = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame0256.jpg")), (160, 96))

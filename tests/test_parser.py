@@ -160,7 +160,9 @@ def test_results_are_kept_per_task_and_a_json_key_belongs_to_one_task(monkeypatc
     assert len(frame.results["robot_pose"].robots) == 2 and frame.results["field_lines"].labels.shape == (240, 320)
 
     line = json.loads(json.dumps(frame.to_dict()))
-    assert len(line["detections"]) == 3 and len(line["robots"]) == 2 and "segmentation_share" in line
+    assert len(line["detections"]) == 3 and len(line["robots"]) == 2
+    shares = line["segmentation_share"]  # by class name, every class (one absent from the image at 0)
+    assert list(shares) == list(frame.results["field_lines"].classes) and sum(shares.values()) == pytest.approx(1, abs=1e-3)
     for task in parser.tasks[:2]:
         monkeypatch.setattr(task, "decode", lambda maps, lb, key=f"marks_{task.name}": _Marks(key))
     line = parser.parse(outputs, [lb])[0].to_dict()

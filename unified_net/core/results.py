@@ -108,7 +108,7 @@ class RobotPoses:
 class Segmentation:
     """A segmentation task's result. labels: (height, width) uint8 class ids (indices into
     `classes`); boundary: (N, 2) float32 polyline (x, y), the topmost field pixel per column, or
-    None. JSON: "segmentation_share" (pixel share per class id) and "field_boundary"."""
+    None. JSON: "segmentation_share" (class name -> pixel share, every class) and "field_boundary"."""
 
     labels: np.ndarray
     boundary: np.ndarray | None = None
@@ -118,8 +118,8 @@ class Segmentation:
         return ("segmentation_share", "field_boundary", "segmentation")
 
     def to_json(self, include_labels: bool = False) -> dict[str, Any]:
-        counts = np.bincount(self.labels.ravel(), minlength=1) / max(1, self.labels.size)
-        d: dict[str, Any] = {"segmentation_share": [round(float(c), 4) for c in counts]}
+        counts = np.bincount(self.labels.ravel(), minlength=len(self.classes)) / max(1, self.labels.size)
+        d: dict[str, Any] = {"segmentation_share": {name: round(float(c), 4) for name, c in zip(self.classes, counts)}}
         if include_labels:
             d["segmentation"] = self.labels.tolist()
         if self.boundary is not None:

@@ -10,6 +10,7 @@ compressed (so that outputs can keep the camera's own JPEG instead of re-encodin
 
 from __future__ import annotations
 
+import re
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
@@ -142,6 +143,13 @@ def decode_message(msg: ImageMessage, index: int, short_side: int | None = None)
     return frame
 
 
+def natural_key(name: str) -> tuple[list, str]:
+    """A file name -> its sort key in natural order: runs of digits compare as numbers, so
+    frames play 1, 2, 10, 10_x, 11 (not 1, 10, 10_x, 11, 2); the name itself breaks ties (01, 1)."""
+    # re.split with a group alternates text and digits, text first: the types line up.
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)], name
+
+
 class ImageSource:
     """Iterable of SourceFrame over a log (MCAP, rosbag2 folder, .db3), an image folder or a video file.
 
@@ -178,7 +186,7 @@ class ImageSource:
             self.log = open_log(self.path, topics)
         elif self.path.is_dir():
             self.kind = "folder"
-            self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+            self._files = sorted((p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()), key=lambda p: natural_key(p.name))
             if not self._files:
                 bags = sorted(p.name for p in self.path.iterdir() if p.suffix.lower() in LOG_SUFFIXES)
                 hint = f"; it holds {', '.join(bags)} but no metadata.yaml (not a rosbag2 folder): pass the file instead" if bags else ""
