@@ -21,7 +21,7 @@ import torch
 import torch.distributed as dist
 
 from tasks.base import describe_unread, unread_labels
-from unified_net.core.config import Config, dump_config
+from unified_net.core.config import Config, dump_config, require_path
 from unified_net.core.outputs import stale_temps
 from unified_net.core.progress import progress
 from unified_net.core.sample import Sample
@@ -135,8 +135,6 @@ def load_sources(specs, max_bad_fraction: float, log) -> list[Sequence[Sample]]:
     loader stops when more than max_bad_fraction of a source is bad."""
     sources = []
     for spec in specs:
-        if not Path(spec.path).exists() and spec.kind != "synthetic":
-            raise TrainingError(f"data source {spec.kind}:{spec.path}: path not found")
         samples = load_source(spec, max_bad_fraction=max_bad_fraction)
         if len(samples) == 0:
             raise TrainingError(f"data source {spec.kind}:{spec.path} (split {spec.split}) has no usable samples")
@@ -196,7 +194,7 @@ class Trainer:
         self.tasks = build_tasks(cfg)
         self.model = build_model(cfg, self.tasks, log=log if rank == 0 else (lambda *_: None)).to(self.device)
         if t.init:
-            report = load_init_weights(self.model, t.init, t.init_fresh)
+            report = load_init_weights(self.model, require_path(t, "init", "weights to start from"), t.init_fresh)
             if rank == 0:
                 kept = {k: len(v) for k, v in report.items() if k != "loaded" and v}
                 log(f"initialised {len(report['loaded'])} tensors from {t.init}" + (f"; kept fresh: {kept} (e.g. {(report['fresh'] + report['missing'] + report['mismatched'])[:3]})" if kept else ""))
@@ -419,12 +417,14 @@ class Trainer:
         n = 0
         part = torch.utils.data.Subset(self.val_set, range(self.rank, len(self.val_set), self.world))
         loader = torch.utils.data.DataLoader(part, batch_size=self.local_batch, collate_fn=collate, num_workers=self.cfg.train.num_workers)
-        for images, targets in loader:
-            images, targets = self.to_device(images, targets)
-            _, logged, _ = compute_losses(model(images), targets, self.tasks)
-            for k, v in logged.items():
-                sums[k] = sums.get(k, 0.0) + v * len(images)
-            n += len(images)
+        with progress("validation losses", total=len(loader), enabled=self.progress and self.rank == 0, unit="batch", leave=False) as bar:
+            for images, targets in loader:
+                images, targets = self.to_device(images, targets)
+                _, logged, _ = compute_losses(model(images), targets, self.tasks)
+                for k, v in logged.items():
+                    sums[k] = sums.get(k, 0.0) + v * len(images)
+                n += len(images)
+                bar.update(1)
         keys = sorted(sums)
         totals = all_reduce_sum(torch.tensor([sums[k] for k in keys] + [n], dtype=torch.float64))
         metrics = {f"val.{k}": float(v) / max(1.0, float(totals[-1])) for k, v in zip(keys, totals)}
@@ -439,7 +439,7 @@ class Trainer:
         samples at the test size, through the same parser as inference: "val.<task>.<metric>"."""
         samples = [s for source in self.val_sources for s in source]
         runner = TorchRunner(self.eval_model, channels_last=self.cfg.train.channels_last, device=self.device)
-        result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation")
+        result = evaluate_samples(runner, self.cfg.tasks, samples, self.cfg.model.input.test_short_side, where="validation", progress=self.progress, desc="validation metrics")
         flat: dict[str, float] = {}
 
         def walk(prefix: str, node) -> None:
