@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check unified_net heads tasks tests
 
 bench: $(STAMP)
-	$(VENV)/bin/unified-net bench --config configs/unified.yaml --json runs/bench.json
+	$(VENV)/bin/unified-net bench --config configs/unified.yaml --json runs/bench.json --overwrite
 
 clean:
 	rm -rf runs .pytest_cache

@@ -83,7 +83,7 @@ def test_outputs_that_cannot_be_written_are_one_line(tmp_path, tiny_ckpt, capsys
     blocker = tmp_path / "a_file"
     blocker.write_text("in the way")
     assert main(["synth", "--out", str(blocker / "ds"), "--count", "1", "--width", "64", "--height", "48", "--no-progress"]) == 2
-    assert one_line(capsys).startswith(f"error: {blocker / 'ds'}: cannot create its folder {blocker}: ")
+    assert one_line(capsys) == f"error: --out {blocker / 'ds'}: cannot write into {blocker}"
     assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(blocker / "m.onnx")]) == 2
     assert one_line(capsys) == f"error: --out {blocker / 'm.onnx'}: cannot write into {blocker}"
     assert blocker.read_text() == "in the way"

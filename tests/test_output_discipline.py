@@ -171,7 +171,7 @@ def test_synth_match_replaces_a_recording_only_with_overwrite(log_copy, capsys):
     before = log_copy.read_bytes()
     args = ["synth", "--match", str(log_copy), "--seconds", "0.5", "--fps", "4", "--width", "64", "--height", "48", "--no-progress"]
     assert main(args) == 2
-    assert one_error_line(capsys) == f"unified-net synth: error: {log_copy} already exists (pass overwrite=True / --overwrite to replace it)"
+    assert one_error_line(capsys) == f"error: --match {log_copy}: already exists (pass --overwrite to replace it)"
     assert log_copy.read_bytes() == before
     assert main(args + ["--overwrite"]) == 0
     assert log_copy.read_bytes() != before and not stale_temps(log_copy.parent)

@@ -15,6 +15,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from unified_net.cli.main import main as cli_main
 from unified_net.core.config import SourceConfig
+from unified_net.core.outputs import OutputError
 from unified_net.core.vocab import KEYPOINT_NAMES
 from unified_net.synth.camera import Camera
 from unified_net.synth.dataset import DEFAULT_SCENES, SyntheticSource, load_synthetic, write_dataset
@@ -223,7 +224,7 @@ def test_coco_folder_round_trip(tmp_path):
         bboxes = [a["bbox"] for a in data["annotations"] if a["image_id"] == image_id]
         xyxy = fresh[image_id - 1].boxes
         assert np.allclose(np.asarray(bboxes).reshape(-1, 4), np.concatenate([xyxy[:, :2], xyxy[:, 2:] - xyxy[:, :2]], axis=1), atol=1e-3)
-    with pytest.raises(SynthError, match="already exists"):
+    with pytest.raises(OutputError, match="already exists"):
         write_dataset(tmp_path / "ds", 1, seed=0, width=64, height=48, progress=False)
 
 

@@ -29,9 +29,9 @@ import numpy as np
 
 from unified_net.bench import training as train_bench
 from unified_net.bench.training import FP32_CEILING_GFLOPS
-from unified_net.core.config import load_config
+from unified_net.core.config import load_config, spec_input_paths
 from unified_net.core.memory import reuse_freed_memory
-from unified_net.core.outputs import atomic_write, check_outputs
+from unified_net.core.outputs import atomic_write, guard_outputs
 from unified_net.core.preprocess import letterbox, normalize
 from unified_net.io.image_sources import ImageSource
 from unified_net.runtime.infer import run_pipeline
@@ -351,6 +351,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
     p.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
     p.add_argument("--json", help="write the rows as a JSON list to this file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     p.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
 
 
@@ -370,7 +371,7 @@ def _load(config: str, checkpoint: str | None, seed: int = 0):
 
 def write_rows(path: str | None, rows: list) -> None:
     """The rows as a JSON list to `path` (None: nothing), atomically: a report of a run that was
-    cut short never replaces the previous one. Replacing it is what `make bench` is for."""
+    cut short never replaces the previous one (replaced at all only with --overwrite, as `make bench` does)."""
     if path:
         atomic_write(Path(path), lambda f: f.write(json.dumps([asdict(r) for r in rows], indent=1).encode()))
         print(f"wrote {path}")
@@ -412,10 +413,16 @@ def run_profile(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    # --json is refused (over an input, an existing file without --overwrite, a device...)
+    # before the minutes of measuring, and locked while they last.
+    inputs = [*(args.config or []), args.checkpoint, args.baseline, args.log or None, *spec_input_paths([args.calib] if args.calib else [])]
+    with guard_outputs({"--json": args.json} if args.json else {}, inputs, overwrite=args.overwrite):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     import torch
 
-    if args.json:  # a folder or an unwritable place is refused before the minutes of measuring
-        check_outputs({"--json": args.json}, [], overwrite=True)
     if args.train and args.profile:
         raise ValueError("--train and --profile are two different measurements: give one of them")
     if args.profile_calls < 1:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from unified_net.cli.arguments import positive_int
 from unified_net.core.config import SourceConfig
-from unified_net.core.outputs import atomic_write, check_outputs
+from unified_net.core.outputs import atomic_write, guard_outputs
 from unified_net.metrics import EvaluationError
 
 
@@ -46,19 +46,20 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.model.checkpoint import default_model_path
 
     args.checkpoint = args.checkpoint or str(default_model_path())
-    if args.json_out:  # refused before the evaluation, not after it
-        check_outputs({"--json": args.json_out}, [args.checkpoint], overwrite=args.overwrite)
     sources = sources_from_args(args)
-    try:
-        result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side)
-    except EvaluationError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(format_report(result))
-    if args.json_out:
-        out = Path(args.json_out)
-        atomic_write(out, lambda f: f.write((json.dumps(result, indent=2) + "\n").encode()))
-        print(f"metrics written to {out}")
+    outputs = {"--json": args.json_out} if args.json_out else {}
+    # Refused before the evaluation, not after it; locked while it runs.
+    with guard_outputs(outputs, [args.checkpoint, args.images, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):
+        try:
+            result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side)
+        except EvaluationError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(format_report(result))
+        if args.json_out:
+            out = Path(args.json_out)
+            atomic_write(out, lambda f: f.write((json.dumps(result, indent=2) + "\n").encode()))
+            print(f"metrics written to {out}")
     return 0
 
 

@@ -12,7 +12,8 @@ import argparse
 from pathlib import Path
 
 from unified_net.cli.arguments import positive_int
-from unified_net.core.outputs import check_outputs
+from unified_net.core.config import spec_input_paths
+from unified_net.core.outputs import guard_outputs
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,8 +72,7 @@ def _int8_data(args: argparse.Namespace, cfg, hw: tuple[int, int]):
 
 
 def run(args: argparse.Namespace) -> int:
-    from unified_net.export.onnx_export import default_input_size, export_onnx
-    from unified_net.model.checkpoint import default_model_path, load_model
+    from unified_net.model.checkpoint import default_model_path
 
     if (args.calib or args.compare or args.int8_float) and not args.int8:
         raise ValueError("--calib, --compare and --int8-float belong to --int8")
@@ -81,7 +81,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {out}: the file name must end in .onnx")
     args.checkpoint = args.checkpoint or str(default_model_path())
     outputs = {"--out": out} | ({"--int8 output": int8_path(out)} if args.int8 else {})
-    check_outputs(outputs, [args.checkpoint, *(args.calib or [])], overwrite=args.overwrite)
+    # Refused before any work; locked while the export runs.
+    with guard_outputs(outputs, [args.checkpoint, *spec_input_paths(args.calib or []), *spec_input_paths(args.compare or [])], overwrite=args.overwrite):
+        _export(args, out)
+    return 0
+
+
+def _export(args: argparse.Namespace, out: Path) -> None:
+    """The export itself, once its outputs are guarded: the FP32 model, then the INT8 one."""
+    from unified_net.export.onnx_export import default_input_size, export_onnx
+    from unified_net.model.checkpoint import load_model
+
     model, cfg = load_model(args.checkpoint)
     hw = default_input_size(cfg)
     if args.height or args.width:
@@ -101,4 +111,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {q} (INT8 QDQ, calibrated on {len(frames)} frames; in float: {', '.join(kept) if kept else 'no module'})")
         for line in compare_int8(OnnxRunner(out), OnnxRunner(q), samples, cfg, where).lines():
             print(line)
-    return 0

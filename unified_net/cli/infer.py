@@ -19,7 +19,7 @@ from unified_net.cli.arguments import positive_int, seconds
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
-from unified_net.core.outputs import check_outputs, staged
+from unified_net.core.outputs import guard_outputs, staged
 from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.jsonl_writer import JsonlWriter
@@ -78,26 +78,33 @@ def ground_projector(source: ImageSource, args: argparse.Namespace):
     return (None if all(missing) else projector), [m for m in missing if m]
 
 
+def log_parts(path: Path) -> list[Path]:
+    """The files and folders an input consists of: the path, and for a storage file of a
+    rosbag2 folder (a metadata.yaml beside it) that folder too, whose metadata names it."""
+    return [path, path.parent] if path.is_file() and (path.parent / "metadata.yaml").is_file() else [path]
+
+
 def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
     """Run the whole command; outputs are moved into place when the run completes or is
     interrupted, and removed when it fails."""
     reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
     outputs = {k: Path(getattr(args, k)) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
-    # Refused before any work: an output over the input or the model, or over another output.
-    check_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [args.input, args.model], overwrite=args.overwrite)
-    source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
-    projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
-    runner, parser, short_side = runner_from_args(args)
-    source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
-    from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
-    from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
-
-    if not outputs:  # said once the input and model are known good, before the work (not after it)
-        print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
-
-    # Each output is written to a temporary beside it; the writers close first (LIFO), then
-    # the temporaries are renamed into place, or removed when the run failed.
+    # Refused before any work: an output over (a file of) the input or the model, or over another
+    # output; locked while the run lasts. Each output is written to a temporary beside it; the
+    # writers close first (LIFO), then the temporaries are renamed into place, or removed when
+    # the run failed.
     with ExitStack() as stack:
+        stack.enter_context(guard_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [*log_parts(args.input), args.model], overwrite=args.overwrite))
+        source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
+        projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
+        runner, parser, short_side = runner_from_args(args)
+        source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
+        from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
+        from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
+
+        if not outputs:  # said once the input and model are known good, before the work (not after it)
+            print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
+
         partial = {k: stack.enter_context(staged(p)) for k, p in outputs.items()}
         writers: list = []
         if "rrd" in partial:

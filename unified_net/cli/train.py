@@ -7,10 +7,12 @@ each process is one DistributedDataParallel rank and train.batch_size stays the 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 from unified_net.core.config import load_config
+from unified_net.core.outputs import guard_outputs
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,7 +45,12 @@ def run(args: argparse.Namespace) -> int:
 
     # Every rank checks here, before any of them can write (rank 0 writes after DDP's start-up).
     check_run_folder(out, resume is not None, args.overwrite)
-    summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress, overwrite=args.overwrite)
+    # Rank 0 (the one that writes) locks the run folder, so that a second run into it fails at
+    # its start. The folder is written into, never replaced: which of its files may be replaced
+    # is check_run_folder's rule, hence overwrite here and every folder counted as ours.
+    outputs = {"--out": out} if os.environ.get("RANK", "0") == "0" else {}
+    with guard_outputs(outputs, overwrite=True, folders=True, ours=lambda _: None):
+        summary = train_maybe_distributed(cfg, out, resume=resume, progress=not args.no_progress, overwrite=args.overwrite)
     if summary is not None:
         print(f"done: {summary['steps']} steps, {summary['epochs']} epochs in {summary['seconds']:.0f} s; checkpoints in {out}")
     return 0

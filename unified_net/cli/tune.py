@@ -12,7 +12,7 @@ import argparse
 
 from unified_net.cli.arguments import positive_int
 from unified_net.cli.eval import sources_from_args
-from unified_net.core.outputs import check_outputs
+from unified_net.core.outputs import guard_outputs
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,16 +32,17 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.model.checkpoint import save_with_task_options
     from unified_net.runtime.runners import load_runner
 
-    check_outputs({"--out": args.out}, [args.checkpoint], overwrite=args.overwrite)  # before the sweep, not after it
-    runner, cfg, short_side = load_runner(args.checkpoint, "torch", args.threads)
     sources = sources_from_args(args)
-    sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
-    samples = load_samples(sources, progress=not args.no_progress)
-    where = ", ".join(s.path for s in sources)
-    chosen, report = choose_operating_points(runner, cfg.tasks, samples, short_side, where)
-    print("\n".join(report))
-    if not chosen:
-        raise ValueError(f"{where}: labels neither detections nor poses; no operating point to choose")
-    out = save_with_task_options(args.checkpoint, args.out, chosen)
+    # Refused before the sweep, not after it; locked while it runs.
+    with guard_outputs({"--out": args.out}, [args.checkpoint, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):
+        runner, cfg, short_side = load_runner(args.checkpoint, "torch", args.threads)
+        sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
+        samples = load_samples(sources, progress=not args.no_progress)
+        where = ", ".join(s.path for s in sources)
+        chosen, report = choose_operating_points(runner, cfg.tasks, samples, short_side, where)
+        print("\n".join(report))
+        if not chosen:
+            raise ValueError(f"{where}: labels neither detections nor poses; no operating point to choose")
+        out = save_with_task_options(args.checkpoint, args.out, chosen)
     print(f"operating points {chosen} written to {out}")
     return 0

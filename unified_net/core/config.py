@@ -63,6 +63,17 @@ class SourceConfig(Strict):
             raise ValueError(f"data spec {spec!r} must look like KIND:PATH, e.g. coco_keypoints:ann.json")
         return cls(kind=kind, path=path)
 
+    def input_paths(self) -> list[Path]:
+        """The files and folders this source is read from, which no output may be or replace:
+        its path and image folder (coco_keypoints: images/ beside the JSON unless given)."""
+        images = self.images or (str(Path(self.path).parent / "images") if self.kind == "coco_keypoints" else None)
+        return [Path(self.path)] + ([Path(images)] if images else [])
+
+
+def spec_input_paths(specs: list[str]) -> list[Path]:
+    """The paths of data given as KIND:PATH specs or as plain paths (an image folder, a log)."""
+    return [p for spec in specs for p in ([Path(spec)] if Path(spec).exists() or ":" not in spec else SourceConfig.parse_spec(spec).input_paths())]
+
 
 class AugmentConfig(Strict):
     """One affine per sample + photometric jitter. Defaults: the paper's geometric ranges,

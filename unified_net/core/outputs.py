@@ -9,11 +9,18 @@ renamed into place only when the command has finished writing it.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import shutil
-from collections.abc import Iterable, Iterator
+import stat
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows: outputs are not locked
+    fcntl = None
 
 
 class OutputError(ValueError):
@@ -95,26 +102,183 @@ def _same(a: Path, b: Path) -> bool:
         return False
 
 
-def check_outputs(outputs: dict[str, str | Path], inputs: Iterable[str | Path] = (), overwrite: bool = False) -> None:
-    """Refuse (OutputError naming the flag and path) an output that is also an input or
-    another output, that is an existing folder, or an existing file without `overwrite`;
-    checked before any work, so a refusal costs nothing. `outputs`: flag -> path; inputs
-that are None (a default model) are ignored."""
+def _kind(path: Path) -> str | None:
+    """What `path` is after resolving links: "file", "folder", a special kind (FIFO, character
+    device, ...), or None when nothing is there (a dangling link counts as a file: replacing
+    it replaces the link only)."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:  # nothing there, a folder in its path is a file, or a dangling link
+        return "file" if os.path.lexists(path) else None
+    if stat.S_ISREG(mode):
+        return "file"
+    if stat.S_ISDIR(mode):
+        return "folder"
+    return {stat.S_IFCHR: "character device", stat.S_IFBLK: "block device", stat.S_IFIFO: "FIFO",
+            stat.S_IFSOCK: "socket"}.get(stat.S_IFMT(mode), "special file")
+
+
+def _input_conflict(out: Path, inputs: list[Path]) -> str | None:
+    """Why writing `out` would destroy part of an input, or None. An input consists of the file
+    it names or, for a folder (an image folder, a rosbag2 bag), every file inside it: `out` may
+    not be one of them, nor lie inside such a folder, nor be a folder holding an input, nor be a
+    hard or symbolic link to any file of an input."""
+    out_real = out.resolve()
+    for src in inputs:
+        src_real = src.resolve()
+        if _same(out, src):
+            return f"is the input {src}"
+        if src.is_dir() and src_real in out_real.parents:
+            return f"is inside the input folder {src}"
+        if out_real in src_real.parents:
+            return f"is a folder holding the input {src}"
+    try:
+        target = os.stat(out)
+    except OSError:
+        return None  # nothing there yet: it replaces nothing
+    # A link from elsewhere to a file of an input folder: compare the files themselves.
+    for src in (s for s in inputs if s.is_dir()):
+        for folder, _, names in os.walk(src):
+            for name in names:
+                try:
+                    found = os.stat(os.path.join(folder, name))
+                except OSError:
+                    continue
+                if (found.st_dev, found.st_ino) == (target.st_dev, target.st_ino):
+                    return f"is the file {Path(folder) / name} of the input {src}"
+    return None
+
+
+def check_outputs(outputs: Mapping[str, str | Path], inputs: Iterable[str | Path | None] = (), overwrite: bool = False,
+                  folders: bool = False, ours: Callable[[Path], str | None] | None = None) -> None:
+    """Refuse (OutputError naming the flag and path) an output that would destroy something;
+    checked before any work, so a refusal costs nothing. `outputs`: flag -> path; `inputs`: the
+    files and folders the command reads (None, a default model, is ignored).
+
+    Refused: an output that is, replaces or holds part of an input (see _input_conflict) or
+    another output; a FIFO, device or socket; an existing output without `overwrite`; a place
+    that cannot be written. `folders`: the outputs are folders (an existing empty one is
+    written into); otherwise an existing folder is refused. `ours(path)`: for an existing
+    output that `overwrite` would replace, None when this project wrote it, else why not (a
+    folder is never replaced without it)."""
     inputs = [Path(p) for p in inputs if p is not None]
     seen: dict[str, Path] = {}
     for flag, out in outputs.items():
         out = Path(out)
-        for src in inputs:
-            if _same(out, Path(src)):
-                raise OutputError(f"{flag} {out}: is the input {src}; write the output elsewhere")
+        conflict = _input_conflict(out, inputs)
+        if conflict:
+            raise OutputError(f"{flag} {out}: {conflict}; write the output elsewhere")
         for other_flag, other in seen.items():
             if _same(out, other):
                 raise OutputError(f"{flag} {out}: the same path as {other_flag}; give each output its own file")
-        if out.is_dir():
+        kind = _kind(out)
+        if kind not in (None, "file", "folder"):
+            raise OutputError(f"{flag} {out}: is a {kind}, not a regular file; give the path of a file to write")
+        if kind == "folder" and not folders:
             raise OutputError(f"{flag} {out}: is a folder; give a file name")
-        if out.exists() and not overwrite:
-            raise OutputError(f"{flag} {out}: already exists (pass --overwrite to replace it)")
+        if kind == "file" and folders:
+            raise OutputError(f"{flag} {out}: is a file; give a folder")
+        if kind is not None and not (kind == "folder" and not any(out.iterdir())):  # an empty folder holds nothing to lose
+            if not overwrite:
+                raise OutputError(f"{flag} {out}: already exists (pass --overwrite to replace it)")
+            why_not = ours(out) if ours is not None else ("a folder this command did not write" if kind == "folder" else None)
+            if why_not:
+                raise OutputError(f"{flag} {out}: {why_not}; not replacing it, choose another path")
         parent = next((p for p in out.parents if p.exists()), None)
         if parent is not None and (not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK)):
             raise OutputError(f"{flag} {out}: cannot write into {parent}")
         seen[flag] = out
+
+
+def lock_path(out: Path) -> Path:
+    """The lock file of an output: hidden, beside it."""
+    return out.parent / f".{out.name}.lock"
+
+
+def _lock(flag: str, out: Path) -> int:
+    """Take the advisory lock of `out` (its parent folder is created) -> the lock file's
+    descriptor, holding this process's PID. OutputError naming the holder's PID when another
+    run has it."""
+    path = lock_path(out)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"{flag} {out}: cannot create its folder {out.parent}: {err.strerror or err}") from None
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as err:
+            raise OutputError(f"{flag} {out}: cannot create its lock file {path}: {err.strerror or err}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise OutputError(f"{flag} {out}: another run (PID {holder}) is writing it; wait for it to end or write elsewhere") from None
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the run before us removed the file between our open and our lock: take the new one
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clear_stale_temps(out: Path) -> list[Path]:
+    """Remove the temporaries that a killed write to `out` left beside it (see temp_beside:
+    the writer's PID is in the name; only those of a process no longer running) -> them."""
+    pattern = re.compile(rf"\.{re.escape(out.stem)}\.(\d+)-[0-9a-f]{{8}}\.tmp{re.escape(out.suffix)}")
+    removed = []
+    for p in out.parent.glob(".*.tmp*") if out.parent.is_dir() else ():
+        match = pattern.fullmatch(p.name)
+        if match and not _pid_alive(int(match.group(1))):
+            _remove(p)
+            removed.append(p)
+    return removed
+
+
+@contextmanager
+def lock_outputs(outputs: Mapping[str, str | Path]) -> Iterator[None]:
+    """Hold an advisory lock on each output (flag -> path) while the block runs, so that a
+    second run to the same output fails at its start naming this one's PID; once locked, the
+    stale temporaries of a killed run are removed. The lock files are removed at the end (a
+    SIGKILL leaves one, which the next run takes over)."""
+    held: list[tuple[int, Path]] = []
+    try:
+        for flag, out in outputs.items():
+            if fcntl is None:
+                break  # no flock (Windows): no lock
+            held.append((_lock(flag, Path(out)), lock_path(Path(out))))
+        for out in outputs.values():
+            clear_stale_temps(Path(out))
+        yield
+    finally:
+        for fd, path in reversed(held):
+            path.unlink(missing_ok=True)  # removed while still locked: see _lock's check
+            os.close(fd)
+
+
+@contextmanager
+def guard_outputs(outputs: Mapping[str, str | Path], inputs: Iterable[str | Path | None] = (), overwrite: bool = False,
+                  folders: bool = False, ours: Callable[[Path], str | None] | None = None) -> Iterator[None]:
+    """The one output guard of every command: check_outputs (same arguments), then lock_outputs
+    for the run in the block. Checked again once locked: a run that finished in between has
+    written an output that is now refused, not silently replaced."""
+    inputs = list(inputs)
+    check_outputs(outputs, inputs, overwrite, folders, ours)
+    with lock_outputs(outputs):
+        check_outputs(outputs, inputs, overwrite, folders, ours)
+        yield

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from unified_net.core.config import SourceConfig
-from unified_net.core.outputs import staged
+from unified_net.core.outputs import guard_outputs, staged
 from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
 from unified_net.synth.field import SynthError, league_spec
@@ -88,6 +88,13 @@ class SyntheticSource(Sequence):
             yield self[k]
 
 
+def dataset_problem(folder: Path) -> str | None:
+    """None when `folder` is a complete dataset written by write_dataset (its annotations and
+    COMPLETE marker present), else why it is not one: --overwrite replaces only such a folder."""
+    missing = [name for name in (ANNOTATIONS_FILE, COMPLETE_FILE) if not (folder / name).is_file()]
+    return f"not a dataset written by `unified-net synth` (no {' or '.join(missing)})" if missing else None
+
+
 def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, height: int = 480, progress: bool = True,
                   league: str = "kid", quality: int = 92, overwrite: bool = False) -> Path:
     """Render `count` scenes into out_dir: images/NNNNNN.jpg, masks/NNNNNN.png (index PNG,
@@ -95,18 +102,13 @@ def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, 
     keypoints; each image entry also names its mask file and group). Image i is the same
     scene as SyntheticSource(count, seed, ...)[i]. Returns the annotation file's path."""
     out = Path(out_dir)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        if not overwrite:
-            raise SynthError(f"{out} already exists and is not empty (pass overwrite=True / --overwrite to replace a dataset written by synth)")
-        if not (out / ANNOTATIONS_FILE).is_file():
-            raise SynthError(f"{out}: not a dataset written by `unified-net synth` (no {ANNOTATIONS_FILE}); not replacing it, choose another --out")
     if not 1 <= quality <= 100:
         raise SynthError(f"JPEG quality must lie in 1..100, got {quality}")
     source = SyntheticSource(count, seed, width, height, league)
     # Rendered into a temporary folder beside `out` and renamed over it at the end, so the
     # folder is complete or absent (or the previous dataset), never images of one seed under
     # the labels of another.
-    with staged(out) as tmp:
+    with guard_outputs({"--out": out}, overwrite=overwrite, folders=True, ours=dataset_problem), staged(out) as tmp:
         (tmp / "images").mkdir(parents=True)
         (tmp / "masks").mkdir()
         images, annotations = [], []

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from unified_net.core.outputs import staged
+from unified_net.core.outputs import guard_outputs, staged
 from unified_net.core.vocab import KEYPOINT_NAMES
 from unified_net.io.geometry import matrix_quaternion
 from unified_net.io.log_reader import split_ns
@@ -282,6 +282,27 @@ def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, incl
     return msg
 
 
+def recording_problem(path: Path) -> str | None:
+    """None when `path` is an MCAP recording written by render_match (header library
+    unified-net, a ground truth channel of GROUND_TRUTH_SCHEMA), else why it is not one:
+    --overwrite replaces only such a file, never a robot's recording."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    not_ours = "not a recording written by `unified-net synth --match`"
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            header, summary = reader.get_header(), reader.get_summary()
+    except (McapError, OSError, ValueError, EOFError):
+        return f"{not_ours} (not a complete MCAP file)"
+    channels = summary.channels.values() if summary is not None else ()
+    ours = header.library == "unified-net" and any(
+        c.topic == GROUND_TRUTH_TOPIC and c.schema_id in summary.schemas and summary.schemas[c.schema_id].name == GROUND_TRUTH_SCHEMA for c in channels
+    )
+    return None if ours else f"{not_ours} (no {GROUND_TRUTH_TOPIC} channel of unified-net)"
+
+
 def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, width: int = 640, height: int = 480,
                  league: str = "kid", quality: int = 80, include_masks: bool = True, progress: bool = True, overwrite: bool = False) -> dict:
     """Simulate and record a match (see the module docstring) into a temporary file renamed to
@@ -298,15 +319,13 @@ def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, wi
     out = Path(out_mcap)
     if not out.parent.is_dir():
         raise SynthError(f"{out.parent}: output folder does not exist")
-    if out.is_dir() or (out.exists() and not overwrite):
-        raise SynthError(f"{out} already exists" + (" and is a folder" if out.is_dir() else " (pass overwrite=True / --overwrite to replace it)"))
     rng = np.random.default_rng(seed)
     sim = MatchSimulation(rng, width, height, league)
     n = max(1, int(round(seconds * fps)))
     dt = 1.0 / fps
     previous = None
     stamps = []
-    with staged(out) as tmp, Ros2ImageWriter(tmp) as writer:
+    with guard_outputs({"--match": out}, overwrite=overwrite, ours=recording_problem), staged(out) as tmp, Ros2ImageWriter(tmp) as writer:
         for i in tqdm(range(n), desc="recording", unit="frame", disable=None if progress else True):
             if i:
                 sim.step(dt)
