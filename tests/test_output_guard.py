@@ -31,10 +31,17 @@ from unified_net.io.mcap_io import Ros2ImageWriter
 REPO = Path(__file__).resolve().parents[1]
 
 
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}  # this checkout first
+
+
 def cli(*args, timeout: float = 240) -> subprocess.CompletedProcess:
-    """`python -m unified_net ARGS` with this checkout first on the path."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.run([sys.executable, "-m", "unified_net", *map(str, args)], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
+    """`python -m unified_net ARGS`, run to its end."""
+    return subprocess.run([sys.executable, "-m", "unified_net", *map(str, args)], cwd=REPO, env=ENV, capture_output=True, text=True, timeout=timeout)
+
+
+def start(*args) -> subprocess.Popen:
+    """`python -m unified_net ARGS`, started in the background."""
+    return subprocess.Popen([sys.executable, "-m", "unified_net", *map(str, args)], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def snapshot(folder: Path) -> dict[str, object]:
@@ -70,11 +77,14 @@ def images(tmp_path) -> Path:
 # ----------------------------------------------------------------------------- inside an input
 
 
-@pytest.mark.parametrize(("plugin", "flag", "victim"), [
-    (StoragePlugin.SQLITE3, "--jsonl", "bag.db3"),
-    (StoragePlugin.SQLITE3, "--jsonl", "metadata.yaml"),
-    (StoragePlugin.MCAP, "--mcap-out", "bag.mcap"),
-])
+@pytest.mark.parametrize(
+    ("plugin", "flag", "victim"),
+    [
+        (StoragePlugin.SQLITE3, "--jsonl", "bag.db3"),
+        (StoragePlugin.SQLITE3, "--jsonl", "metadata.yaml"),
+        (StoragePlugin.MCAP, "--mcap-out", "bag.mcap"),
+    ],
+)
 def test_infer_never_writes_a_file_of_its_input_bag(tmp_path, plugin, flag, victim):
     bag = write_bag(tmp_path / "bag", plugin, [jpeg(), jpeg(120)])
     assert (bag / victim).is_file()
@@ -237,9 +247,7 @@ def test_a_second_run_to_a_locked_output_fails_naming_the_pid(tmp_path, images):
 
 def test_two_concurrent_synth_runs_the_second_fails_at_start(tmp_path):
     ds = tmp_path / "ds"
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
-    first = subprocess.Popen([sys.executable, "-m", "unified_net", "synth", "--out", str(ds), "--count", "100000", "--width", "64", "--height", "48", "--no-progress"],
-                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = start("synth", "--out", ds, "--count", "100000", "--width", "64", "--height", "48", "--no-progress")
     try:
         deadline = time.time() + 120
         while not any(tmp_path.glob(".ds.*.tmp/images/000001.jpg")):
@@ -255,9 +263,7 @@ def test_two_concurrent_synth_runs_the_second_fails_at_start(tmp_path):
 
 def test_a_killed_runs_temporaries_are_cleared_by_the_next_run(tmp_path):
     out = tmp_path / "match.mcap"
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
-    killed = subprocess.Popen([sys.executable, "-m", "unified_net", "synth", "--match", str(out), "--seconds", "10000", "--fps", "10", "--width", "64", "--height", "48", "--no-progress"],
-                              cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    killed = start("synth", "--match", out, "--seconds", "10000", "--fps", "10", "--width", "64", "--height", "48", "--no-progress")
     deadline = time.time() + 120
     while not any(p.stat().st_size > 0 for p in tmp_path.glob(".match.*.tmp.mcap")):
         assert killed.poll() is None and time.time() < deadline, killed.communicate()[1].decode()
