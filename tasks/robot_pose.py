@@ -160,7 +160,7 @@ class RobotPoseTask(Task):
         return chosen, [f"{self.name}: grouping thresholds (best AP) and robot min score (best F1): {chosen}", *lines]
 
     def evaluator(self):
-        return KeypointEvaluator(self.name, self.codec.keypoints, self.opts.min_score, self.opts.labels)
+        return KeypointEvaluator(self.name, self.codec.keypoints, self.opts.min_score, self.opts.labels, self.codec.skeleton)
 
     def report_lines(self, result):
         return [
@@ -197,9 +197,9 @@ def keypoints_label(sample: Sample, name: str, names: tuple[str, ...]) -> np.nda
 class KeypointEvaluator:
     """COCO keypoint AP; crowd regions (valid == 0) are ignored regions of the ground truth."""
 
-    def __init__(self, task: str, names: tuple[str, ...], min_score: float = 0.0, labels: str = "keypoints"):
+    def __init__(self, task: str, names: tuple[str, ...], min_score: float = 0.0, labels: str = "keypoints", skeleton=SKELETON):
         self.task, self.names, self.labels = task, tuple(names), labels
-        self.metrics = PoseEvaluator(min_score)
+        self.metrics = PoseEvaluator(min_score, self.names, skeleton)
 
     def add(self, sample, frame, lb):
         keypoints = keypoints_label(sample, self.labels, self.names)

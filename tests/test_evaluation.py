@@ -429,3 +429,21 @@ def test_robot_f1_counts_matches_above_the_score_threshold_and_ignores_crowds():
     far = b.copy()
     far[:, :2] += 60  # nowhere near B at OKS 0.5: a false robot and a missed one
     assert robot_f1(gt, [det(a, 0.9), det(far, 0.8)], 0.0)["F1"] == 0.5
+
+
+def test_pose_evaluator_scores_a_task_with_its_own_keypoints():
+    """Four keypoints of a team's own skeleton: a perfect prediction scores AP 1, one with two
+    keypoints far off scores less; the category carries the task's names."""
+    names, skeleton = ("nose", "tail", "left_ear", "right_ear"), ((0, 1), (0, 2), (0, 3))
+    gt = np.array([[[100, 100, 2], [100, 200, 2], [80, 90, 2], [120, 90, 2]]], np.float32)
+
+    def score(pred_xy):
+        ev = PoseEvaluator(0.0, names, skeleton)
+        ev.add(640, 480, gt, [RobotPose(np.concatenate([pred_xy, np.ones((4, 1))], 1).astype(np.float32), 0.9, names)])
+        assert ev.ground_truth()["categories"][0]["keypoints"] == list(names)
+        return ev.result()["AP"]
+
+    assert score(gt[0, :, :2]) == pytest.approx(1.0)
+    off = gt[0, :, :2].copy()
+    off[2:] += 60
+    assert score(off) < 0.5

@@ -1,11 +1,11 @@
 """COCO keypoint AP for robots, as the HumanoidRobotPose paper reports it.
 
-In: ground truth as a COCO keypoint dict (images, annotations with keypoints (18 values:
-x, y, v for vocab.KEYPOINT_NAMES), iscrowd, area) and detections as COCO result dicts
+In: ground truth as a COCO keypoint dict (images, annotations with keypoints (3K values:
+x, y, v for the category's K keypoints, by default vocab.KEYPOINT_NAMES), iscrowd, area) and detections as COCO result dicts
 (image_id, category_id, keypoints, score), both in original-image pixels.
 Out: {"AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L"} as
 fractions, None where undefined (and from PoseEvaluator the borrowing shares and the robots'
-precision/recall/F1 at a score threshold). OKS with sigma 0.4 for all 6 keypoints, maxDets 20, GT area =
+precision/recall/F1 at a score threshold). OKS with sigma 0.4 for every keypoint, maxDets 20, GT area =
 the tight box around the labelled keypoints; crowd regions are ignored (dets on them count
 neither way). faster-coco-eval computes the numbers; pycocotools is the second implementation
 (backend="pycocotools") that a test holds it to.
@@ -27,12 +27,23 @@ from unified_net.metrics import EvaluationError
 
 SIGMA = 0.4
 METRICS = ("AP", "AP50", "AP75", "AP_M", "AP_L", "AR", "AR50", "AR75", "AR_M", "AR_L")
-CATEGORY = {"id": 1, "name": "robot", "supercategory": "robot", "keypoints": list(KEYPOINT_NAMES), "skeleton": [[s + 1, d + 1] for s, d in SKELETON]}
+
+
+def category(names=KEYPOINT_NAMES, skeleton=SKELETON) -> dict:
+    """The one COCO category scored: its keypoint names and 1-based skeleton (a task's own)."""
+    return {"id": 1, "name": "robot", "supercategory": "robot", "keypoints": list(names), "skeleton": [[s + 1, d + 1] for s, d in skeleton]}
+
+
+CATEGORY = category()
+
+
+def _num_keypoints(gt: dict) -> int:
+    return len(gt["categories"][0]["keypoints"])
 
 
 def keypoint_annotation(keypoints: np.ndarray, image_id: int, ann_id: int) -> dict:
-    """(6, 3) x, y, v -> a COCO GT annotation; area and bbox = tight box of the labelled points."""
-    kps = np.asarray(keypoints, dtype=np.float64).reshape(len(KEYPOINT_NAMES), 3)
+    """(K, 3) x, y, v -> a COCO GT annotation; area and bbox = tight box of the labelled points."""
+    kps = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
     labelled = kps[:, 2] > 0
     if labelled.any():
         x0, y0 = kps[labelled, :2].min(0)
@@ -65,7 +76,7 @@ def coco_rle(segmentation: dict | list, h: int, w: int) -> dict:
     return {"size": segmentation["size"], "counts": counts.encode() if isinstance(counts, str) else counts}
 
 
-def crowd_annotations(crowd: np.ndarray, image_id: int, first_id: int) -> list[dict]:
+def crowd_annotations(crowd: np.ndarray, image_id: int, first_id: int, num_keypoints: int = len(KEYPOINT_NAMES)) -> list[dict]:
     """(H, W) mask, nonzero = unlabelled robots -> one COCO crowd annotation per connected
     region (RLE segmentation, its pixel area and bounding box)."""
     from pycocotools import mask as mask_utils
@@ -80,7 +91,7 @@ def crowd_annotations(crowd: np.ndarray, image_id: int, first_id: int) -> list[d
             "id": first_id + len(anns),
             "image_id": image_id,
             "category_id": 1,
-            "keypoints": [0] * (3 * len(KEYPOINT_NAMES)),
+            "keypoints": [0] * (3 * num_keypoints),
             "num_keypoints": 0,
             "area": float(area),
             "bbox": [float(x), float(y), float(w), float(h)],
@@ -142,9 +153,9 @@ def keypoint_ap(gt: dict, detections: list[dict], backend: str = "faster", sigma
     if not detections:
         return {name: (0.0 if has_gt else None) for name in METRICS}
     gt = copy.deepcopy(gt)
-    gt.setdefault("categories", [CATEGORY])
+    gt.setdefault("categories", [CATEGORY])  # a task's own keypoints come with their category
     detections = copy.deepcopy(detections)
-    sigmas = [sigma] * len(KEYPOINT_NAMES)
+    sigmas = [sigma] * _num_keypoints(gt)
     if backend == "faster":
         from faster_coco_eval import COCO, COCOeval_faster
 
@@ -186,7 +197,7 @@ def greedy_matches(gt: dict, detections: list[dict], min_oks: float = 0.5):
     OKS (at least min_oks). Yields (detection, (6, 3) keypoints, the image's GT robots (list of
     (6, 3)), matched GT index or None, the image's crowd boxes [x, y, w, h]). Best first, so a
     score threshold keeps the matches of the detections above it."""
-    k = len(KEYPOINT_NAMES)
+    k = _num_keypoints(gt)
     gts: dict[int, list[dict]] = {}
     crowds: dict[int, list[list[float]]] = {}
     for a in gt["annotations"]:
@@ -217,7 +228,7 @@ def borrowed_keypoints(gt: dict, detections: list[dict], min_oks: float = 0.5) -
     labelled robot of the image than to its own robot's. Out: "borrowed_keypoints" (share of
     the matched keypoints) and "borrowing_robots" (share of matched detections with any), None
     when nothing matched."""
-    k = len(KEYPOINT_NAMES)
+    k = _num_keypoints(gt)
     kept = borrowed = robots = borrowing = 0
     for _, pred, gt_kps, g, _ in greedy_matches(gt, detections, min_oks):
         if g is None:
@@ -269,25 +280,27 @@ def robot_f1(gt: dict, detections: list[dict], min_score: float, min_oks: float 
 class PoseEvaluator:
     """Collects GT and decoded robots image by image, then computes keypoint AP once."""
 
-    def __init__(self, min_score: float = 0.0) -> None:
+    def __init__(self, min_score: float = 0.0, names=KEYPOINT_NAMES, skeleton=SKELETON) -> None:
         self.min_score = min_score  # the F1 counts the robots scored at least this
+        self.category = category(names, skeleton)
         self.images: list[dict] = []
         self.annotations: list[dict] = []
         self.detections: list[dict] = []
 
     def add(self, width: int, height: int, gt_keypoints: np.ndarray, robots, crowd: np.ndarray | None = None) -> int:
-        """One image: GT (R, 6, 3) x, y, v, decoded robots, optional (H, W) crowd mask."""
+        """One image: GT (R, K, 3) x, y, v, decoded robots, optional (H, W) crowd mask."""
         image_id = len(self.images) + 1
         self.images.append({"id": image_id, "width": int(width), "height": int(height)})
-        for kps in np.asarray(gt_keypoints, dtype=np.float32).reshape(-1, len(KEYPOINT_NAMES), 3):
+        k = len(self.category["keypoints"])
+        for kps in np.asarray(gt_keypoints, dtype=np.float32).reshape(-1, k, 3):
             self.annotations.append(keypoint_annotation(kps, image_id, len(self.annotations) + 1))
         if crowd is not None and np.any(crowd):
-            self.annotations.extend(crowd_annotations(crowd, image_id, len(self.annotations) + 1))
+            self.annotations.extend(crowd_annotations(crowd, image_id, len(self.annotations) + 1, k))
         self.detections.extend(robot_detections(robots, image_id))
         return image_id
 
     def ground_truth(self) -> dict:
-        return {"images": self.images, "annotations": self.annotations, "categories": [CATEGORY]}
+        return {"images": self.images, "annotations": self.annotations, "categories": [self.category]}
 
     def result(self, backend: str = "faster") -> dict[str, float | None]:
         """The COCO metrics (METRICS) over all robots, the neighbour-borrowing shares
