@@ -39,7 +39,9 @@ class Detection:
     """One blob detection: class name, score in [0, 1], anchor point (x, y) in pixels
     (ball: box centre; goal post / robot: bottom centre) and, when the head regresses
     sizes, a box (x1, y1, x2, y2) in pixels. ground: (x, y) in metres in the frame's
-    ground frame when the log's camera geometry places it (see geometry), else None."""
+    ground frame when the log's camera geometry places it (see geometry), else None.
+    track_id: its track across frames (unified_net.tracking; unique per class and topic) and
+    velocity: (vx, vy) m/s in the ground frame, where a track on the ground knows it."""
 
     cls: str
     score: float
@@ -47,6 +49,8 @@ class Detection:
     y: float
     box: tuple[float, float, float, float] | None = None
     ground: tuple[float, float] | None = None
+    track_id: int | None = None
+    velocity: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
         d = {"class": self.cls, "score": round(float(self.score), 4), "x": round(float(self.x), 2), "y": round(float(self.y), 2)}
@@ -54,6 +58,10 @@ class Detection:
             d["box"] = [round(float(v), 2) for v in self.box]
         if self.ground is not None:
             d["ground"] = [round(float(v), 3) for v in self.ground]
+        if self.track_id is not None:
+            d["track_id"] = int(self.track_id)
+        if self.velocity is not None:
+            d["velocity"] = [round(float(v), 3) for v in self.velocity]
         return d
 
 
@@ -74,11 +82,12 @@ class Detections:
 class RobotPose:
     """keypoints: (K, 3) float32 x, y, score in pixels; score 0 means the keypoint is missing
     (then x, y are 0 and meaningless). score: the robot's score in [0, 1]. names: the K
-    keypoint names (the task's vocabulary)."""
+    keypoint names (the task's vocabulary). track_id: its track across frames, if tracked."""
 
     keypoints: np.ndarray
     score: float
     names: tuple[str, ...] = KEYPOINT_NAMES
+    track_id: int | None = None
 
     def present(self) -> np.ndarray:
         return self.keypoints[:, 2] > 0
@@ -87,7 +96,10 @@ class RobotPose:
         kps = {}
         for name, (x, y, s) in zip(self.names, self.keypoints.tolist()):
             kps[name] = None if s <= 0 else [round(x, 2), round(y, 2), round(s, 4)]
-        return {"score": round(float(self.score), 4), "keypoints": kps}
+        d = {"score": round(float(self.score), 4), "keypoints": kps}
+        if self.track_id is not None:
+            d["track_id"] = int(self.track_id)
+        return d
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,68 @@
+"""Tracking: ids persist through motion, noise and short misses, end after max_age, and the
+ground velocity matches the motion; Frames gain track ids in their JSON."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from unified_net.core.results import Detection, Detections, Frame, RobotPose, RobotPoses
+from unified_net.tracking.frames import FrameTracker
+from unified_net.tracking.tracker import Tracker, TrackerConfig
+
+DT = 1 / 30
+
+
+def test_two_balls_keep_their_ids_and_velocities_through_noise_and_a_short_miss():
+    rng = np.random.default_rng(0)
+    tracker = Tracker()
+    start = np.array([[0.0, 0.0], [0.0, 0.8]])  # 0.8 m apart, both rolling along x
+    speed = np.array([[2.0, 0.0], [-1.0, 0.5]])
+    ids = []
+    for k in range(60):
+        if 20 <= k < 26:  # 6 frames (0.2 s) unseen: fewer than max_age
+            continue
+        pos = start + speed * k * DT + rng.normal(0, 0.03, (2, 2))
+        out = tracker.update(k * DT, [("ball", (0, 0), tuple(p)) for p in pos])
+        ids.append([i for i, _ in out])
+        velocities = [v for _, v in out]
+    assert all(row == ids[0] for row in ids) and len(set(ids[0])) == 2
+    np.testing.assert_allclose(velocities, speed, atol=0.3)
+
+
+def test_a_track_ends_after_max_age_and_the_next_observation_starts_a_new_one():
+    tracker = Tracker(TrackerConfig(max_age=0.3))
+    (first, _), = tracker.update(0.0, [("robot", (100, 100), None)])
+    (same, _), = tracker.update(0.2, [("robot", (102, 100), None)])
+    (later, _), = tracker.update(0.6, [("robot", (104, 100), None)])  # 0.4 s unseen
+    assert first == same and later != first
+
+
+def test_spaces_and_kinds_do_not_mix_and_the_gate_holds():
+    tracker = Tracker(TrackerConfig(gate_px=50))
+    (a, _), (b, _) = tracker.update(0.0, [("ball", (100, 100), (1.0, 1.0)), ("robot", (100, 100), None)])
+    out = tracker.update(DT, [("ball", (100, 100), None), ("robot", (300, 100), None)])  # the ball in pixels now; the robot jumped 200 px
+    assert (a, b) == (1, 1)  # ids count per kind
+    assert out[0][0] == 2  # a ball seen in pixels does not join the ball's ground track
+    assert out[1][0] == 2  # beyond the gate: a new robot track
+    assert out[0][1] is None  # an image track has no ground velocity
+
+
+@pytest.mark.parametrize("with_ground", [True, False])
+def test_frames_gain_track_ids_in_their_json(with_ground):
+    track = FrameTracker()
+    kps = np.array([[50, 40, 0.9], [50, 60, 0.9], [40, 60, 0.8], [60, 60, 0.8], [45, 90, 0.7], [55, 90, 0.7]], np.float32)
+    lines = []
+    for k in range(10):
+        ball = Detection("ball", 0.9, 100 + 5 * k, 200, ground=(1.0 + 0.1 * k, 0.5) if with_ground else None)
+        post = Detection("goalpost", 0.8, 300, 150)
+        robot = RobotPose(kps + [3 * k, 0, 0], 0.8)
+        frame = Frame(640, 480, {"ball_goal": Detections((ball, post)), "robot_pose": RobotPoses((robot,))}, stamp_ns=int(k * DT * 1e9))
+        lines.append(track(frame).to_dict())
+    assert [line["detections"][0]["track_id"] for line in lines] == [1] * 10
+    assert all("track_id" not in line["detections"][1] for line in lines)  # goal posts are not tracked
+    assert [line["robots"][0]["track_id"] for line in lines] == [1] * 10
+    if with_ground:
+        assert lines[-1]["detections"][0]["velocity"] == pytest.approx([3.0, 0.0], abs=0.5)  # 0.1 m per frame at 30 fps
+    else:
+        assert "velocity" not in lines[-1]["detections"][0]
