@@ -66,3 +66,34 @@ def test_frames_gain_track_ids_in_their_json(with_ground):
         assert lines[-1]["detections"][0]["velocity"] == pytest.approx([3.0, 0.0], abs=0.5)  # 0.1 m per frame at 30 fps
     else:
         assert "velocity" not in lines[-1]["detections"][0]
+
+
+def test_mot_metrics_count_perfect_tracks_and_an_identity_swap():
+    from unified_net.tracking.metrics import mot_metrics
+
+    def frames(swap_at=None):
+        for k in range(20):
+            truth = {"robot": [(0, (100.0 + k, 50.0)), (1, (300.0 - k, 50.0))]}
+            ids = (7, 8) if swap_at is None or k < swap_at else (8, 7)
+            yield truth, {"robot": [(ids[0], (101.0 + k, 50.0)), (ids[1], (299.0 - k, 50.0))], "ball": [(1, (10.0, 10.0))]}
+
+    perfect = mot_metrics(frames())
+    assert perfect["robot"]["MOTA"] == 1.0 and perfect["robot"]["IDF1"] == 1.0 and perfect["robot"]["id_switches"] == 0
+    assert perfect["robot"]["MOTP_px"] == pytest.approx(1.0)
+    assert perfect["ball"]["false_positives"] == 20 and perfect["ball"]["objects"] == 0
+    swapped = mot_metrics(frames(swap_at=10))["robot"]
+    assert swapped["id_switches"] == 2 and swapped["IDF1"] == pytest.approx(0.5) and swapped["MOTA"] == pytest.approx(0.95)
+
+
+def test_synthetic_match_truth_carries_identities(tmp_path):
+    from unified_net.synth.match import render_match
+    from unified_net.tracking.metrics import read_truth
+
+    path = tmp_path / "m.mcap"
+    render_match(path, seconds=1.0, fps=4, seed=3, width=160, height=120, include_masks=False, progress=False)
+    truth = read_truth(path)
+    assert len(truth) == 4 and list(truth) == sorted(truth)
+    balls = [objs.get("ball", []) for objs in truth.values()]
+    assert all(i == 0 for frame in balls for i, _ in frame) and any(balls)
+    robots = {i for objs in truth.values() for i, _ in objs.get("robot", [])}
+    assert robots and robots <= set(range(10))

@@ -6,8 +6,9 @@ frame_id "camera_optical_frame") on /camera/image_raw/compressed, its `sensor_ms
 (plumb_bob: the renderer's k1, k2) on /camera/camera_info, TF on /tf (map -> base_footprint: the
 observer on the field; base_footprint -> camera_link: the head, pan/tilt/roll and walking bob) and
 /tf_static (camera_link -> camera_optical_frame), and per frame the ground truth as a JSON
-message on /ground_truth (boxes xyxy in pixels, robot keypoints (x, y, v), camera model, world
-positions in the map frame, optionally the segmentation mask as a base64 index PNG), all with
+message on /ground_truth (boxes xyxy in pixels, the identity of the ball and of each robot
+(`id`, the same in every frame), robot keypoints (x, y, v), camera model, world positions in
+the map frame, optionally the segmentation mask as a base64 index PNG), all with
 the frame's stamp.
 
 The simulation is simple and deterministic in the seed: the observing robot walks towards the
@@ -257,7 +258,10 @@ def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, incl
     detections = []
     for box, cls in zip(rendered.boxes.tolist(), rendered.box_classes):
         entry = {"class": cls, "box": [round(v, 2) for v in box]}
+        if cls == "ball":
+            entry["id"] = 0  # one ball per match
         if cls == "robot":
+            entry["id"] = int(rendered.robot_index[kp_row])  # the player: the same robot in every frame
             body = frame.robots[rendered.robot_index[kp_row]]
             entry["keypoints"] = [[round(float(x), 2), round(float(y), 2), int(v)] for x, y, v in rendered.keypoints[kp_row]]
             entry["pose"] = body.pose_name

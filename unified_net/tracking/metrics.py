@@ -1,0 +1,76 @@
+"""Tracking scored against a synthetic match's identities (motmetrics: CLEAR MOT and IDF1).
+
+In: per frame and class the truth as (identity, (x, y)) and the hypotheses as (track id,
+(x, y)), image pixels at the same anchor (ball: box centre; robot: bottom centre). A truth
+object and a hypothesis match within `max_distance` pixels. Out per class: MOTA, MOTP (mean
+matched distance, px), IDF1, ID switches, the frames, objects, misses and false positives.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+Points = list[tuple[int, tuple[float, float]]]
+
+
+def anchor(cls: str, box) -> tuple[float, float]:
+    """A truth box's anchor as the blob head places it: the ball's centre, else the bottom centre."""
+    x1, y1, x2, y2 = box
+    return ((x1 + x2) / 2, (y1 + y2) / 2) if cls == "ball" else ((x1 + x2) / 2, y2)
+
+
+def read_truth(path: str | Path, topic: str = "/ground_truth") -> dict[int, dict[str, Points]]:
+    """A synthetic match recording's ground truth -> {stamp_ns: {class: [(id, anchor)]}}.
+    ValueError naming the file when it has no ground truth with identities (render it again
+    with `unified-net synth --match`: recordings of earlier versions carry no `id`)."""
+    from mcap.reader import make_reader
+
+    truth: dict[int, dict[str, Points]] = {}
+    with open(path, "rb") as f:
+        for _, _, message in make_reader(f).iter_messages(topics=[topic]):
+            gt = json.loads(message.data)
+            stamp = int(gt["stamp"]["sec"]) * 1_000_000_000 + int(gt["stamp"]["nanosec"])
+            objects: dict[str, Points] = {}
+            for entry in [*gt.get("detections", []), *gt.get("robots", [])]:
+                if "id" in entry:
+                    objects.setdefault(entry["class"], []).append((int(entry["id"]), anchor(entry["class"], entry["box"])))
+                elif entry["class"] in ("ball", "robot"):
+                    raise ValueError(f"{path}: the ground truth on {topic} carries no identities (written by an earlier version); render the match again with `unified-net synth --match`")
+            truth[stamp] = objects
+    if not truth:
+        raise ValueError(f"{path}: no ground truth on {topic} (not a recording written by `unified-net synth --match`)")
+    return truth
+
+
+def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict[str, dict]:
+    """(truth, hypotheses) per frame, in time order -> per class MOTA, MOTP, IDF1, ID switches."""
+    import motmetrics as mm
+
+    accumulators = {cls: mm.MOTAccumulator(auto_id=True) for cls in classes}
+    for truth, hypotheses in frames:
+        for cls, acc in accumulators.items():
+            gt, hyp = truth.get(cls, []), hypotheses.get(cls, [])
+            gt_xy = np.array([p for _, p in gt], np.float64).reshape(-1, 2)
+            hyp_xy = np.array([p for _, p in hyp], np.float64).reshape(-1, 2)
+            distances = mm.distances.norm2squared_matrix(gt_xy, hyp_xy, max_d2=max_distance**2)
+            acc.update([i for i, _ in gt], [i for i, _ in hyp], np.sqrt(distances))
+    names = ["mota", "motp", "idf1", "num_switches", "num_frames", "num_objects", "num_misses", "num_false_positives"]
+    host = mm.metrics.create()
+    out = {}
+    for cls, acc in accumulators.items():
+        row = host.compute(acc, metrics=names, name=cls).iloc[0]
+        out[cls] = {
+            "MOTA": _number(row["mota"]), "MOTP_px": _number(row["motp"]), "IDF1": _number(row["idf1"]),
+            "id_switches": int(row["num_switches"]), "frames": int(row["num_frames"]), "objects": int(row["num_objects"]),
+            "misses": int(row["num_misses"]), "false_positives": int(row["num_false_positives"]),
+        }
+    return out
+
+
+def _number(value) -> float | None:
+    value = float(value)
+    return None if not np.isfinite(value) else value
