@@ -97,3 +97,29 @@ def test_synthetic_match_truth_carries_identities(tmp_path):
     assert all(i == 0 for frame in balls for i, _ in frame) and any(balls)
     robots = {i for objs in truth.values() for i, _ in objs.get("robot", [])}
     assert robots and robots <= set(range(10))
+
+
+def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root):
+    """The stock command on the sample match: robots and balls keep ids over frames, ground
+    tracks report velocities; --no-track gives the same lines without the tracking keys."""
+    import json
+
+    from unified_net.cli.main import main
+
+    log = repo_root / "logs" / "sample_match.mcap"
+    tracked, plain = tmp_path / "tracked.jsonl", tmp_path / "plain.jsonl"
+    assert main(["infer", str(log), "--jsonl", str(tracked), "--end", "1.0", "--threads", "1", "--no-progress"]) == 0
+    assert main(["infer", str(log), "--jsonl", str(plain), "--end", "1.0", "--threads", "1", "--no-progress", "--no-track"]) == 0
+    with_ids = [json.loads(line) for line in tracked.read_text().splitlines()]
+    without = [json.loads(line) for line in plain.read_text().splitlines()]
+    assert len(with_ids) == len(without) >= 5
+    robot_ids = [r["track_id"] for line in with_ids for r in line["robots"]]
+    assert robot_ids and len(set(robot_ids)) < len(robot_ids)  # some robot kept its id from one frame to the next
+    for a, b in zip(with_ids, without):
+        for d in a["detections"]:
+            assert ("track_id" in d) == (d["class"] in ("ball", "robot"))
+            assert "velocity" not in d or "ground" in d  # velocities only where the ground position is known
+            d.pop("track_id", None), d.pop("velocity", None)
+        for r in a["robots"]:
+            r.pop("track_id")
+        assert a == b

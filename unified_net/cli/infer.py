@@ -15,7 +15,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int, seconds
+from unified_net.cli.arguments import positive_int, positive_seconds, seconds
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
@@ -27,6 +27,8 @@ from unified_net.io.log_files import open_log
 from unified_net.io.log_reader import NoImageTopicError
 from unified_net.runtime.infer import Summary, run_pipeline
 from unified_net.synth.field import league_spec
+from unified_net.tracking.frames import TopicTrackers
+from unified_net.tracking.tracker import TrackerConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,7 +49,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
                    help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
     p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
+    p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
+    p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def frame_steps(projector, trackers):
+    """What runs on each parsed frame before the writers: ground positions (the projector's
+    locate), then tracks (per topic, on the ground where placed); None when neither."""
+    if projector is None and trackers is None:
+        return None
+
+    def steps(sf, frame):
+        if projector is not None:
+            frame = projector.locate(sf, frame)
+        return frame if trackers is None else trackers(frame)
+
+    return steps
 
 
 def runner_from_args(args: argparse.Namespace):
@@ -114,7 +132,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         if "mcap_out" in partial:
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
-                               locate=projector.locate if projector else None, total=source.frame_total())
+                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age))),
+                               total=source.frame_total())
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)
     summary.notes[:0] = source.notes

@@ -56,3 +56,16 @@ class FrameTracker:
                 result = replace(result, robots=robots)
             results[name] = result
         return replace(frame, results=results)
+
+
+class TopicTrackers:
+    """A FrameTracker per topic (frame.topic), each made on the topic's first frame."""
+
+    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES):
+        self.config, self.classes = config, classes
+        self.topics: dict[str, FrameTracker] = {}
+
+    def __call__(self, frame: Frame) -> Frame:
+        if frame.topic not in self.topics:
+            self.topics[frame.topic] = FrameTracker(self.config, self.classes)
+        return self.topics[frame.topic](frame)

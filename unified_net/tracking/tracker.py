@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 GROUND, IMAGE = "ground", "image"
 
@@ -127,6 +126,8 @@ class Tracker:
                 d = float(np.hypot(*(xy - p)))
                 if t.space == space and d <= gate[space]:
                     cost[r, j] = d
+        from scipy.optimize import linear_sum_assignment  # scipy: imported on the first frame with tracks, not by `--help`
+
         rows, cols = linear_sum_assignment(cost)
         return {int(r): tracks[j] for r, j in zip(rows, cols) if cost[r, j] < 1e9}
 
