@@ -108,7 +108,8 @@ def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root
 
     log = repo_root / "logs" / "sample_match.mcap"
     tracked, plain = tmp_path / "tracked.jsonl", tmp_path / "plain.jsonl"
-    assert main(["infer", str(log), "--jsonl", str(tracked), "--end", "1.0", "--threads", "1", "--no-progress"]) == 0
+    rrd = tmp_path / "tracked.rrd"
+    assert main(["infer", str(log), "--jsonl", str(tracked), "--rrd", str(rrd), "--end", "1.0", "--threads", "1", "--no-progress"]) == 0
     assert main(["infer", str(log), "--jsonl", str(plain), "--end", "1.0", "--threads", "1", "--no-progress", "--no-track"]) == 0
     with_ids = [json.loads(line) for line in tracked.read_text().splitlines()]
     without = [json.loads(line) for line in plain.read_text().splitlines()]
@@ -123,3 +124,14 @@ def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root
         for r in a["robots"]:
             r.pop("track_id")
         assert a == b
+
+    # The recording draws the ground tracks as trails and the ball's speed and distance as series.
+    from test_rerun_log import read_rrd
+
+    temporal, _ = read_rrd(rrd)
+    trails = [e for e in temporal if e.startswith("/field/") and e.endswith("/tracks")]
+    assert trails and any(row.get("LineStrips3D:strips") for e in trails for row in temporal[e])
+    ball_series = [e for e in temporal if e.startswith("/ball/")]
+    assert any(e.endswith("/distance") for e in ball_series) and any(e.endswith("/speed") for e in ball_series)
+    speeds = [row["Scalars:scalars"] for e in ball_series if e.endswith("/speed") for row in temporal[e]]
+    assert all(0 <= v[0] < 20 for v in speeds)  # m/s: a ball, not a glitch

@@ -18,6 +18,8 @@ and, when the log places the camera (CameraInfo + TF, see geometry; `field`, the
                               image and its overlays drawn in the camera's frustum
   /field/lines                the league's field lines (LineStrips3D, z = 0), static
   /field/T/N                  detections' ground positions as Points3D, class colours
+  /field/T/N/tracks           the tracked ones' trails (LineStrips3D, the last TRAIL_SECONDS)
+  /ball/T/speed, /distance    the tracked ball's speed (m/s) and distance from the camera (m), Scalars
 timelines "frame" (index in the topic) and "capture_time" (the message's own stamp),
 and a default blueprint: the camera views with the overlays beside a timing plot (and a
 top-down 3D field view when there is geometry).
@@ -44,6 +46,8 @@ from unified_net.io.image_sources import SourceFrame
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
+BALL_ROOT = "/ball"
+TRAIL_SECONDS = 2.0  # how much of a track's past the top-down view draws
 FIELD_ROOT = "/field"
 FIELD_LINE_COLOR = (240, 240, 240)
 ROBOT_CLASSES = 10  # skeleton classes in the legend up front (the parser's default max_robots)
@@ -68,7 +72,8 @@ def blueprint(topics: Sequence[str], field: FieldSpec | None = None) -> rrb.Blue
     else:
         eye = rrb.EyeControls3D(position=(0.0, -0.01, 1.3 * field.length), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 1.0, 0.0))
         top = rrb.Spatial3DView(origin="/", name="field (top-down)", contents=[f"{FIELD_ROOT}/**"] + [f"{topic_root(t)}/**" for t in topics], eye_controls=eye)
-        layout = rrb.Horizontal(camera, rrb.Vertical(top, timing, row_shares=[3, 1]), column_shares=[1, 1])
+        ball = rrb.TimeSeriesView(origin=BALL_ROOT, name="ball: speed (m/s), distance (m)")
+        layout = rrb.Horizontal(camera, rrb.Vertical(top, ball, timing, row_shares=[3, 1, 1]), column_shares=[1, 1])
     return rrb.Blueprint(layout, rrb.TimePanel(timeline="frame"), collapse_panels=False)
 
 
@@ -103,6 +108,7 @@ class RerunLogger:
         self._shown: set[str] = set()  # optional overlay entities that hold something
         self._timing_batch = max(1, int(timing_batch))
         self._timings: list[tuple[int, int | None, dict[str, float]]] = []  # (frame, stamp ns, ms per stage)
+        self._trails: dict[str, dict[tuple[str, int], list[tuple[float, float, float]]]] = {}  # field path -> (class, track) -> (t, x, y)
         self._closed = False
         for topic in self.topics:
             self._init_topic(topic, topic_root(topic))
@@ -182,6 +188,8 @@ class RerunLogger:
             self._init_topic(source.topic, root)
         rec = self.rec
         rec.set_time("frame", sequence=source.index)
+        self._now = source.stamp_ns / 1e9 if source.stamp_ns is not None else source.index / 30.0  # seconds, for the trails
+        self._camera_xy = None if source.camera is None else tuple(np.asarray(source.camera.translation, np.float64)[:2])
         if source.stamp_ns is not None:
             rec.set_time("capture_time", timestamp=np.datetime64(int(source.stamp_ns), "ns"))
 
@@ -234,6 +242,33 @@ class RerunLogger:
             on_ground = [i for i, d in enumerate(dets) if d.ground is not None]
             points = np.array([[*dets[i].ground, 0.0] for i in on_ground], dtype=np.float32).reshape(-1, 3)
             self.rec.log(f"{FIELD_ROOT}{path}", rr.Points3D(points, class_ids=[ids[i] for i in on_ground], labels=[labels[i] for i in on_ground], radii=0.08))
+            self._log_trails(f"{FIELD_ROOT}{path}", [dets[i] for i in on_ground])
+
+    def _log_trails(self, path: str, dets) -> None:
+        """The tracked detections' last TRAIL_SECONDS on the ground as one strip per track (the
+        tracks seen in this frame), in class colours; the ball's speed and camera distance."""
+        now = self._now
+        trails = self._trails.setdefault(path, {})
+        seen = set()
+        for d in dets:
+            if d.track_id is None:
+                continue
+            key = (d.cls, d.track_id)
+            seen.add(key)
+            trail = trails.setdefault(key, [])
+            trail.append((now, *d.ground))
+            del trail[: next((i for i, p in enumerate(trail) if now - p[0] <= TRAIL_SECONDS), len(trail))]
+            if d.cls == "ball":
+                ball = f"{BALL_ROOT}{path[len(FIELD_ROOT):]}/{d.track_id}"
+                if d.velocity is not None:
+                    self.rec.log(f"{ball}/speed", rr.Scalars(float(np.hypot(*d.velocity))))
+                if self._camera_xy is not None:
+                    self.rec.log(f"{ball}/distance", rr.Scalars(float(np.hypot(d.ground[0] - self._camera_xy[0], d.ground[1] - self._camera_xy[1]))))
+        for key in [k for k in trails if k not in seen and now - trails[k][-1][0] > TRAIL_SECONDS]:
+            del trails[key]  # long gone: no trail to keep
+        strips = [np.array([[x, y, 0.01] for _, x, y in trails[k]], np.float32) for k in sorted(seen, key=str) if len(trails[k]) > 1]
+        colors = [detection_color(cls) for cls, _ in sorted((k for k in seen if len(trails[k]) > 1), key=str)]
+        self._log_or_clear(f"{path}/tracks", rr.LineStrips3D(strips, colors=colors, radii=0.02) if strips else None)
 
     def _log_poses(self, path: str, result: RobotPoses) -> None:
         """All robots as one Points2D: class id n = the n-th robot of the frame, keypoint ids."""
