@@ -135,3 +135,28 @@ def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root
     assert any(e.endswith("/distance") for e in ball_series) and any(e.endswith("/speed") for e in ball_series)
     speeds = [row["Scalars:scalars"] for e in ball_series if e.endswith("/speed") for row in temporal[e]]
     assert all(0 <= v[0] < 20 for v in speeds)  # m/s: a ball, not a glitch
+
+
+def test_eval_tracks_scores_a_synthetic_match_and_refuses_one_without_identities(tmp_path, repo_root, capsys):
+    """The stock command on a short rendered match with the shipped model: per-class MOTA, IDF1
+    and ID switches in the report and the JSON; the committed sample (rendered before the
+    identities were recorded) is refused in one line before the network runs."""
+    import json
+
+    from unified_net.cli.main import main
+    from unified_net.synth.match import render_match
+
+    match = tmp_path / "m.mcap"
+    render_match(match, seconds=2.0, fps=5, seed=5, width=320, height=240, include_masks=False, progress=False)
+    out = tmp_path / "tracks.json"
+    assert main(["eval", "--tracks", str(match), "--json", str(out), "--threads", "1", "--no-progress"]) == 0
+    report = capsys.readouterr().out
+    assert f"tracking on {match}:" in report and "MOTA" in report and "IDF1" in report
+    result = json.loads(out.read_text())[str(match)]
+    robots = result["robot"]
+    assert robots["frames"] == 10 and robots["objects"] > 0
+    assert robots["IDF1"] is not None and robots["IDF1"] > 0.3  # the shipped model finds and follows robots
+    assert result["frames_without_results"] == 0
+    assert main(["eval", "--tracks", str(repo_root / "logs" / "sample_match.mcap"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "carries no identities" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -37,6 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--short-side", type=positive_int, default=None, help="test size: short side in pixels (default: the checkpoint's model.input.test_short_side)")
+    p.add_argument("--tracks", action="append", default=None, type=Path, metavar="MATCH.mcap",
+                   help="score tracking instead: a match recorded by `unified-net synth --match` (repeatable), run through infer's pipeline; "
+                   "MOTA, IDF1 and ID switches of the ball and robots against the recording's identities")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -46,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.model.checkpoint import default_model_path
 
     args.checkpoint = args.checkpoint or str(default_model_path())
+    if args.tracks:
+        return run_tracks(args)
     sources = sources_from_args(args)
     outputs = {"--json": args.json_out} if args.json_out else {}
     # Refused before the evaluation, not after it; locked while it runs.
@@ -81,3 +86,31 @@ def named_val_sources(checkpoint: str, names: list[str]):
     if unknown:
         raise ValueError(f"{checkpoint}: no validation source named {', '.join(unknown)}; its config has: {', '.join(by_name) or 'none'}")
     return [by_name[n] for n in names]
+
+
+def run_tracks(args: argparse.Namespace) -> int:
+    """eval --tracks: each match through `infer` (tracking on, JSON lines to a scratch file),
+    its tracked balls and robots scored against the recording's identities (motmetrics)."""
+    import tempfile
+
+    from unified_net.cli import infer as infer_cli
+    from unified_net.tracking.metrics import read_truth, track_report, tracks_of_lines
+
+    results = {}
+    outputs = {"--json": args.json_out} if args.json_out else {}
+    with guard_outputs(outputs, [args.checkpoint, *args.tracks], overwrite=args.overwrite), tempfile.TemporaryDirectory(prefix="unified-net-tracks-") as scratch:
+        for log in args.tracks:
+            truth = read_truth(log)  # first: a recording without identities fails before the network runs
+            lines = Path(scratch) / "tracks.jsonl"
+            parser = argparse.ArgumentParser()
+            infer_cli.add_arguments(parser)
+            infer_args = [str(log), "--jsonl", str(lines), "--model", args.checkpoint, "--overwrite"]
+            infer_args += (["--threads", str(args.threads)] if args.threads else []) + (["--no-progress"] if args.no_progress else [])
+            infer_cli.infer(parser.parse_args(infer_args))
+            results[str(log)] = tracks_of_lines(lines, truth)
+    for log, result in results.items():
+        print("\n".join([f"tracking on {log}:", *track_report(result)]))
+    if args.json_out:
+        atomic_write(Path(args.json_out), lambda f: f.write((json.dumps(results, indent=2) + "\n").encode()))
+        print(f"metrics written to {args.json_out}")
+    return 0

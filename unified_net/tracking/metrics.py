@@ -74,3 +74,35 @@ def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], c
 def _number(value) -> float | None:
     value = float(value)
     return None if not np.isfinite(value) else value
+
+
+def tracks_of_lines(jsonl: str | Path, truth: dict[int, dict[str, Points]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict[str, dict]:
+    """infer's JSON lines of a recording (tracked detections: `track_id`, `x`, `y`) scored
+    against its truth (read_truth), frame by frame by stamp -> mot_metrics' result, plus the
+    frames of the truth that no line covers."""
+    hyp: dict[int, dict[str, Points]] = {}
+    for line in Path(jsonl).read_text().splitlines():
+        d = json.loads(line)
+        objects: dict[str, Points] = {}
+        for det in d.get("detections", []):
+            if det["class"] in classes and "track_id" in det:
+                objects.setdefault(det["class"], []).append((int(det["track_id"]), (float(det["x"]), float(det["y"]))))
+        hyp[int(d["stamp_ns"])] = objects
+    stamps = sorted(truth)
+    result = mot_metrics(((truth[t], hyp.get(t, {})) for t in stamps), classes, max_distance)
+    result["frames_without_results"] = sum(1 for t in stamps if t not in hyp)
+    return result
+
+
+def track_report(result: dict) -> list[str]:
+    """mot_metrics' result -> report lines (per cent)."""
+
+    def pct(v):
+        return "  n/a" if v is None else f"{100 * v:5.1f}"
+
+    lines = []
+    for cls, m in result.items():
+        if isinstance(m, dict):
+            lines.append(f"  {cls:<6} MOTA {pct(m['MOTA'])}  IDF1 {pct(m['IDF1'])}  ID switches {m['id_switches']}  "
+                         f"(objects {m['objects']}, misses {m['misses']}, false {m['false_positives']}, MOTP {m['MOTP_px'] or 0:.1f} px)")
+    return lines
