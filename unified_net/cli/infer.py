@@ -20,7 +20,6 @@ from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import guard_outputs, staged
-from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.jsonl_writer import JsonlWriter
 from unified_net.io.log_files import open_log
@@ -50,34 +49,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def runner_from_args(args: argparse.Namespace):
-    """-> (runner, FrameParser, test short side) for --model (a checkpoint, an ONNX file or,
-    None, the shipped default model) run by --backend (None: by the file type), --threads."""
-    # torch (and the tasks' heads): imported when the command runs, not by `unified-net --help`.
-    from unified_net.decode.parser import FrameParser
-    from unified_net.model.checkpoint import CheckpointError, default_model_path
-    from unified_net.runtime.runners import load_runner
-
-    path, backend = Path(args.model) if args.model is not None else default_model_path(), args.backend
-    if backend is not None and (backend == "onnx") != (path.suffix.lower() == ".onnx"):
-        raise CheckpointError(f"{path}: --backend {backend} needs {'an .onnx model' if backend == 'onnx' else 'a checkpoint (.pt/.safetensors)'}")
-    # Spinning after a call would take the cores from the decoding and parsing threads.
-    runner, cfg, short_side = load_runner(path, backend, args.threads, spinning="in-run")
-    return runner, FrameParser(cfg.tasks), short_side
-
-
-def ground_projector(source: ImageSource, args: argparse.Namespace):
-    """The log's CameraInfo and TF -> (a GroundProjector, or None when no topic has both;
-    the topics left in pixels only and why, for the summary)."""
-    projector = GroundProjector.from_log(
-        source.log, source.topics, ground_frames=args.ground_frame or DEFAULT_GROUND_FRAMES,
-        ball_radius=league_spec(args.league).ball_diameter / 2 if args.ball_radius is None else args.ball_radius,
-        max_distance=args.max_distance or DEFAULT_MAX_DISTANCE,
-    )
-    missing = [projector.missing(t) for t in source.topics]
-    return (None if all(missing) else projector), [m for m in missing if m]
-
-
 def log_parts(path: Path) -> list[Path]:
     """The files and folders an input consists of: the path, and for a storage file of a
     rosbag2 folder (a metadata.yaml beside it) that folder too, whose metadata names it."""
@@ -96,8 +67,12 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     with ExitStack() as stack:
         stack.enter_context(guard_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [*log_parts(args.input), args.model], overwrite=args.overwrite))
         source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
-        projector, geometry_notes = ground_projector(source, args) if source.log is not None else (None, [])
-        runner, parser, short_side = runner_from_args(args)
+        # The Python API's pieces; torch (and the tasks' heads) imported once the input is known good.
+        from unified_net.api import ground_projector, load
+
+        projector, geometry_notes = ground_projector(source, args.league, args.ball_radius, args.ground_frame, args.max_distance)
+        net = load(args.model, args.backend or "auto", args.threads)
+        runner, parser, short_side = net.runner, net.parser, net.short_side
         source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
         from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
         from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import

@@ -143,7 +143,9 @@ def check_keys(results: dict[str, Any]) -> None:
 class Frame:
     """All results for one image: `results` per task instance (in the config's order);
     `detections`, `robots`, `segmentation` and `field_boundary` are views over them.
-    ground_frame: the TF frame of the detections' ground positions, None without geometry."""
+    ground_frame: the TF frame of the detections' ground positions, None without geometry.
+    Of a recording's frame: topic, index (the frame's position in its topic), stamp_ns (capture
+    stamp) and log_time_ns, integer nanoseconds since the epoch; None / "" for a lone image."""
 
     width: int
     height: int
@@ -152,6 +154,8 @@ class Frame:
     topic: str = ""
     stamp_ns: int | None = None
     ground_frame: str | None = None
+    index: int | None = None
+    log_time_ns: int | None = None
 
     def of_type(self, kind: type) -> list:
         return [r for r in self.results.values() if isinstance(r, kind)]
@@ -182,8 +186,11 @@ class Frame:
         return replace(self, results=results, **changes)
 
     def to_dict(self, include_segmentation: bool = False) -> dict:
-        """Plain-JSON view. The segmentation map is summarised (class pixel shares) unless
-        include_segmentation is set, in which case it is a nested list (large)."""
+        """Plain-JSON view: exactly the object `infer --jsonl` writes as the frame's line (with
+        json.dumps' default separators); the keys of a recording's frame (topic, frame,
+        stamp_ns, capture_time, log_time_ns) only where known. The segmentation map is
+        summarised (class pixel shares) unless include_segmentation is set, in which case it
+        is a nested list (large)."""
         d: dict = {"image_id": self.image_id, "width": self.width, "height": self.height, "detections": [det.to_dict() for det in self.detections], "robots": [r.to_dict() for r in self.robots]}
         if self.topic:
             d["topic"] = self.topic
@@ -200,4 +207,11 @@ class Frame:
                     d[key].extend(value)  # a plugin's detections or robots join the shared lists
                 else:
                     d[key] = value
+        # After the task keys: the order the JSON lines have always had.
+        if self.index is not None:
+            d["frame"] = int(self.index)
+        if self.stamp_ns is not None:
+            d["capture_time"] = str(np.datetime64(int(self.stamp_ns), "ns")) + "Z"
+        if self.log_time_ns is not None:
+            d["log_time_ns"] = int(self.log_time_ns)
         return d

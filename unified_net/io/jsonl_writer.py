@@ -1,9 +1,10 @@
 """Write inference results as JSON lines: one object per frame.
 
-In: per frame a `SourceFrame` and its `Frame`. Out: `Frame.to_dict()` plus the topic,
-the frame index in its topic, the capture stamp (integer ns since the epoch and an ISO
-8601 UTC string) and the log time; each line is flushed, so an interrupted run leaves
-only complete lines.
+In: per frame a `SourceFrame` and its `Frame`. Out: the line `json.dumps(frame.to_dict())`,
+which holds the results and the frame's place in the recording (topic, frame index in its
+topic, capture stamp as integer ns since the epoch and an ISO 8601 UTC string, log time): one
+definition of the line, so that the Python API's frames print as the file reads. Each line is
+flushed, so an interrupted run leaves only complete lines.
 """
 
 from __future__ import annotations
@@ -11,22 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from unified_net.core.results import Frame
 from unified_net.io.image_sources import SourceFrame
-
-
-def frame_record(source: SourceFrame, frame: Frame) -> dict:
-    d = frame.to_dict()
-    d["topic"] = frame.topic or source.topic
-    d["frame"] = source.index
-    if source.stamp_ns is not None:
-        d["stamp_ns"] = int(source.stamp_ns)
-        d["capture_time"] = str(np.datetime64(int(source.stamp_ns), "ns")) + "Z"
-    if source.log_time_ns is not None:
-        d["log_time_ns"] = int(source.log_time_ns)
-    return d
 
 
 class JsonlWriter:
@@ -46,4 +33,4 @@ class JsonlWriter:
         self._file.close()
 
     def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None:
-        self._file.write(json.dumps(frame_record(source, frame)) + "\n")
+        self._file.write(json.dumps(frame.to_dict()) + "\n")

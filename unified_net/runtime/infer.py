@@ -17,7 +17,7 @@ import threading
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import cv2
@@ -131,6 +131,14 @@ def network_input(sf: SourceFrame, short_side: int) -> tuple[np.ndarray, Letterb
         x, lb = prepare(sf.image, net_hw=fit_size(h, w, short_side))
         return x, lb.of_original(h, w, sf.reduction)
     return prepare(sf.image, short_side=short_side)
+
+
+def source_results(parser, sf: SourceFrame, maps: dict, lb: Letterbox, locate: Callable | None = None) -> Frame:
+    """A source frame's network maps (batch of one) -> its Frame in original pixels, with the
+    frame's topic, index, stamps and (with `locate`, GroundProjector.locate) ground positions."""
+    frame = parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
+    frame = replace(frame, index=sf.index, log_time_ns=sf.log_time_ns)
+    return frame if locate is None else locate(sf, frame)
 
 
 class Pipeline:
@@ -264,8 +272,7 @@ class Pipeline:
 
     def parse(self, sf: SourceFrame, maps: dict, lb) -> Frame:
         """The network's maps -> the frame's results (with ground positions when `locate`)."""
-        frame = self.parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
-        return frame if self.locate is None else self.locate(sf, frame)
+        return source_results(self.parser, sf, maps, lb, self.locate)
 
     # -- summary -------------------------------------------------------------------------------
     def count(self, timings: dict[str, float]) -> None:
