@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -17,6 +18,8 @@ import unified_net
 from unified_net import api
 from unified_net.cli import main as cli
 from unified_net.core.vocab import DETECTION_CLASSES
+from unified_net.io.geometry import GroundCamera
+from unified_net.io.image_sources import ImageSource
 from unified_net.io.mcap_io import Ros2ImageWriter
 from unified_net.model.checkpoint import CheckpointError
 
@@ -115,6 +118,25 @@ def test_predict_log_skips_what_infer_skips(tmp_path, tiny, tiny_ckpt, frame_fil
     # One topic, a window in seconds, every 2nd frame: as infer's flags.
     only = [f.to_dict() for f in tiny.predict_log(log, topics=["/head/image/compressed"], every=2, start=0.1)]
     assert [(d["topic"], d["frame"]) for d in only] == [("/head/image/compressed", 2)]
+
+
+def test_a_camera_given_by_hand_places_detections_as_the_log_does(tiny, repo_root):
+    """The sample match's CameraInfo and TF at two frames, as a GroundCamera: the ground
+    positions predict_log gives from the log itself; predict(image, camera=) applies it."""
+    frames = tiny.predict_log(repo_root / SAMPLE_LOG, every=45)
+    logged = list(frames)
+    projector, placed = frames.projector, 0
+    for sf, frame in zip(ImageSource(repo_root / SAMPLE_LOG, every=45), logged, strict=True):
+        view = projector.view(sf.topic, sf.message.frame_id, sf.stamp_ns)
+        camera = GroundCamera(projector.camera(sf.topic, sf.stamp_ns), view.rotation, view.translation, view.ground_frame, projector.ball_radius)
+        bare = frame.with_detections(lambda items: tuple(replace(d, ground=None) for d in items), ground_frame=None)
+        assert camera.locate(bare).to_dict() == frame.to_dict()
+        placed += sum(d.ground is not None for d in frame.detections)
+        direct = tiny.predict(sf.image, camera=camera)
+        assert direct.ground_frame == "map" and direct.to_dict() == camera.locate(tiny.predict(sf.image)).to_dict()
+    assert placed > 0, "no detection on the ground: nothing compared"
+    with pytest.raises(ValueError, match="image 0: image of 128x96 for a camera of 640x480"):
+        tiny.predict(np.zeros((96, 128, 3), np.uint8), camera=camera)
 
 
 def test_onnx_model_gives_frames_like_torch(tmp_path, tiny, tiny_ckpt, frame_files):

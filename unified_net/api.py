@@ -4,10 +4,11 @@
     frame = net.predict("frame.jpg")                  # a path or an (h, w, 3) uint8 BGR array -> Frame
     frames = net.predict([image_a, "b.png"])          # a list -> list of Frames (batched)
     for frame in net.predict_log("match.mcap"):       # a log, an image folder or a video
-        print(frame.to_dict())                        # the line `unified-net infer --jsonl` writes
+        print(json.dumps(frame.to_dict()))            # the line `unified-net infer --jsonl` writes
 
 Results are in the original image's pixels (x right, y down); on a log with CameraInfo and TF,
-detections carry ground positions in metres (see io.geometry). `unified-net infer` loads its
+or given a camera's pose (predict(image, camera=io.geometry.GroundCamera(...))), detections
+carry ground positions in metres (see io.geometry). `unified-net infer` loads its
 model with `load` and sets up the ground positions with `ground_projector`; its frames and these
 are made by the same functions (runtime.infer.network_input, source_results), so
 `predict_log(path)` gives the frames whose `to_dict()` are the lines of `infer path --jsonl`.
@@ -25,7 +26,7 @@ from unified_net.core.config import Config
 from unified_net.core.preprocess import prepare
 from unified_net.core.results import Frame
 from unified_net.decode.parser import FrameParser
-from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundProjector
+from unified_net.io.geometry import DEFAULT_GROUND_FRAMES, DEFAULT_MAX_DISTANCE, GroundCamera, GroundProjector
 from unified_net.io.image_limits import decode
 from unified_net.io.image_sources import ImageSource
 from unified_net.model.checkpoint import CheckpointError, default_model_path
@@ -68,13 +69,15 @@ class Network:
     def __repr__(self) -> str:
         return f"Network({str(self.path)!r}, tasks={list(self.config.tasks)}, short_side={self.short_side})"
 
-    def predict(self, images: Image | Sequence[Image], batch_size: int = 8) -> Frame | list[Frame]:
+    def predict(self, images: Image | Sequence[Image], camera: GroundCamera | None = None, batch_size: int = 8) -> Frame | list[Frame]:
         """One image -> its Frame; a list (or tuple) of them -> a list of Frames, same order.
         An image is an (h, w, 3) uint8 BGR array (as cv2.imread gives it; (h, w) grey is taken
         too) or the path of an image file (decoded in full; its file name becomes the Frame's
-        image_id). Images of one network input size run together, at most `batch_size` per
-        network call. A missing file is a FileNotFoundError; a file that is not an image, an
-        array of another shape or an image no camera makes (sides over 8:1) a ValueError; each
+        image_id). camera: where the camera that took them stands (io.geometry.GroundCamera),
+        for detections' ground positions in metres; None: pixels only. Images of one network
+        input size run together, at most `batch_size` per network call. A missing file is a
+        FileNotFoundError; a file that is not an image, an array of another shape, an image no
+        camera makes (sides over 8:1) or one of another size than `camera`'s a ValueError; each
         names the image (the path, or "image I" for the I-th array)."""
         single = isinstance(images, (np.ndarray, str, Path))
         items = [images] if single else list(images)
@@ -85,6 +88,7 @@ class Network:
                 prepared.append(prepare(image, short_side=self.short_side))
             except ValueError as err:
                 raise ValueError(f"{name}: {err}") from None
+        names = [str(item) if isinstance(item, (str, Path)) else f"image {i}" for i, item in enumerate(items)]
         ids = [Path(item).name if isinstance(item, (str, Path)) else "" for item in items]
         frames: list = [None] * len(items)
         # One network call per input size: the parser takes one size per batch.
@@ -97,7 +101,7 @@ class Network:
                 maps = self.runner(np.concatenate([prepared[i][0] for i in chunk]))
                 parsed = self.parser.parse(maps, [prepared[i][1] for i in chunk], image_ids=[ids[i] for i in chunk])
                 for i, frame in zip(chunk, parsed):
-                    frames[i] = frame
+                    frames[i] = frame if camera is None else _located(camera, frame, names[i])
         return frames[0] if single else frames
 
     def predict_log(
@@ -146,6 +150,13 @@ def _as_image(item, i: int) -> tuple[str, np.ndarray]:
     if item.ndim != 3 or item.shape[2] != 3 or item.dtype != np.uint8:
         raise ValueError(f"{name}: expected an (h, w, 3) uint8 BGR array, got {item.dtype} of shape {item.shape}")
     return name, item
+
+
+def _located(camera: GroundCamera, frame: Frame, name: str) -> Frame:
+    try:
+        return camera.locate(frame)
+    except ValueError as err:
+        raise ValueError(f"{name}: {err}") from None
 
 
 def ground_projector(

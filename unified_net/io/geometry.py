@@ -279,14 +279,8 @@ class GroundProjector:
         view = self.view(topic, frame_id, stamp)
         if view is None or n == 0:
             return np.zeros((n, 2)), np.zeros(n, bool), view
-        d = self.camera(topic, stamp).rays(uv) @ view.rotation.T  # ray directions in ground axes
-        origin = view.translation
-        with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the plane: s = inf, dropped below
-            s = (np.asarray(heights, np.float64) - origin[2]) / d[:, 2]
-            points = origin + s[:, None] * d
-        # In front of the camera (the optical z of every ray is 1, so s > 0) and not too far.
-        valid = np.isfinite(s) & (s > 0) & (np.hypot(points[:, 0] - origin[0], points[:, 1] - origin[1]) <= self.max_distance)
-        return points[:, :2], valid, view
+        xy, valid = ground_positions(self.camera(topic, stamp), view.rotation, view.translation, uv, heights, self.max_distance)
+        return xy, valid, view
 
     def locate(self, source, frame):
         """SourceFrame + results Frame -> the Frame with `ground` on each detection that meets
@@ -294,12 +288,65 @@ class GroundProjector:
         if source.stamp_ns is None:
             return frame
         frame_id = source.message.frame_id if source.message is not None else ""
-        dets = frame.detections
-        uv = np.array([[d.x, d.y] for d in dets], dtype=np.float64).reshape(-1, 2)
-        heights = np.array([self.ball_radius if d.cls == "ball" else 0.0 for d in dets])
+        dets, uv, heights = detection_points(frame, self.ball_radius)
         xy, valid, view = self.ground_points(source.topic, frame_id, source.stamp_ns, uv, heights)
         source.camera = view
         if view is None:
             return frame
-        located = {id(d): replace(d, ground=(float(x), float(y)) if ok else None) for d, (x, y), ok in zip(dets, xy, valid)}
-        return frame.with_detections(lambda items: tuple(located[id(d)] for d in items), ground_frame=view.ground_frame)
+        return with_ground(frame, dets, xy, valid, view.ground_frame)
+
+
+def ground_positions(cam: CameraModel, rotation: np.ndarray, translation: np.ndarray, uv: np.ndarray, heights: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where pixels meet horizontal planes: (N, 2) result pixels of a camera with intrinsics
+    `cam`, posed in a ground frame by rotation (3, 3: optical axes into ground axes) and
+    translation (3,) m, and (N,) plane heights (m) -> ((N, 2) ground x, y in metres, (N,) bool
+    valid: in front of the camera and at most max_distance m from it)."""
+    d = cam.rays(uv) @ np.asarray(rotation, np.float64).T  # ray directions in ground axes
+    origin = np.asarray(translation, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the plane: s = inf, dropped below
+        s = (np.asarray(heights, np.float64) - origin[2]) / d[:, 2]
+        points = origin + s[:, None] * d
+    # In front of the camera (the optical z of every ray is 1, so s > 0) and not too far.
+    valid = np.isfinite(s) & (s > 0) & (np.hypot(points[:, 0] - origin[0], points[:, 1] - origin[1]) <= max_distance)
+    return points[:, :2], valid
+
+
+def detection_points(frame, ball_radius: float) -> tuple[tuple, np.ndarray, np.ndarray]:
+    """A Frame -> (its detections, (N, 2) their anchors in result pixels, (N,) the height in m
+    of the plane each stands on: the ball's centre at ball_radius, goal posts and robots at 0)."""
+    dets = frame.detections
+    uv = np.array([[d.x, d.y] for d in dets], dtype=np.float64).reshape(-1, 2)
+    return dets, uv, np.array([ball_radius if d.cls == "ball" else 0.0 for d in dets])
+
+
+def with_ground(frame, dets: tuple, xy: np.ndarray, valid: np.ndarray, ground_frame: str):
+    """The Frame with `ground` (x, y) set on each of `dets` where valid (None elsewhere) and
+    `ground_frame` set."""
+    located = {id(d): replace(d, ground=(float(x), float(y)) if ok else None) for d, (x, y), ok in zip(dets, xy, valid)}
+    return frame.with_detections(lambda items: tuple(located[id(d)] for d in items), ground_frame=ground_frame)
+
+
+@dataclass(frozen=True)
+class GroundCamera:
+    """A camera placed without a log, for ground positions of single images: its intrinsics
+    (a CameraModel: image size, K with OpenCV's pixel convention, distortion), its pose in the
+    ground frame (rotation (3, 3) of optical axes into ground axes, translation (3,) m: the
+    camera's position, z its height above the ground), the ground frame's name, the ball's
+    radius (m) and the farthest ground position kept (m)."""
+
+    model: CameraModel
+    rotation: np.ndarray
+    translation: np.ndarray
+    ground_frame: str = "base_footprint"
+    ball_radius: float = 0.075
+    max_distance: float = DEFAULT_MAX_DISTANCE
+
+    def locate(self, frame):
+        """A results Frame of an image of this camera -> the Frame with `ground` on each
+        detection that meets the ground and `ground_frame` set. GeometryError when the
+        image's size is not the camera's."""
+        if (frame.width, frame.height) != (self.model.width, self.model.height):
+            raise GeometryError(f"image of {frame.width}x{frame.height} for a camera of {self.model.width}x{self.model.height}")
+        dets, uv, heights = detection_points(frame, self.ball_radius)
+        xy, valid = ground_positions(self.model, self.rotation, self.translation, uv, heights, self.max_distance)
+        return with_ground(frame, dets, xy, valid, self.ground_frame)
