@@ -160,3 +160,12 @@ def test_eval_tracks_scores_a_synthetic_match_and_refuses_one_without_identities
     assert main(["eval", "--tracks", str(repo_root / "logs" / "sample_match.mcap"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "carries no identities" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_tracking_measures_a_simulated_topic_whose_tracks_hold():
+    from unified_net.bench.tracking import simulated_frames, tracking_ms
+
+    track = FrameTracker()
+    ids = [[d.track_id for d in track(f).results["detections"].items] for f in simulated_frames(60, robots=4)]
+    assert all(row == ids[0] for row in ids) and ids[0] == [1, 1, 2, 3, 4]  # the ball, then robots 1..4
+    assert tracking_ms(frames=30) > 0

@@ -470,5 +470,9 @@ def _run(args: argparse.Namespace) -> int:
         rate = bench_synth(args.synth)
         verdict = "PASS" if rate >= 50 else "MISS"
         print(f"synthetic renderer: {rate:.1f} images/s at 640x480 on one core (target >= 50) {verdict}")
+    from unified_net.bench.tracking import TARGET_MS, tracking_ms
+
+    ms = tracking_ms()
+    print(f"tracking: {ms:.2f} ms per frame (a ball and 4 robots on the ground, 4 robot poses; target <= {TARGET_MS:g} ms) {'PASS' if ms <= TARGET_MS else 'MISS'}")
     write_rows(args.json, rows)
     return 0
