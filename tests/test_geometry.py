@@ -157,3 +157,13 @@ def test_without_camera_info_pixels_only_and_the_summary_says_so(tmp_path, tiny_
     assert "/cam/image_raw/compressed: pixels only: no CameraInfo for this camera" in capsys.readouterr().err
     (line,) = [json.loads(x) for x in (tmp_path / "r.jsonl").read_text().splitlines()]
     assert "ground_frame" not in line and all("ground" not in d for d in line["detections"])
+
+
+def test_slerp_takes_the_shorter_way_and_halves_the_angle():
+    from unified_net.io.geometry import _slerp
+
+    q0 = matrix_quaternion(np.eye(3))
+    q1 = matrix_quaternion(_rz(2.0))
+    half = _slerp(q0, -q1, 0.5)  # the same rotation as q1, given the other way round
+    assert np.allclose(quaternion_matrix(half), _rz(1.0))
+    assert np.allclose(quaternion_matrix(_slerp(q0, q1, 0.0)), np.eye(3)) and np.allclose(quaternion_matrix(_slerp(q0, q1, 1.0)), _rz(2.0))

@@ -72,36 +72,24 @@ class CameraModel:
 
 
 def quaternion_matrix(q: Sequence[float]) -> np.ndarray:
-    """(x, y, z, w) -> (3, 3) rotation matrix (normalised first)."""
-    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    """(x, y, z, w) -> (3, 3) rotation matrix (normalised first; scipy.spatial.transform)."""
+    from scipy.spatial.transform import Rotation  # scipy: on the first transform, not at import
+
+    return Rotation.from_quat(np.asarray(q, dtype=np.float64)).as_matrix()
 
 
 def matrix_quaternion(m: np.ndarray) -> np.ndarray:
     """(3, 3) rotation matrix -> quaternion (x, y, z, w) with w >= 0."""
-    m = np.asarray(m, dtype=np.float64)
-    w = np.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = np.copysign(np.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
-    y = np.copysign(np.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
-    z = np.copysign(np.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(m, dtype=np.float64)).as_quat(canonical=True)
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
-    if np.dot(q0, q1) < 0:  # the shorter way round
-        q1 = -q1
-    dot = min(1.0, float(np.dot(q0, q1)))
-    if dot > 0.9995:
-        q = q0 + a * (q1 - q0)
-    else:
-        theta = np.arccos(dot)
-        q = (np.sin((1 - a) * theta) * q0 + np.sin(a * theta) * q1) / np.sin(theta)
-    return q / np.linalg.norm(q)
+    """The rotation a of the way from q0 to q1 (0 <= a <= 1) the shorter way round, (x, y, z, w)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    return Slerp([0.0, 1.0], Rotation.from_quat(np.stack([q0, q1])))(a).as_quat()
 
 
 def _matrix(t: np.ndarray, q: np.ndarray) -> np.ndarray:
