@@ -243,3 +243,50 @@ def test_freed_memory_reuse_is_applied_on_linux():
 
     assert reuse_freed_memory() is True
     assert np.ones((1024, 1024), np.float32).sum() == 1024 * 1024  # big blocks still allocate and work
+
+
+def test_mcap_out_keeps_the_other_topics_and_draws_the_segmentation_layer(tmp_path, repo_root, capsys):
+    """--keep-topics copies CameraInfo, TF and the ground truth beside the annotations, so the
+    annotated file is itself a recording with geometry; the segmentation is a PNG layer of the
+    image's size on <topic>/segmentation; without --mcap-out, or from a folder, it is refused."""
+    from mcap.reader import make_reader
+
+    from unified_net.cli.main import main
+
+    log = repo_root / "logs" / "sample_match.mcap"
+    kept, plain = tmp_path / "kept.mcap", tmp_path / "plain.mcap"
+    common = ["--end", "0.5", "--threads", "1", "--no-progress", "--no-track"]
+    assert main(["infer", str(log), "--mcap-out", str(kept), "--keep-topics", *common]) == 0
+    assert main(["infer", str(log), "--mcap-out", str(plain), *common]) == 0
+
+    def topics(path):
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+            return {c.topic: summary.statistics.channel_message_counts.get(c.id, 0) for c in summary.channels.values()}
+
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+        source = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+    image = "/camera/image_raw/compressed"
+    got, base = topics(kept), topics(plain)
+    assert set(base) == {image, f"{image}/annotations", f"{image}/segmentation"}
+    for topic, count in source.items():
+        if topic != image:
+            assert got[topic] == count, topic  # every message of the other topics, not only the window's
+    with open(kept, "rb") as f:
+        pngs = [m.data for _, c, m in make_reader(f).iter_messages(topics=[f"{image}/segmentation"])]
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    layer = CompressedImage()
+    layer.ParseFromString(pngs[0])
+    decoded = cv2.imdecode(np.frombuffer(layer.data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert layer.format == "png" and decoded.shape == (480, 640, 4) and len(np.unique(decoded[..., 3])) == 2  # transparent background
+    # The annotated file is a recording of its own: infer finds the camera geometry in it.
+    out = tmp_path / "again.jsonl"
+    assert main(["infer", str(kept), "--jsonl", str(out), *common]) == 0
+    assert any("ground" in d for line in out.read_text().splitlines() for d in json.loads(line)["detections"])
+    capsys.readouterr()
+    assert main(["infer", str(log), "--jsonl", str(tmp_path / "x.jsonl"), "--keep-topics", *common]) == 2
+    assert "give --mcap-out too" in capsys.readouterr().err
+    assert main(["infer", str(repo_root / "tests"), "--mcap-out", str(tmp_path / "y.mcap"), "--keep-topics", *common]) == 2
+    assert "not one" in capsys.readouterr().err

@@ -36,7 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
     p.add_argument("--jsonl", type=Path, default=None, help="write one JSON line of results per frame")
-    p.add_argument("--mcap-out", type=Path, default=None, help="write an MCAP with the images and foxglove.ImageAnnotations")
+    p.add_argument("--mcap-out", type=Path, default=None, help="write an MCAP with the images, foxglove.ImageAnnotations and the segmentation as a PNG layer")
+    p.add_argument("--keep-topics", action="store_true", help="with --mcap-out from an MCAP recording: copy its other topics (CameraInfo, TF, ...) beside the annotations")
     p.add_argument("--every", type=positive_int, default=1, metavar="N", help="process every Nth frame of each topic")
     p.add_argument("--start", type=seconds, default=None, metavar="S", help="skip frames before S seconds from the start")
     p.add_argument("--end", type=seconds, default=None, metavar="S", help="stop after S seconds from the start")
@@ -51,6 +52,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
     p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def mcap_recording(path: Path) -> Path:
+    """The MCAP file of an input (the file, or the one .mcap storage file of a rosbag2 folder);
+    ValueError naming the input when there is none (--keep-topics copies MCAP records)."""
+    from unified_net.io.log_reader import MCAP_MAGIC
+
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    if len(files) == 1 and files[0].is_file():
+        with open(files[0], "rb") as f:
+            if f.read(len(MCAP_MAGIC)) == MCAP_MAGIC:
+                return files[0]
+    raise ValueError(f"{path}: --keep-topics copies the other topics of an MCAP recording (a .mcap file, or a rosbag2 folder with one .mcap storage file); this input is not one")
 
 
 def log_parts(path: Path) -> list[Path]:
@@ -68,6 +82,9 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     # output; locked while the run lasts. Each output is written to a temporary beside it; the
     # writers close first (LIFO), then the temporaries are renamed into place, or removed when
     # the run failed.
+    keep_source = mcap_recording(args.input) if args.keep_topics else None
+    if args.keep_topics and "mcap_out" not in outputs:
+        raise ValueError("--keep-topics copies the input's other topics into --mcap-out: give --mcap-out too")
     with ExitStack() as stack:
         stack.enter_context(guard_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [*log_parts(args.input), args.model], overwrite=args.overwrite))
         source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
@@ -91,7 +108,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         if "jsonl" in partial:
             writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
         if "mcap_out" in partial:
-            writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
+            writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"], keep=(keep_source, source.topics) if args.keep_topics else None)))
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
                                locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age))),
                                total=source.frame_total())

@@ -43,6 +43,8 @@ def join_ns(sec: Any, nsec: Any) -> int:
     return int(sec) * NS_PER_S + int(nsec)
 
 
+LAYER_SUFFIXES = ("/segmentation",)  # image layers written beside a camera topic (io.mcap_results)
+
 class LogReadError(ValueError):
     """The log cannot be read, or holds nothing this reader can use; the message names the file."""
 
@@ -205,8 +207,14 @@ class LogReader:
         return None
 
     def image_topics(self) -> list[str]:
-        """The image topics known so far (all of them once the channels are complete)."""
-        return sorted(t for t, s in self.channels.items() if s in IMAGE_SCHEMAS)
+        """The image topics known so far (all of them once the channels are complete), without
+        the image layers that `infer --mcap-out` writes beside a camera's topic."""
+        return sorted(t for t, s in self.channels.items() if s in IMAGE_SCHEMAS and not self.is_layer(t))
+
+    def is_layer(self, topic: str) -> bool:
+        """Whether `topic` is an image layer of another image topic (TOPIC/segmentation): a
+        picture of results, not a camera; read only when asked for by name."""
+        return any(topic.endswith(s) and self.channels.get(topic[: -len(s)]) in IMAGE_SCHEMAS for s in LAYER_SUFFIXES)
 
     def check_topics(self) -> None:
         """Raise NoImageTopicError when there is no image topic, or a requested one is missing."""
@@ -231,7 +239,7 @@ class LogReader:
     def __iter__(self) -> Iterator[ImageMessage]:
         topics = self._selection(IMAGE_SCHEMAS, self.requested)
         for rec in self._records(topics):
-            if rec.msgtype not in IMAGE_SCHEMAS or (self.requested and rec.topic not in self.requested):
+            if rec.msgtype not in IMAGE_SCHEMAS or (rec.topic not in self.requested if self.requested else self.is_layer(rec.topic)):
                 continue
             try:
                 yield image_message(rec.msgtype, rec.decode(), rec.log_time_ns, rec.topic, rec.raw)

@@ -5,7 +5,12 @@ with the original image messages (copied verbatim from an MCAP input; from a fol
 video as foxglove.CompressedImage) and, on `<topic>/annotations`, a
 `foxglove.ImageAnnotations` with the same capture timestamp: a circle and a label per
 detection, a closed polyline per box, keypoints as points and the skeleton as a line
-list per robot, the field boundary as a line strip. Stamps are integer nanoseconds.
+list per robot, the field boundary as a line strip; on `<topic>/segmentation` the
+segmentation as a foxglove.CompressedImage (PNG, RGBA in the class colours, background
+transparent) of the image's size, the same stamp and frame_id, for Foxglove's image panel
+as a layer of its own. With `keep` (an input MCAP and the topics already written) every other
+message of the input is copied beside them at close, verbatim, so the recording keeps its
+CameraInfo, TF and the rest. Stamps are integer nanoseconds.
 """
 
 from __future__ import annotations
@@ -22,8 +27,8 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from unified_net.core.results import Detections, Frame, RobotPoses
-from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
+from unified_net.core.results import Detections, Frame, RobotPoses, Segmentation
+from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, SEGMENTATION_COLORS, detection_color
 from unified_net.io.image_sources import SourceFrame
 from unified_net.io.log_reader import split_ns
 from unified_net.io.mcap_io import Ros2ImageWriter
@@ -41,6 +46,21 @@ def _points(xy) -> list[Point2]:
 
 def annotations_topic(topic: str) -> str:
     return f"{topic.rstrip('/')}/annotations"
+
+
+def segmentation_topic(topic: str) -> str:
+    return f"{topic.rstrip('/')}/segmentation"
+
+
+def segmentation_png(result: Segmentation) -> bytes:
+    """A Segmentation -> PNG bytes of an (H, W, 4) image in the class colours (RGBA; classes
+    without a colour grey), background transparent."""
+    lut = np.array([SEGMENTATION_COLORS.get(c, (128, 128, 128, 255)) for c in result.classes], np.uint8)
+    rgba = lut[np.minimum(result.labels, len(lut) - 1)]
+    ok, png = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
+    if not ok:
+        raise ValueError("the segmentation could not be encoded as PNG")
+    return png.tobytes()
 
 
 def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
@@ -73,9 +93,10 @@ def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
 class McapResultsWriter:
     """Context manager: log(source, frame, timings_ms) per frame, close() to finish the file."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, keep: tuple[Path, list[str]] | None = None):
         self.path = Path(path)
         self._writer = Ros2ImageWriter(self.path)
+        self._keep = keep
 
     def __enter__(self) -> McapResultsWriter:
         return self
@@ -84,7 +105,21 @@ class McapResultsWriter:
         self.close()
 
     def close(self) -> None:
+        if self._keep is not None:
+            self._copy_other_topics(*self._keep)
+            self._keep = None
         self._writer.close()
+
+    def _copy_other_topics(self, source: Path, written: list[str]) -> None:
+        """Every message of `source` (an MCAP file) on a topic other than `written` and the
+        topics this writer made, copied verbatim (its schema, encoding, bytes and times)."""
+        from mcap.reader import make_reader
+
+        ours = set(written) | {annotations_topic(t) for t in written} | {segmentation_topic(t) for t in written}
+        with open(source, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+                if channel.topic not in ours:
+                    self._writer.write_record(schema, channel, message)
 
     def log(self, source: SourceFrame, frame: Frame, timings_ms: dict[str, float]) -> None:
         stamp = source.stamp_ns if source.stamp_ns is not None else source.index * FRAME_PERIOD_NS
@@ -97,3 +132,7 @@ class McapResultsWriter:
                 data, fmt = cv2.imencode(".jpg", np.ascontiguousarray(source.image), [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes(), "jpeg"
             self._writer.write_foxglove_compressed(source.topic, stamp, data, format=fmt, log_time_ns=log_time)
         self._writer.write_protobuf(annotations_topic(source.topic), stamp, image_annotations(frame, stamp), log_time_ns=log_time)
+        segmentation = frame.of_type(Segmentation)
+        if segmentation:
+            frame_id = source.message.frame_id if source.message is not None and getattr(source.message, "frame_id", None) else "camera"
+            self._writer.write_foxglove_compressed(segmentation_topic(source.topic), stamp, segmentation_png(segmentation[0]), format="png", frame_id=frame_id, log_time_ns=log_time)
