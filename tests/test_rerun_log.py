@@ -23,8 +23,8 @@ TOPIC = "/head_cam/image/compressed"
 ROOT = topic_root(TOPIC)
 
 
-def read_rrd(path: Path) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
-    """.rrd -> (temporal rows per entity sorted by frame, static rows per entity)."""
+def read_rrd(path: Path, timeline: str = "frame") -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
+    """.rrd -> (temporal rows per entity sorted by `timeline`, static rows per entity)."""
     temporal: dict[str, list[dict]] = defaultdict(list)
     static: dict[str, list[dict]] = defaultdict(list)
     for chunk in rrc.RrdReader(path).stream():
@@ -38,7 +38,7 @@ def read_rrd(path: Path) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
                 row[name] = value.value if name in ("capture_time", "log_time") else value.as_py()
             (static if chunk.is_static else temporal)[chunk.entity_path].append(row)
     for rows in temporal.values():
-        rows.sort(key=lambda r: r["frame"])
+        rows.sort(key=lambda r: r[timeline])
     return temporal, static
 
 

@@ -224,3 +224,25 @@ def test_plain_progress_reports_rate_and_eta():
     assert lines[0].startswith("export: 4/10 (40 %) frame, ") and "ETA " in lines[0]
     assert lines[1].startswith("export: 5/10 (50 %) frame") and lines[1].endswith("file=a.onnx")
     assert progress("x", total=3, enabled=False).update(1) is None
+
+
+def test_training_writes_a_recording_of_the_run_and_a_resume_rewrites_it_whole(tmp_path):
+    """train.rrd, read back: the loss terms and learning rate per step, the validation metrics,
+    and validation images with predictions at each validation; after --resume the file holds
+    the steps before the interruption too."""
+    from test_rerun_log import read_rrd
+
+    cfg = tiny_cfg(max_steps=2, val_every=1)
+    Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None).run()
+    temporal, _ = read_rrd(tmp_path / "train.rrd", timeline="step")
+    assert [row["step"] for row in temporal["/train/loss"]] == [1, 2] and [row["step"] for row in temporal["/lr"]] == [1, 2]
+    assert any(e.startswith("/train/") and e != "/train/loss" for e in temporal)  # the task terms beside the total
+    assert "/val/robot_pose/AP" in temporal and "/val/loss" in temporal
+    shown = sorted(e for e in temporal if e.startswith("/val_images/") and e.endswith("/image"))
+    assert shown == [f"/val_images/{i}/image" for i in range(3)]
+    assert any(e.startswith("/val_images/0/") and e.endswith("robot_pose") for e in temporal)
+    # Resumed for two more steps: the recording shows all four.
+    more = tiny_cfg(max_steps=4, val_every=1)
+    Trainer(more, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None).run(resume=tmp_path / "last.pt")
+    temporal, _ = read_rrd(tmp_path / "train.rrd", timeline="step")
+    assert [row["step"] for row in temporal["/train/loss"]] == [1, 2, 3, 4]

@@ -33,13 +33,14 @@ from unified_net.model.checkpoint import CheckpointError, atomic_write, load_ini
 from unified_net.model.network import build_model, build_tasks, split_outputs
 from unified_net.runtime.runners import TorchRunner
 from unified_net.training.distributed import all_reduce_sum, sync_batchnorm
+from unified_net.training.recording import IMAGES_SHOWN, RECORDING, TrainRecording
 
 
 class TrainingError(RuntimeError):
     """Training cannot go on (non-finite loss, unusable data); the message says where."""
 
 
-RUN_FILES = ("config.yaml", "metrics.jsonl", "last.pt", "best.pt")
+RUN_FILES = ("config.yaml", "metrics.jsonl", "last.pt", "best.pt", RECORDING)
 
 
 def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
@@ -230,6 +231,7 @@ class Trainer:
         self.total_steps = t.max_steps or t.epochs * self.steps_per_epoch
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda s: lr_factor(cfg, s, self.total_steps))
         self.epoch, self.step, self.best = 0, 0, None
+        self.recording: TrainRecording | None = None  # train.rrd, rank 0, while run() runs
         self.consumed = 0  # indices of this rank's shard of the current epoch already trained on
         self.history: list[dict] = []
         self.undefined_metrics: set[str] = set()  # metric names validation left undefined (None)
@@ -471,6 +473,8 @@ class Trainer:
 
     def write_metrics(self, row: dict) -> None:
         self.history.append(row)
+        if self.recording is not None:
+            self.recording.log_row(row)
         if self.rank == 0:
             with open(self.out / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -480,11 +484,35 @@ class Trainer:
             self.prepare_out()
         if resume:
             self.resume(resume)
+        if self.rank == 0:  # the run as a recording, the earlier rows of a resumed run first
+            self.recording = TrainRecording(self.out / RECORDING, self.metrics_rows())
         try:
             return self._loop()
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the step in flight is discarded
             self.log(f"interrupted at step {self.step} (epoch {self.epoch}). {self.last_good()}")
             raise
+        finally:
+            if self.recording is not None:
+                self.recording.close()
+                self.recording = None
+
+    def metrics_rows(self) -> list[dict]:
+        """metrics.jsonl's rows so far (none in a fresh run folder)."""
+        path = self.out / "metrics.jsonl"
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+    def log_validation_images(self) -> None:
+        """The first IMAGES_SHOWN validation images with the model's predictions, in train.rrd."""
+        from unified_net.core.preprocess import prepare
+        from unified_net.decode.parser import FrameParser
+
+        samples = [s for source in self.val_sources for s in source][:IMAGES_SHOWN]
+        runner = TorchRunner(self.eval_model, channels_last=self.cfg.train.channels_last, device=self.device)
+        parser, frames = FrameParser(self.cfg.tasks), []
+        for sample in samples:
+            batch, lb = prepare(sample.image, short_side=self.cfg.model.input.test_short_side)
+            frames += parser.parse(runner(batch), [lb], image_ids=[sample.image_id])
+        self.recording.log_images(self.step, [s.image for s in samples], frames)
 
     def _loop(self) -> dict:
         t = self.cfg.train
@@ -528,6 +556,8 @@ class Trainer:
         if self.val_set is not None and (self.epoch % t.val_every == 0 or self.step >= self.total_steps):
             metrics = self.validate()
             self.write_metrics({"epoch": self.epoch, "step": self.step, **metrics})
+            if self.recording is not None and self.val_sources:
+                self.log_validation_images()
             better = self.is_better(metrics)
             for line in self.validation_report(metrics, better):
                 self.log(line)
