@@ -23,6 +23,25 @@ class MapSpec:
     channels: int
     stride: int = OUTPUT_STRIDE
     optional: bool = False
+    # How the map follows a horizontal mirror of the input (test-time augmentation,
+    # unified_net/runtime/tta.py). With M the map of an image and M' the map of its mirror
+    # image, channel c of M is estimated as mirror_sign[c] * M'[mirror_source[c]] read with its
+    # x axis reversed. () means the identity and all +1: right for class heatmaps, box sizes and
+    # segmentation logits. Keypoint maps swap left and right (the flip order), limb maps swap
+    # with their keypoints, and vector maps negate their x component.
+    mirror_source: tuple[int, ...] = ()
+    mirror_sign: tuple[float, ...] = ()
+    # Channels whose values are lengths in network-input pixels (box sizes): a pass at a scaled
+    # input measures them scaled, so multi-scale averaging divides them by the scale first.
+    length_channels: tuple[int, ...] = ()
+
+    def __post_init__(self):
+        if self.mirror_source and sorted(self.mirror_source) != list(range(self.channels)):
+            raise ValueError(f"map {self.name}: mirror_source {self.mirror_source} is not a permutation of its {self.channels} channels")
+        if self.mirror_sign and (len(self.mirror_sign) != self.channels or any(v not in (1.0, -1.0) for v in self.mirror_sign)):
+            raise ValueError(f"map {self.name}: mirror_sign needs one +1 or -1 per channel ({self.channels}), got {self.mirror_sign}")
+        if any(not 0 <= c < self.channels for c in self.length_channels):
+            raise ValueError(f"map {self.name}: length_channels {self.length_channels} outside its {self.channels} channels")
 
 
 @dataclass(frozen=True)

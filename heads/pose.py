@@ -68,6 +68,38 @@ class PoseHead(nn.Module):
         return out
 
 
+def mirror_channels(num_keypoints: int, skeleton: tuple[tuple[int, int], ...], flip_order: tuple[int, ...], limb_encoding: str | None) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """The (mirror_source, mirror_sign) of a map laid out as [limb maps] + K keypoint maps +
+    one background map (heads.meta.MapSpec): limb_encoding None for a map without limbs (s2).
+
+    A keypoint channel reads its flip_order partner. A limb (a, b) reads the limb
+    (flip[a], flip[b]); a PAF pair (x, y) of it negates x when that limb points the same way
+    in the skeleton, and y when it is listed as (flip[b], flip[a]) (its vector reversed). A
+    skeleton without the mirror of one of its limbs is a ValueError."""
+    source: list[int] = []
+    sign: list[float] = []
+    if limb_encoding is not None:
+        index = {tuple(limb): i for i, limb in enumerate(skeleton)}
+        for a, b in skeleton:
+            fa, fb = flip_order[a], flip_order[b]
+            if (fa, fb) in index:
+                j, reversed_ = index[(fa, fb)], False
+            elif (fb, fa) in index:
+                j, reversed_ = index[(fb, fa)], True
+            else:
+                raise ValueError(f"the skeleton {list(skeleton)} has no mirror of the limb {(a, b)} (flip order {list(flip_order)})")
+            if limb_encoding == "paf":
+                source += [2 * j, 2 * j + 1]
+                sign += [1.0, -1.0] if reversed_ else [-1.0, 1.0]
+            else:
+                source.append(j)
+                sign.append(1.0)
+    nl = len(source)
+    source += [nl + flip_order[k] for k in range(num_keypoints)] + [nl + num_keypoints]
+    sign += [1.0] * (num_keypoints + 1)
+    return tuple(source), tuple(sign)
+
+
 def _segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of grid points (px[None, :], py[:, None]) to the segment a-b, same units."""
     d = b - a

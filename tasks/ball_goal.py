@@ -107,7 +107,7 @@ class BallGoalTask(Task):
 
     def head_meta(self):
         o = self.opts
-        maps = [MapSpec("heatmap", len(o.classes))] + ([MapSpec("size", 2, optional=True)] if o.box_size else [])
+        maps = [MapSpec("heatmap", len(o.classes))] + ([MapSpec("size", 2, optional=True, length_channels=(0, 1))] if o.box_size else [])
         centred = tuple(c for c in o.classes if c in o.centre_anchored)
         return HeadMeta(self.name, tuple(maps), classes=tuple(o.classes), centre_anchored=centred, operating_points=(("threshold", self.thresholds()),))
 

@@ -16,7 +16,7 @@ from pydantic import Field, field_validator
 
 from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
 from heads.meta import HeadMeta, MapSpec
-from heads.pose import CpuPoseHead, PoseCodec, PoseHead
+from heads.pose import CpuPoseHead, PoseCodec, PoseHead, mirror_channels
 from tasks.base import Task, TaskOptions
 from tasks.tuning import choose_pose_options
 from unified_net.core.labels import Keypoints, flip_order
@@ -139,11 +139,14 @@ class RobotPoseTask(Task):
 
     def head_meta(self):
         o, k = self.opts, len(KEYPOINT_NAMES)
-        maps = [MapSpec("s4", limb_channels(o.limb_encoding, len(SKELETON)) + k + 1)]
+        flips = flip_order(KEYPOINT_NAMES)
+        source, sign = mirror_channels(k, SKELETON, flips, o.limb_encoding)
+        maps = [MapSpec("s4", limb_channels(o.limb_encoding, len(SKELETON)) + k + 1, mirror_source=source, mirror_sign=sign)]
         if o.multi_scale:
-            maps.append(MapSpec("s2", k + 1, stride=2, optional=True))
+            source, sign = mirror_channels(k, SKELETON, flips, None)
+            maps.append(MapSpec("s2", k + 1, stride=2, optional=True, mirror_source=source, mirror_sign=sign))
         points = tuple((name, getattr(o, name)) for name in POSE_OPERATING_POINTS)
-        return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=flip_order(KEYPOINT_NAMES), operating_points=points)
+        return HeadMeta(self.name, tuple(maps), keypoints=KEYPOINT_NAMES, skeleton=SKELETON, flip_order=flips, operating_points=points)
 
     def decode(self, maps, lb):
         decoded = self.codec.decode(maps, lb)

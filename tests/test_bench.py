@@ -50,7 +50,7 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     rows = json.loads(out.read_text())
     assert all(set(r) == JSON_KEYS for r in rows)
     got = {(r["model"], r["backend"]) for r in rows}
-    assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "pipeline"), ("tiny", "network-alone"),
+    assert got == {("paper_pose", "torch"), ("paper_pose", "onnx"), ("tiny", "torch"), ("tiny", "onnx"), ("tiny", "onnx-int8"), ("tiny", "onnx-tta"), ("tiny", "pipeline"), ("tiny", "network-alone"),
                    ("tiny", "pipeline-int8"), ("tiny", "network-alone-int8")}
     # tiny.yaml's inference size for 640x480 frames (test_short_side 128) is 192x128: its INT8 pipeline is measured there too.
     own = [r for r in rows if r["input"] != "160x128"]
@@ -67,6 +67,11 @@ def test_bench_tiny_beside_paper_posenet(tmp_path, toy_log, capsys):
     assert any(line.startswith("| tiny | 160x128 |") and "| log pipeline (ORT INT8) |" in line for line in table)
     assert any("log pipeline throughput" in line for line in targets)
     assert any(line.startswith("synthetic renderer: ") and "images/s" in line for line in text.splitlines())
+    # test-time augmentation (default flip): two passes, measured in the same rounds as the plain call
+    by = {r["backend"]: r["latency_ms"] for r in tiny if r["input"] == "160x128"}
+    tta = next(line for line in text.splitlines() if line.startswith("- tiny test-time augmentation (flip, 2 passes): "))
+    assert tta.endswith(f"{by['onnx-tta'] / by['onnx']:.2f}x the plain ORT FP32 call (information, no target)")
+    assert any("| ORT FP32 + test-time augmentation |" in line for line in table)
 
 
 def test_gmacs_of_the_paper_posenet_match_the_paper():

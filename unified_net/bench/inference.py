@@ -4,7 +4,8 @@ In: one or more configs (random weights unless --checkpoint), input sizes "WxH",
 counts, runs. Out: a markdown table like the paper's Tables 1/3 (params, GFLOPs = 2 x MACs
 counted by torch's FLOP counter, median latency in ms, FPS, GFLOP/s, latency ratio against
 the paper's PoseNet as published) for torch eager FP32, ONNX Runtime FP32 (CPU-friendly
-graph; the PoseNet baseline as published), ONNX Runtime INT8 and the end-to-end log
+graph; the PoseNet baseline as published), ONNX Runtime INT8, ORT FP32 with test-time
+augmentation (--tta, default flip; its cost against the plain call in the same rounds) and the end-to-end log
 pipeline (decode + network + parse + rerun logging on an MCAP log, in runs of 15 frames between
 as many calls of the network alone; with the FP32 and with the INT8 model), then the targets with
 PASS/MISS; --json writes the rows. Latencies are medians of --runs calls after warm-up.
@@ -29,6 +30,7 @@ import numpy as np
 
 from unified_net.bench import training as train_bench
 from unified_net.bench.training import FP32_CEILING_GFLOPS
+from unified_net.cli.arguments import add_tta_arguments
 from unified_net.core.config import load_config, spec_input_paths
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import atomic_write, guard_outputs
@@ -49,6 +51,7 @@ BACKEND_LABELS = {
     "torch": "torch eager FP32",
     "onnx": "ORT FP32",
     "onnx-int8": "ORT INT8",
+    "onnx-tta": "ORT FP32 + test-time augmentation",
     "pipeline": "log pipeline (ORT FP32)",
     "network-alone": "ORT FP32, between pipeline runs",
     "pipeline-int8": "log pipeline (ORT INT8)",
@@ -206,12 +209,15 @@ def prepare_model(name: str, model, cfg, hw: tuple[int, int], workdir: Path, pub
     return Prepared(name, model, cfg, count_parameters(model), fp32, int8_path, published)
 
 
-def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int, workdir: Path, log: Path | None, say=print) -> list[Row]:
-    """Rows for every model, size and thread count: torch, ONNX FP32, [INT8] timed
-    interleaved, then the log pipeline (not for the baseline) when a log is given."""
+def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int, workdir: Path, log: Path | None, say=print, tta=None) -> list[Row]:
+    """Rows for every model, size and thread count: torch, ONNX FP32, [INT8], [ORT FP32 with
+    test-time augmentation `tta` (runtime.tta.TtaOptions; not for the baseline): its passes, the
+    mirroring, resampling and averaging] timed interleaved, then the log pipeline (not for the
+    baseline) when a log is given."""
     from unified_net.model.network import count_gmacs
     from unified_net.runtime.onnx_runner import OnnxRunner
     from unified_net.runtime.runners import TorchRunner
+    from unified_net.runtime.tta import TtaRunner
 
     rows = []
     for size in sizes:
@@ -225,13 +231,15 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
                 fns[(m.name, "onnx")] = OnnxRunner(m.fp32, threads=t)
                 if m.int8 is not None:
                     fns[(m.name, "onnx-int8")] = OnnxRunner(m.int8, threads=t)
+                if tta is not None and tta.enabled and not m.baseline:
+                    fns[(m.name, "onnx-tta")] = TtaRunner.from_tasks(OnnxRunner(m.fp32, threads=t), m.cfg.tasks, tta)
             ms = interleaved_medians(fns, x, runs, warmup)
             # The pipeline runs as `infer` does, in a process that holds one model: the other
             # sessions' thread pools and arenas are let go first (they slowed it measurably).
             fns.clear()
             gc.collect()
             for m in models:
-                for backend in ("torch", "onnx", "onnx-int8"):
+                for backend in ("torch", "onnx", "onnx-int8", "onnx-tta"):
                     if (m.name, backend) in ms:
                         rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
                 if log is None or m.baseline:
@@ -295,9 +303,10 @@ def markdown_table(rows: list[Row], baseline: str, backbones: dict[str, str]) ->
     return "\n".join(lines)
 
 
-def targets(rows: list[Row], baseline: str, models: list[str], inference_sizes: dict[str, str] | None = None) -> list[str]:
+def targets(rows: list[Row], baseline: str, models: list[str], inference_sizes: dict[str, str] | None = None, tta=None) -> list[str]:
     """The issue's targets at 512x384 / 2 threads (else the first size and thread count
-    measured, said so), one PASS/MISS line each per model."""
+    measured, said so), one PASS/MISS line each per model; with `tta` (runtime.tta.TtaOptions)
+    the cost of test-time augmentation against the plain ORT FP32 call (information)."""
     size, threads = TARGET_SIZE, TARGET_THREADS
     if not any(r.input == size and r.threads == threads for r in rows):
         size, threads = rows[0].input, rows[0].threads
@@ -326,6 +335,12 @@ def targets(rows: list[Row], baseline: str, models: list[str], inference_sizes: 
         own = (inference_sizes or {}).get(m, size)
         pipe_own = _find(rows, m, "pipeline-int8", own, threads)
         check(f"{m} INT8 log pipeline frames/s at its inference size {own}", 1e3 / pipe_own.latency_ms if pipe_own else None, PIPELINE_INT8_FPS, True, " FPS")
+        tta_r = _find(rows, m, "onnx-tta", size, threads)
+        if tta_r and onnx_r:  # no target: recorded logs only, real time stays the plain pass
+            lines.append(
+                f"- {m} test-time augmentation ({tta.describe() if tta else '?'}, {tta.passes if tta else '?'} passes): {tta_r.latency_ms:.1f} ms per frame, "
+                f"{tta_r.latency_ms / onnx_r.latency_ms:.2f}x the plain ORT FP32 call (information, no target)"
+            )
         if pipe_q and alone_q:  # no target of its own: the side work per frame weighs more beside a faster network
             lines.append(f"- {m} INT8 log pipeline throughput / INT8 network alone: {alone_q.latency_ms / pipe_q.latency_ms:.2f}x (information, no target)")
     return lines
@@ -348,6 +363,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
     p.add_argument("--warmup", type=int, default=3, help="untimed runs first")
     p.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
+    add_tta_arguments(p, default="flip")
     p.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
     p.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
     p.add_argument("--json", help="write the rows as a JSON list to this file")
@@ -434,8 +450,11 @@ def _run(args: argparse.Namespace) -> int:
     if not args.config:
         raise ValueError("bench needs --config (e.g. --config configs/unified.yaml)")
 
+    from unified_net.runtime.tta import parse_tta
+
     reuse_freed_memory()  # as `infer` runs, for every row alike
     sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)
+    tta = parse_tta(args.tta, args.tta_scales)
     if args.runs < 1:
         raise ValueError(f"--runs {args.runs}: must be >= 1")
     if args.checkpoint and len(args.config) != 1:
@@ -457,14 +476,14 @@ def _run(args: argparse.Namespace) -> int:
             backbones[name] = cfg.model.backbone
             first_hw = (sizes[0][1], sizes[0][0])
             prepared.append(prepare_model(name, model, cfg, first_hw, Path(tmp), published=is_baseline, int8=not is_baseline and not args.no_int8, calib=args.calib))
-        rows = bench_models(prepared, sizes, threads, args.runs, args.warmup, Path(tmp), log)
+        rows = bench_models(prepared, sizes, threads, args.runs, args.warmup, Path(tmp), log, tta=tta)
         own_rows, inference_sizes = inference_size_rows(prepared, sizes, threads, Path(tmp), log)
         rows += own_rows
     torch.set_num_threads(torch_threads)
     print()
     print(markdown_table(rows, baseline, backbones))
     print()
-    print("\n".join(targets(rows, baseline, models, inference_sizes)))
+    print("\n".join(targets(rows, baseline, models, inference_sizes, tta)))
     print("(medians on a shared machine: compare ratios inside one run, not absolute times across runs)")
     if args.synth > 0:
         rate = bench_synth(args.synth)

@@ -26,3 +26,12 @@ def seconds(text: str) -> float:
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
     return value
+
+
+def add_tta_arguments(p: argparse.ArgumentParser, default: str = "none") -> None:
+    """--tta and --tta-scales (infer, eval, bench): checked by runtime.tta.parse_tta when the
+    command runs, so that a bad value is the command's one-line error."""
+    p.add_argument(
+        "--tta", default=default, metavar="MODE", help=f"test-time augmentation for recorded data: none (the real-time setting) or flip (the image and its mirror, averaged); default {default}"
+    )
+    p.add_argument("--tta-scales", default=None, metavar="S,...", help="also run at these input scales (e.g. 0.8,1.2), each mirrored too with --tta flip; the maps are averaged on the plain grid")

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int
+from unified_net.cli.arguments import add_tta_arguments, positive_int
 from unified_net.core.config import SourceConfig
 from unified_net.core.outputs import atomic_write, guard_outputs
 from unified_net.metrics import EvaluationError
@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--short-side", type=positive_int, default=None, help="test size: short side in pixels (default: the checkpoint's model.input.test_short_side)")
+    add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -44,17 +45,21 @@ def run(args: argparse.Namespace) -> int:
     # The checkpoint and evaluation modules load torch: imported when the command runs.
     from unified_net.evaluation.run import evaluate, format_report
     from unified_net.model.checkpoint import default_model_path
+    from unified_net.runtime.tta import parse_tta
 
+    tta = parse_tta(args.tta, args.tta_scales)
     args.checkpoint = args.checkpoint or str(default_model_path())
     sources = sources_from_args(args)
     outputs = {"--json": args.json_out} if args.json_out else {}
     # Refused before the evaluation, not after it; locked while it runs.
     with guard_outputs(outputs, [args.checkpoint, args.images, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):
         try:
-            result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side)
+            result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side, tta=tta)
         except EvaluationError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
+        if tta.enabled:
+            print(f"test-time augmentation: {tta.describe()} ({tta.passes} network passes per image)")
         print(format_report(result))
         if args.json_out:
             out = Path(args.json_out)

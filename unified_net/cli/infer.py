@@ -15,7 +15,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int, seconds
+from unified_net.cli.arguments import add_tta_arguments, positive_int, seconds
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
@@ -47,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
                    help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
     p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
+    add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -57,12 +58,16 @@ def runner_from_args(args: argparse.Namespace):
     from unified_net.decode.parser import FrameParser
     from unified_net.model.checkpoint import CheckpointError, default_model_path
     from unified_net.runtime.runners import load_runner
+    from unified_net.runtime.tta import TtaRunner, parse_tta
 
     path, backend = Path(args.model) if args.model is not None else default_model_path(), args.backend
     if backend is not None and (backend == "onnx") != (path.suffix.lower() == ".onnx"):
         raise CheckpointError(f"{path}: --backend {backend} needs {'an .onnx model' if backend == 'onnx' else 'a checkpoint (.pt/.safetensors)'}")
     # Spinning after a call would take the cores from the decoding and parsing threads.
     runner, cfg, short_side = load_runner(path, backend, args.threads, spinning="in-run")
+    tta = parse_tta(getattr(args, "tta", "none"), getattr(args, "tta_scales", None))
+    if tta.enabled:  # recorded logs only: a multiple of the real-time cost per frame
+        runner = TtaRunner.from_tasks(runner, cfg.tasks, tta)
     return runner, FrameParser(cfg.tasks), short_side
 
 

@@ -24,6 +24,7 @@ from unified_net.data.sources import load_source
 from unified_net.decode.parser import FrameParser
 from unified_net.metrics import EvaluationError
 from unified_net.runtime.runners import load_runner
+from unified_net.runtime.tta import TtaOptions, TtaRunner
 
 
 def tasks_to_evaluate(parser: FrameParser, samples: Sequence[Sample], where: str, only: Sequence[str] | None = None) -> list[Task]:
@@ -130,10 +131,14 @@ def evaluate(
     progress: bool = True,
     threads: int | None = None,
     short_side: int | None = None,
+    tta: TtaOptions | None = None,
 ) -> dict:
     """Checkpoint + data -> metrics dict (see the module docstring); `short_side` replaces the
-    checkpoint's test size (to choose the inference size)."""
+    checkpoint's test size (to choose the inference size); `tta` averages the network's maps
+    over mirrored / rescaled passes (runtime.tta; None: the real-time single pass)."""
     runner, cfg, test_short_side = load_runner(checkpoint_path, "torch", threads)
+    if tta is not None and tta.enabled:
+        runner = TtaRunner.from_tasks(runner, cfg.tasks, tta)
     sources = sources if sources is not None else validation_sources(cfg, checkpoint_path)
     samples = load_samples(sources, images_dir, progress, limit)
     where = ", ".join(s.path for s in sources)
