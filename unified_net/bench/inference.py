@@ -241,7 +241,8 @@ def bench_models(models: list[Prepared], sizes, threads, runs: int, warmup: int,
             for m in models:
                 for backend in ("torch", "onnx", "onnx-int8", "onnx-tta"):
                     if (m.name, backend) in ms:
-                        rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name], ms[(m.name, backend)]))
+                        work = tta.work if backend == "onnx-tta" else 1.0  # the TTA row's GFLOPs: all its passes
+                        rows.append(_row(m.name, size, backend, t, m.params, gmacs[m.name] * work, ms[(m.name, backend)]))
                 if log is None or m.baseline:
                     continue
                 # The FP32 pipeline, then the same with the INT8 model (`infer --model X.int8.onnx`).

@@ -59,6 +59,11 @@ class TtaOptions:
         """Network calls per frame."""
         return (1 + len(self.scales)) * (2 if self.flip else 1)
 
+    @property
+    def work(self) -> float:
+        """Network work per frame in plain passes (a pass at scale s costs about s^2)."""
+        return (1 + sum(s * s for s in self.scales)) * (2 if self.flip else 1)
+
     def describe(self) -> str:
         parts = (["flip"] if self.flip else []) + ([f"scales 1,{','.join(f'{s:g}' for s in self.scales)}"] if self.scales else [])
         return " + ".join(parts) or "none"
