@@ -210,12 +210,11 @@ def test_a_bad_tta_flag_is_one_line_from_infer(tiny_ckpt, tmp_path, capsys):
     assert len(err.splitlines()) == 1 and err.startswith("error: --tta 'both'"), err
 
 
-def test_shipped_model_eval_with_tta_on_hrp_val_images(shared_data, repo_root, capsys):
+def test_shipped_model_eval_with_tta_on_hrp_val_images(shared_data, repo_root, tmp_path, capsys):
     model = repo_root / "unified_net" / "weights" / "unified.safetensors"
     if not (shared_data / "hrp").is_dir() or not model.is_file():
         pytest.skip("no HRP data or no shipped model")
-    out = repo_root / "runs" / "test_tta_eval.json"
-    out.parent.mkdir(exist_ok=True)
+    out = tmp_path / "metrics.json"
     argv = ["eval", "--checkpoint", str(model), "--source", "hrp", "--limit", "3", "--threads", "1", "--no-progress", "--json", str(out), "--overwrite"]
     assert main([*argv, "--tta", "flip", "--tta-scales", "1.2"]) == 0
     text = capsys.readouterr().out
