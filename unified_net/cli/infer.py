@@ -15,7 +15,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int, positive_seconds, seconds
+from unified_net.cli.arguments import add_tta_arguments, positive_int, positive_seconds, seconds
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
@@ -51,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
     p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
     p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
+    add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -76,6 +77,9 @@ def log_parts(path: Path) -> list[Path]:
 def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = None) -> Summary:
     """Run the whole command; outputs are moved into place when the run completes or is
     interrupted, and removed when it fails."""
+    from unified_net.runtime.tta import TtaRunner, parse_tta
+
+    tta = parse_tta(args.tta, args.tta_scales)  # a bad value: the one-line error, before any work
     reuse_freed_memory()  # per-frame arrays come back from the heap, not as fresh page-faulted mmaps
     outputs = {k: Path(getattr(args, k)) for k in ("rrd", "jsonl", "mcap_out") if getattr(args, k) is not None}
     # Refused before any work: an output over (a file of) the input or the model, or over another
@@ -94,6 +98,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         projector, geometry_notes = ground_projector(source, args.league, args.ball_radius, args.ground_frame, args.max_distance)
         net = load(args.model, args.backend or "auto", args.threads)
         runner, parser, short_side = net.runner, net.parser, net.short_side
+        if tta.enabled:  # recorded logs only: a multiple of the real-time cost per frame
+            runner = TtaRunner.from_tasks(runner, net.config.tasks, tta)
         source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
         from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
         from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
