@@ -22,6 +22,8 @@ from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import guard_outputs, staged
 from unified_net.io.image_sources import ImageSource
 from unified_net.io.jsonl_writer import JsonlWriter
+from unified_net.io.live_source import LiveSource, camera_index, input_argument, live_target
+from unified_net.io.live_viewers import add_viewer_arguments, viewer_writers
 from unified_net.io.log_files import open_log
 from unified_net.io.log_reader import NoImageTopicError
 from unified_net.runtime.infer import Summary, run_pipeline
@@ -31,7 +33,9 @@ from unified_net.tracking.tracker import TrackerConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("input", type=Path, help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images or a video file")
+    p.add_argument("input", type=input_argument, nargs="?", default=None,
+                   help="a log (.mcap file, rosbag2 folder, .db3 bag), a folder of images, a video file or a live stream URL (rtsp://, udp://, http:// MJPEG, ...)")
+    p.add_argument("--camera", type=camera_index, default=None, metavar="N", help="read the live V4L2 camera N (/dev/videoN) instead of an input")
     p.add_argument("--model", type=Path, default=None, help="training checkpoint (.pt), shipped model (.safetensors) or ONNX file (.onnx); default: the shipped model")
     p.add_argument("--topic", action="append", default=None, help="image topic to read (repeatable); default: every image topic")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording (open with `rerun FILE`)")
@@ -51,6 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
     p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_viewer_arguments(p)
 
 
 def log_parts(path: Path) -> list[Path]:
@@ -69,8 +74,14 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
     # writers close first (LIFO), then the temporaries are renamed into place, or removed when
     # the run failed.
     with ExitStack() as stack:
-        stack.enter_context(guard_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [*log_parts(args.input), args.model], overwrite=args.overwrite))
-        source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
+        live = live_target(args)  # a camera index or stream URL (flags checked), else None
+        inputs = [] if live is not None else log_parts(args.input)
+        stack.enter_context(guard_outputs({"--" + k.replace("_", "-"): p for k, p in outputs.items()}, [*inputs, args.model], overwrite=args.overwrite))
+        if live is not None:
+            source = LiveSource(live, every=args.every)
+            stack.callback(source.close)  # closed last: its counts reach the summary below
+        else:
+            source = ImageSource(args.input, topics=args.topic, every=args.every, start_s=args.start, end_s=args.end)
         # The Python API's pieces; torch (and the tasks' heads) imported once the input is known good.
         from unified_net.api import frame_steps, ground_projector, load
 
@@ -81,8 +92,9 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
         from unified_net.io.mcap_results import McapResultsWriter  # the mcap and protobuf libraries
         from unified_net.io.rerun_log import RerunLogger  # rerun: about a second to import
 
-        if not outputs:  # said once the input and model are known good, before the work (not after it)
-            print("warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted", file=sys.stderr)
+        viewers = viewer_writers(args, stack, source.topics, field=league_spec(args.league) if projector else None)
+        if not outputs and not viewers:  # said once the input and model are known good, before the work (not after it)
+            print("warning: no output requested (--rrd, --jsonl, --mcap-out or a live viewer): the results are only counted", file=sys.stderr)
 
         partial = {k: stack.enter_context(staged(p)) for k, p in outputs.items()}
         writers: list = []
@@ -92,9 +104,10 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
             writers.append(stack.enter_context(JsonlWriter(partial["jsonl"])))
         if "mcap_out" in partial:
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"])))
+        writers += viewers
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
                                locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age))),
-                               total=source.frame_total())
+                               total=source.frame_total(), **({"queue_size": 1} if live is not None else {}))  # live: the newest frames, not a backlog
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)
     summary.notes[:0] = source.notes

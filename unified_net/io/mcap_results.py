@@ -20,13 +20,11 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.Point2_pb2 import Point2
 from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
-from google.protobuf.timestamp_pb2 import Timestamp
 
 from unified_net.core.results import Detections, Frame, RobotPoses
 from unified_net.io.colors import BOUNDARY_COLOR, POSE_COLOR, detection_color
 from unified_net.io.image_sources import SourceFrame
-from unified_net.io.log_reader import split_ns
-from unified_net.io.mcap_io import Ros2ImageWriter
+from unified_net.io.mcap_io import Ros2ImageWriter, _pb_time
 
 FRAME_PERIOD_NS = 33_333_333  # time step given to frames of a folder, which have no stamps
 
@@ -43,10 +41,18 @@ def annotations_topic(topic: str) -> str:
     return f"{topic.rstrip('/')}/annotations"
 
 
+def encoded_image(source: SourceFrame) -> tuple[bytes, str]:
+    """A frame's image as (bytes, Foxglove format): the camera's own JPEG/PNG, else (video and
+    live frames) encoded as JPEG, which keeps files and streams small."""
+    data, fmt = source.encoded, (source.media_type or "").removeprefix("image/")
+    if data is None or not fmt:
+        data, fmt = cv2.imencode(".jpg", np.ascontiguousarray(source.image), [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes(), "jpeg"
+    return data, fmt
+
+
 def image_annotations(frame: Frame, stamp_ns: int) -> ImageAnnotations:
     """One Frame -> foxglove.ImageAnnotations stamped like its image."""
-    sec, nsec = split_ns(stamp_ns)
-    ts = Timestamp(seconds=sec, nanos=nsec)
+    ts = _pb_time(stamp_ns)
     ann = ImageAnnotations()
     # Every result made of point detections: the built-in Detections (best first over the
     # tasks, as the JSON line lists them) and then a plugin's own types with `items`.
@@ -92,8 +98,6 @@ class McapResultsWriter:
         if source.message is not None and source.message.record is not None:
             self._writer.write_record(*source.message.record)
         else:
-            data, fmt = source.encoded, (source.media_type or "").removeprefix("image/")
-            if data is None or not fmt:  # video frames: JPEG keeps the file small
-                data, fmt = cv2.imencode(".jpg", np.ascontiguousarray(source.image), [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes(), "jpeg"
+            data, fmt = encoded_image(source)
             self._writer.write_foxglove_compressed(source.topic, stamp, data, format=fmt, log_time_ns=log_time)
         self._writer.write_protobuf(annotations_topic(source.topic), stamp, image_annotations(frame, stamp), log_time_ns=log_time)

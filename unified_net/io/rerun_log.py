@@ -89,14 +89,19 @@ def field_strips(spec: FieldSpec) -> list[np.ndarray]:
 class RerunLogger:
     """Log frames into `path` (.rrd). `topics` known up front shape the blueprint; a topic
     first seen later is added by re-sending it. Call close() (or use `with`) to finish
-    the file; everything logged before close is in it."""
+    the file; everything logged before close is in it. `sinks` (rerun's GrpcServerSink,
+    GrpcSink, ...) stream the same recording live, beside the file or (path None) instead."""
 
-    def __init__(self, path: str | Path, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30, field: FieldSpec | None = None):
-        self.path = Path(path)
+    def __init__(self, path: str | Path | None, topics: Sequence[str] = (), application_id: str = APPLICATION_ID, timing_batch: int = 30, field: FieldSpec | None = None,
+                 sinks: Sequence[object] = ()):
+        self.path = None if path is None else Path(path)
         self.topics: list[str] = list(topics)
         self.field = field
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
-        self.rec.save(self.path, default_blueprint=blueprint(self.topics, self.field))
+        if sinks:
+            self.rec.set_sinks(*([rr.FileSink(self.path)] if self.path is not None else []), *sinks, default_blueprint=blueprint(self.topics, self.field))
+        else:
+            self.rec.save(self.path, default_blueprint=blueprint(self.topics, self.field))
         if self.field is not None:
             self.rec.log(f"{FIELD_ROOT}/lines", rr.LineStrips3D(field_strips(self.field), colors=FIELD_LINE_COLOR, radii=0.025), static=True)
         self._classes: dict[str, int] = {c: i for i, c in enumerate(DETECTION_CLASSES)}

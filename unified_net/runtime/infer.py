@@ -152,7 +152,8 @@ class Pipeline:
     it runs. None picks by the spare cores (overlaps_network). locate(source, frame) -> frame
     adds ground positions after parsing (geometry.GroundProjector.locate; counted in "parse").
     Ctrl-C (KeyboardInterrupt) stops reading, lets the frames already through the network
-    be written, and `run` returns with `interrupted` set; the caller closes the writers.
+    be written, and `run` returns with `interrupted` set; the caller closes the writers. A
+    source with a stop() method (a live stream) is told to stop when the run ends.
     progress / total: a bar (plain lines in a log) over the frames, towards `total` when the
     source knows it (ImageSource.frame_total)."""
 
@@ -311,6 +312,8 @@ class Pipeline:
             _put(self.outputs, _DONE, self.stop)
             consumer.join()
             self.stop.set()
+            if callable(stop_source := getattr(self.source_iter, "stop", None)):
+                stop_source()  # a live source waiting for its next frame (io.live_source)
             producer.join(timeout=10)
             cv2.setNumThreads(cv2_threads)
             gc.unfreeze()
