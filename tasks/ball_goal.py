@@ -23,8 +23,10 @@ from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES
 from unified_net.metrics import pct
 from unified_net.metrics.detection import DetectionEvaluator
+from unified_net.metrics.plots import plot_detection_class
 
 DEFAULT_THRESHOLD = 0.3  # a class missing from a per-class threshold dict
+PLOT_FLOOR = 0.05  # eval --plots: the curves' lowest threshold
 
 
 class BallGoalOptions(TaskOptions):
@@ -123,6 +125,18 @@ class BallGoalTask(Task):
 
     def report_lines(self, result):
         return detection_report(result)
+
+    def plot_options(self):
+        """Decoded down to PLOT_FLOOR, so the curves reach below the operating points."""
+        return self.evaluation_options() | {"threshold": {c: min(PLOT_FLOOR, t) for c, t in zip(self.opts.classes, self.thresholds())}}
+
+    def plot(self, evaluator, folder):
+        """Per class: the precision-recall curve and F1 against the threshold (pr_/f1_<task>_<class>.png)."""
+        m, files = evaluator.metrics, []
+        for cls, threshold in zip(self.opts.classes, self.thresholds()):
+            if m.num_gt[cls] or m.point_scores[cls]:
+                files += plot_detection_class(m.point_scores[cls], m.point_matched[cls], m.num_gt[cls], f"{self.name}_{cls}", folder, current=threshold)
+        return files
 
     def tune(self, evaluate, options):
         thresholds, lines = choose_blob_thresholds(evaluate, options)

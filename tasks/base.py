@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 from collections import Counter
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -112,6 +113,16 @@ class Task:
         operating point of head_meta() swept in turn by the first headline number."""
         chosen, lines = sweep_operating_points(evaluate, options, self.head_meta().operating_points, self.headline)
         return chosen, [f"{self.name}: operating points {', '.join(chosen) or '(none to sweep)'} (best first headline number)", *lines]
+
+    def plot_options(self) -> dict[str, Any] | None:
+        """The options `eval --plots` decodes with to draw this task's curves (e.g. its
+        thresholds lowered, so that a curve reaches below the operating point), or None: no
+        plots (the default)."""
+        return None
+
+    def plot(self, evaluator: TaskEvaluator, folder: Path) -> list[Path]:
+        """PNG files of this task's evaluation (its `evaluator()` after the plot pass) in `folder`."""
+        return []
 
     def report_lines(self, result: dict) -> list[str]:
         """This task's metrics (`evaluator().result()`) as lines of text for `eval`."""

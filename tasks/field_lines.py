@@ -19,6 +19,7 @@ from unified_net.core.results import Segmentation
 from unified_net.core.sample import Sample
 from unified_net.core.vocab import SEGMENTATION_CLASSES
 from unified_net.metrics import pct
+from unified_net.metrics.plots import plot_confusion
 from unified_net.metrics.segmentation import ConfusionMatrix
 
 
@@ -67,6 +68,14 @@ class FieldLinesTask(Task):
 
     def evaluator(self):
         return SegmentationEvaluator(self.name, self.opts.classes, self.opts.labels)
+
+    def plot_options(self):
+        return self.evaluation_options()
+
+    def plot(self, evaluator, folder):
+        """The confusion matrix of the task's classes (confusion_<task>.png)."""
+        ids = [SEGMENTATION_CLASSES.index(c) for c in self.opts.classes]
+        return [plot_confusion(evaluator.confusion.matrix[np.ix_(ids, ids)], self.opts.classes, self.name, folder)]
 
     def report_lines(self, result):
         ious = "  ".join(f"{c} {pct(v)}" for c, v in result["IoU"].items())

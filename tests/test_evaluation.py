@@ -447,3 +447,26 @@ def test_pose_evaluator_scores_a_task_with_its_own_keypoints():
     off = gt[0, :, :2].copy()
     off[2:] += 60
     assert score(off) < 0.5
+
+
+def test_eval_plots_draws_curves_per_class_and_the_confusion_matrix(tiny_ckpt, tmp_path, capsys):
+    """eval --plots DIR: a PR curve and an F1-against-threshold curve per detection class that
+    has objects or predictions, and the segmentation confusion matrix, as real PNGs; the report
+    is the same as without --plots; a folder with other files is refused."""
+    plots = tmp_path / "plots"
+    data = ["--data", "synthetic:generate", "--limit", "6", "--threads", "1", "--no-progress"]
+    assert main(["eval", "--checkpoint", str(tiny_ckpt), *data]) == 0
+    plain = capsys.readouterr().out
+    assert main(["eval", "--checkpoint", str(tiny_ckpt), *data, "--plots", str(plots)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(plain.rstrip("\n")) and "PNG files" in out
+    names = sorted(p.name for p in plots.iterdir())
+    assert "confusion_field_lines.png" in names and "pr_ball_goal_robot.png" in names and "f1_ball_goal_robot.png" in names
+    for name in names:
+        image = cv2.imread(str(plots / name))
+        assert image is not None and image.shape[0] > 200 and image.std() > 5  # drawn, not blank
+    assert main(["eval", "--checkpoint", str(tiny_ckpt), *data, "--plots", str(plots), "--overwrite"]) == 0  # plots only: replaced
+    (plots / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(tiny_ckpt), *data, "--plots", str(plots), "--overwrite"]) == 2
+    assert "other than plots" in capsys.readouterr().err and (plots / "notes.txt").read_text() == "mine"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from unified_net.cli.arguments import add_tta_arguments, positive_int
 from unified_net.core.config import SourceConfig
-from unified_net.core.outputs import atomic_write, guard_outputs
+from unified_net.core.outputs import atomic_write, check_outputs, guard_outputs
 from unified_net.metrics import EvaluationError
 
 
@@ -40,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracks", action="append", default=None, type=Path, metavar="MATCH.mcap",
                    help="score tracking instead: a match recorded by `unified-net synth --match` (repeatable), run through infer's pipeline; "
                    "MOTA, IDF1 and ID switches of the ball and robots against the recording's identities")
+    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="also draw PNGs into DIR: per detection class the precision-recall curve and F1 against the threshold, the segmentation confusion matrix")
     add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -56,21 +58,33 @@ def run(args: argparse.Namespace) -> int:
         return run_tracks(args)
     sources = sources_from_args(args)
     outputs = {"--json": args.json_out} if args.json_out else {}
+    inputs = [args.checkpoint, args.images, *(p for s in sources or [] for p in s.input_paths())]
+    if args.plots is not None:  # a folder of plots: new, empty, or (with --overwrite) one of plots only
+        check_outputs({"--plots": args.plots}, inputs, overwrite=args.overwrite, folders=True, ours=plots_only)
     # Refused before the evaluation, not after it; locked while it runs.
-    with guard_outputs(outputs, [args.checkpoint, args.images, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):
+    with guard_outputs(outputs, inputs, overwrite=args.overwrite):
         try:
-            result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side, tta=tta)
+            result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side, tta=tta,
+                              plots=args.plots)
         except EvaluationError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
         if tta.enabled:
             print(f"test-time augmentation: {tta.describe()} ({tta.passes} network passes per image)")
         print(format_report(result))
+        if args.plots is not None:
+            print(f"plots written to {args.plots}: {len(result['plots'])} PNG files")
         if args.json_out:
             out = Path(args.json_out)
             atomic_write(out, lambda f: f.write((json.dumps(result, indent=2) + "\n").encode()))
             print(f"metrics written to {out}")
     return 0
+
+
+def plots_only(folder: Path) -> str | None:
+    """None when `folder` holds nothing but PNG files (earlier plots: --overwrite replaces them)."""
+    other = [p.name for p in folder.iterdir() if p.suffix.lower() != ".png"]
+    return None if not other else f"it holds files other than plots ({', '.join(sorted(other)[:3])})"
 
 
 def sources_from_args(args: argparse.Namespace):

@@ -11,6 +11,7 @@ per_class}, "field_lines": {IoU, mIoU, pixel_accuracy}, "num_images": N} with fr
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -50,6 +51,7 @@ def evaluate_samples(
     cache: dict[int, tuple[dict[str, np.ndarray], Letterbox]] | None = None,
     only: Sequence[str] | None = None,
     desc: str = "eval",
+    evaluators_out: dict | None = None,
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
     Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
@@ -61,6 +63,8 @@ def evaluate_samples(
     tasks = tasks_to_evaluate(FrameParser(task_options), samples, where, only)
     parser = FrameParser({t.name: t.evaluation_options() for t in tasks})
     evaluators = {t.name: t.evaluator() for t in tasks}
+    if evaluators_out is not None:  # the caller reads them afterwards (eval --plots)
+        evaluators_out.update(evaluators)
     counted = 0
     with progress_bar(desc, total=len(samples), enabled=progress, unit="img", leave=False) as bar:
         for index, sample in enumerate(samples):
@@ -132,10 +136,13 @@ def evaluate(
     threads: int | None = None,
     short_side: int | None = None,
     tta: TtaOptions | None = None,
+    plots: Path | None = None,
 ) -> dict:
     """Checkpoint + data -> metrics dict (see the module docstring); `short_side` replaces the
     checkpoint's test size (to choose the inference size); `tta` averages the network's maps
-    over mirrored / rescaled passes (runtime.tta; None: the real-time single pass)."""
+    over mirrored / rescaled passes (runtime.tta; None: the real-time single pass). With
+    `plots` (a folder), each task's `plot` hook draws its curves there from a second decoding of
+    the same network outputs (its `plot_options`); the files are listed under "plots"."""
     runner, cfg, test_short_side = load_runner(checkpoint_path, "torch", threads)
     if tta is not None and tta.enabled:
         runner = TtaRunner.from_tasks(runner, cfg.tasks, tta)
@@ -144,7 +151,24 @@ def evaluate(
     where = ", ".join(s.path for s in sources)
     if short_side is not None and short_side <= 0:
         raise EvaluationError(f"--short-side {short_side}: must be a positive number of pixels")
-    return evaluate_samples(runner, cfg.tasks, samples, short_side or test_short_side, where, progress)
+    cache: dict | None = {} if plots is not None else None
+    result = evaluate_samples(runner, cfg.tasks, samples, short_side or test_short_side, where, progress, cache=cache)
+    if plots is not None:
+        result["plots"] = [str(p) for p in draw_plots(runner, cfg.tasks, samples, short_side or test_short_side, where, cache, Path(plots))]
+    return result
+
+
+def draw_plots(runner, task_options: dict[str, dict], samples, short_side: int, where: str, cache: dict, folder: Path) -> list[Path]:
+    """Each task's plots from the cached network outputs decoded with its plot_options."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tasks = FrameParser(task_options).tasks
+    options = {t.name: t.plot_options() for t in tasks}
+    options = {name: o for name, o in options.items() if o is not None}
+    if not options:
+        return []
+    evaluators: dict = {}
+    evaluate_samples(runner, options, samples, short_side, where, cache=cache, evaluators_out=evaluators)
+    return [path for t in tasks if t.name in evaluators for path in t.plot(evaluators[t.name], folder)]
 
 
 def format_report(result: dict, task_options: dict[str, dict] | None = None) -> str:

@@ -96,6 +96,9 @@ class DetectionEvaluator:
         self.box_scores: dict[str, list[float]] = {c: [] for c in self.classes}
         self.box_tp: dict[str, list[bool]] = {c: [] for c in self.classes}
         self.num_gt = dict.fromkeys(self.classes, 0)
+        # Every prediction's score and whether it matched a truth point: the PR and F1 curves.
+        self.point_scores: dict[str, list[float]] = {c: [] for c in self.classes}
+        self.point_matched: dict[str, list[bool]] = {c: [] for c in self.classes}
         self.all_boxed = True
         self.images = 0
 
@@ -110,6 +113,8 @@ class DetectionEvaluator:
             gsel = [i for i, c in enumerate(gt_classes) if c == cls]
             match = greedy_match(point_distances([(d.x, d.y) for d in preds], anchors[gsel]), match_distance, np.array([d.score for d in preds]))
             hits = int((match >= 0).sum())
+            self.point_scores[cls] += [float(d.score) for d in preds]
+            self.point_matched[cls] += [bool(m >= 0) for m in match]
             self.tp[cls] += hits
             self.fp[cls] += len(preds) - hits
             self.fn[cls] += len(gsel) - hits
