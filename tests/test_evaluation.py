@@ -19,7 +19,7 @@ from unified_net.core.results import Detection, RobotPose
 from unified_net.evaluation.run import evaluate_samples, format_report, load_samples
 from unified_net.metrics import EvaluationError
 from unified_net.metrics.coco_pose import METRICS, PoseEvaluator, borrowed_keypoints, keypoint_ap, normalise_coco_ground_truth, robot_f1
-from unified_net.metrics.detection import DetectionEvaluator, average_precision, box_iou, greedy_match, point_distances
+from unified_net.metrics.detection import DetectionEvaluator, greedy_match, point_distances
 from unified_net.metrics.segmentation import ConfusionMatrix
 from unified_net.model.checkpoint import save_checkpoint
 from unified_net.model.network import build_model
@@ -164,6 +164,18 @@ def _old_points_by_score(pred_xy, scores, gt_xy, max_distance):
     return match
 
 
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 4), (M, 4) xyxy -> (N, M) IoU."""
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    lt = np.maximum(a[:, None, :2], b[None, :, :2])
+    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.prod(np.clip(rb - lt, 0, None), axis=-1)
+    area = lambda x: np.prod(np.clip(x[:, 2:] - x[:, :2], 0, None), axis=-1)  # noqa: E731
+    union = area(a)[:, None] + area(b)[None] - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
+
+
 def _old_boxes_by_score(boxes, scores, gt):
     iou = box_iou(np.asarray(boxes).reshape(-1, 4), gt)
     free, out = np.ones(len(gt), dtype=bool), []
@@ -232,13 +244,19 @@ def test_detection_counts_and_unlabelled_classes():
     assert (rob["tp"], rob["fp"], rob["fn"]) == (1, 0, 0) and rob["F1"] == 1.0
     assert r["F1"] == pytest.approx(2 * 2 / (2 * 2 + 1 + 1))
     # Box AP: ball ranks TP (IoU 0.82), FP; 2 GT balls -> AP 0.5. Robot box IoU 0.84 -> AP 1.
-    assert ball["box_AP50"] == pytest.approx(0.5) and rob["box_AP50"] == pytest.approx(1.0)
-    assert r["box_AP50"] == pytest.approx(0.75)
+    # COCO's 101 recall points: precision 1 up to recall 0.5 (51 points), then none.
+    assert ball["box_AP50"] == pytest.approx(51 / 101) and rob["box_AP50"] == pytest.approx(1.0)
+    assert r["box_AP50"] == pytest.approx((51 / 101 + 1) / 2)
 
 
 def test_box_ap_needs_boxes_and_known_curve():
-    assert average_precision([0.9, 0.8, 0.7], [True, False, True], num_gt=2) == pytest.approx(0.5 + 0.5 * 2 / 3)
-    assert average_precision([], [], num_gt=0) is None
+    # TP, FP, TP (scores 0.9, 0.8, 0.7) on 2 truth boxes: precision 1 to recall 0.5, then 2/3.
+    ev = DetectionEvaluator(["robot"])
+    truth = np.array([[0, 0, 10, 20], [50, 0, 60, 20]], np.float64)
+    dets = [Detection("robot", 0.9, 5, 20, (0, 0, 10, 20)), Detection("robot", 0.8, 30, 20, (25, 0, 35, 20)), Detection("robot", 0.7, 55, 20, (50, 0, 60, 20))]
+    ev.add(dets, truth, ["robot", "robot"], {"robot"}, match_distance=3)
+    assert ev.result()["per_class"]["robot"]["box_AP50"] == pytest.approx((51 + 50 * 2 / 3) / 101)
+    assert DetectionEvaluator(["robot"]).result()["box_AP50"] is None  # no truth: undefined
     ev = DetectionEvaluator(["ball"], centre_anchored=["ball"])
     ev.add([Detection("ball", 0.9, 15, 15)], np.array([[10, 10, 20, 20]]), ["ball"], {"ball"}, 5)
     assert ev.result()["box_AP50"] is None and ev.result()["F1"] == 1.0

@@ -1,5 +1,5 @@
 """Blob detection metrics: per-class precision, recall and F1 by point distance (NimbRoNet's
-metric) and, when the predictions carry boxes, box AP at IoU 0.5.
+metric) and, when the predictions carry boxes, box AP at IoU 0.5 (COCO's, by faster-coco-eval).
 
 In, per image: decoded `Detection`s and ground-truth boxes (N, 4) xyxy with class names, all
 in original-image pixels; the classes the image labels (others are skipped, neither false
@@ -51,35 +51,6 @@ def greedy_match(cost: np.ndarray, max_cost: float, scores: np.ndarray | None = 
     return match
 
 
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, 4), (M, 4) xyxy -> (N, M) IoU."""
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
-    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    inter = np.prod(np.clip(rb - lt, 0, None), axis=-1)
-    area = lambda x: np.prod(np.clip(x[:, 2:] - x[:, :2], 0, None), axis=-1)  # noqa: E731
-    union = area(a)[:, None] + area(b)[None] - inter
-    return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
-
-
-def average_precision(scores: Sequence[float], is_tp: Sequence[bool], num_gt: int) -> float | None:
-    """Area under the precision-recall curve with the monotone precision envelope (VOC 2010+
-    all-point interpolation). None without ground truth."""
-    if num_gt == 0:
-        return None
-    if len(scores) == 0:
-        return 0.0
-    order = np.argsort(-np.asarray(scores), kind="stable")
-    tp = np.asarray(is_tp, dtype=np.float64)[order]
-    ctp, cfp = np.cumsum(tp), np.cumsum(1 - tp)
-    recall = np.concatenate([[0.0], ctp / num_gt, [1.0]])
-    precision = np.concatenate([[1.0], ctp / (ctp + cfp), [0.0]])
-    precision = np.maximum.accumulate(precision[::-1])[::-1]
-    steps = np.nonzero(recall[1:] != recall[:-1])[0]
-    return float(np.sum((recall[steps + 1] - recall[steps]) * precision[steps + 1]))
-
-
 def _ratio(num: int, den: int) -> float | None:
     return None if den == 0 else num / den
 
@@ -93,8 +64,10 @@ class DetectionEvaluator:
         self.tp = dict.fromkeys(self.classes, 0)
         self.fp = dict.fromkeys(self.classes, 0)
         self.fn = dict.fromkeys(self.classes, 0)
-        self.box_scores: dict[str, list[float]] = {c: [] for c in self.classes}
-        self.box_tp: dict[str, list[bool]] = {c: [] for c in self.classes}
+        # Box AP at IoU 0.5 by faster-coco-eval: the labelled classes' boxes of every image as a
+        # COCO data set (a class an image does not label adds neither truth nor predictions).
+        self.coco_gt: list[dict] = []
+        self.coco_dets: list[dict] = []
         self.num_gt = dict.fromkeys(self.classes, 0)
         # Every prediction's score and whether it matched a truth point: the PR and F1 curves.
         self.point_scores: dict[str, list[float]] = {c: [] for c in self.classes}
@@ -125,21 +98,49 @@ class DetectionEvaluator:
             self._add_boxes(cls, preds, gt_boxes[gsel])
 
     def _add_boxes(self, cls: str, preds: list[Detection], gt: np.ndarray) -> None:
-        scores = np.array([d.score for d in preds])
-        match = greedy_match(-box_iou(np.array([d.box for d in preds]).reshape(-1, 4), gt), -0.5, scores)
-        for i in np.argsort(-scores, kind="stable"):
-            self.box_scores[cls].append(preds[i].score)
-            self.box_tp[cls].append(bool(match[i] >= 0))
+        category = self.classes.index(cls) + 1
+
+        def xywh(box) -> list[float]:
+            x1, y1, x2, y2 = (float(v) for v in box)
+            return [x1, y1, x2 - x1, y2 - y1]
+
+        for box in gt:
+            b = xywh(box)
+            self.coco_gt.append({"id": len(self.coco_gt) + 1, "image_id": self.images, "category_id": category, "bbox": b, "area": b[2] * b[3], "iscrowd": 0})
+        self.coco_dets += [{"image_id": self.images, "category_id": category, "bbox": xywh(d.box), "score": float(d.score)} for d in preds]
+
+    def box_ap50(self) -> dict[str, float | None]:
+        """Per class the COCO box AP at IoU 0.5 (101-point interpolation, up to 100 predictions
+        per image; faster-coco-eval), None for a class without truth boxes."""
+        out: dict[str, float | None] = dict.fromkeys(self.classes)
+        if not self.coco_gt:
+            return out
+        if not self.coco_dets:
+            return {c: (0.0 if self.num_gt[c] else None) for c in self.classes}
+        from faster_coco_eval import COCO, COCOeval_faster
+
+        gt = COCO({"images": [{"id": i + 1} for i in range(self.images)], "categories": [{"id": k + 1, "name": c} for k, c in enumerate(self.classes)], "annotations": self.coco_gt})
+        ev = COCOeval_faster(gt, gt.loadRes(self.coco_dets), iouType="bbox", print_function=lambda *a, **k: None)
+        ev.params.iouThrs = np.array([0.5])
+        ev.params.maxDets = [100, 100, 100]
+        ev.evaluate()
+        ev.accumulate()
+        precision = ev.eval["precision"]  # (IoU thresholds, recall points, classes, area ranges, maxDets)
+        for k, c in enumerate(self.classes):
+            curve = precision[0, :, k, 0, -1]
+            out[c] = float(curve[curve > -1].mean()) if (curve > -1).any() else None
+        return out
 
     def result(self) -> dict:
         per_class = {}
+        box_ap = self.box_ap50() if self.all_boxed else dict.fromkeys(self.classes)
         for c in self.classes:
             tp, fp, fn = self.tp[c], self.fp[c], self.fn[c]
             per_class[c] = {
                 "precision": _ratio(tp, tp + fp),
                 "recall": _ratio(tp, tp + fn),
                 "F1": _ratio(2 * tp, 2 * tp + fp + fn),
-                "box_AP50": average_precision(self.box_scores[c], self.box_tp[c], self.num_gt[c]) if self.all_boxed else None,
+                "box_AP50": box_ap[c],
                 "tp": tp,
                 "fp": fp,
                 "fn": fn,
