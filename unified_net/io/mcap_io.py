@@ -11,6 +11,7 @@ arrays -> an MCAP file any MCAP tool (Foxglove, rerun, ros2 bag) reads.
 from __future__ import annotations
 
 import base64
+import functools
 import json
 import logging
 from collections.abc import Collection, Iterator, Sequence
@@ -29,7 +30,6 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import build_file_descriptor_set
-from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from unified_net.io.log_reader import (  # noqa: F401  (re-exported: the names callers of this module know)
@@ -51,61 +51,49 @@ from unified_net.io.log_reader import (  # noqa: F401  (re-exported: the names c
 
 log = logging.getLogger(__name__)
 
-# ROS 2 message definitions as rosbag2 stores them: the message's own fields, then each
-# dependency as a block after a line of '=' (mcap_ros2 needs the blocks to encode).
-_SEPARATOR = "=" * 80
-_HEADER_DEPENDENCIES = f"""{_SEPARATOR}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEPARATOR}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-_ROI_DEPENDENCY = f"""{_SEPARATOR}
-MSG: sensor_msgs/RegionOfInterest
-uint32 x_offset
-uint32 y_offset
-uint32 height
-uint32 width
-bool do_rectify
-"""
-_TRANSFORM_DEPENDENCIES = f"""{_SEPARATOR}
-MSG: geometry_msgs/TransformStamped
-std_msgs/Header header
-string child_frame_id
-geometry_msgs/Transform transform
-{_HEADER_DEPENDENCIES}{_SEPARATOR}
-MSG: geometry_msgs/Transform
-geometry_msgs/Vector3 translation
-geometry_msgs/Quaternion rotation
-{_SEPARATOR}
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-{_SEPARATOR}
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-"""
 ROS2_CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ROS2_TF = "tf2_msgs/msg/TFMessage"
-ROS2_SCHEMAS = {
-    ROS2_CAMERA_INFO: (
-        "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
-        "float64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n" + _HEADER_DEPENDENCIES + _ROI_DEPENDENCY
-    ),
-    ROS2_TF: "geometry_msgs/TransformStamped[] transforms\n" + _TRANSFORM_DEPENDENCIES,
-    ROS2_COMPRESSED_IMAGE: "std_msgs/Header header\nstring format\nuint8[] data\n" + _HEADER_DEPENDENCIES,
-    ROS2_IMAGE: (
-        "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n"
-        "uint8 is_bigendian\nuint32 step\nuint8[] data\n" + _HEADER_DEPENDENCIES
-    ),
-}
+ROS2_SCHEMAS = (ROS2_CAMERA_INFO, ROS2_TF, ROS2_COMPRESSED_IMAGE, ROS2_IMAGE)  # the ROS 2 types this writer writes
+
+
+@functools.cache
+def _typestore():
+    """rosbags' ROS 2 (Humble) type store: the message definitions and the CDR encoder."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def ros2_msgdef(typename: str) -> str:
+    """A type's message definition as rosbag2 stores it (its fields, then each dependency)."""
+    return _typestore().generate_msgdef(typename, ros_version=2)[0]
+
+
+_NUMPY_TYPES = {"uint8": np.uint8, "int8": np.int8, "uint16": np.uint16, "int16": np.int16, "uint32": np.uint32, "int32": np.int32,
+                "uint64": np.uint64, "int64": np.int64, "float32": np.float32, "float64": np.float64}
+
+
+def _message(typename: str, value: dict):
+    """A plain dict (nested dicts and lists) -> the type store's message object of `typename`,
+    field by field from the type's definition (arrays of numbers as numpy arrays)."""
+    from rosbags.typesys.base import Nodetype
+
+    ts = _typestore()
+
+    def convert(kind, value):
+        node, arg = kind
+        if node == Nodetype.NAME:
+            return _message(arg, value)
+        if node == Nodetype.BASE:
+            return value
+        inner = arg[0]
+        if inner[0] == Nodetype.BASE and inner[1][0] in _NUMPY_TYPES:
+            return np.frombuffer(value, np.uint8).copy() if isinstance(value, (bytes, bytearray)) else np.asarray(value, _NUMPY_TYPES[inner[1][0]])
+        return [convert(inner, v) for v in value]
+
+    return ts.types[typename](**{name: convert(kind, value[name]) for name, kind in ts.fielddefs[typename][1]})
+
+
 
 
 def _ros_time(stamp_ns: int) -> dict:
@@ -152,7 +140,6 @@ class Ros2ImageWriter:
         self._writer.start(profile="ros2", library="unified-net")
         self._schemas: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
-        self._encoders: dict[str, Any] = {}
         self._closed = False
 
     def __enter__(self) -> Ros2ImageWriter:
@@ -182,11 +169,8 @@ class Ros2ImageWriter:
         self._writer.add_message(channel_id, log_time=log_time, data=data, publish_time=log_time)
 
     def _write_ros2(self, topic: str, schema_name: str, message: dict, stamp_ns: int, log_time_ns: int | None) -> None:
-        text = ROS2_SCHEMAS[schema_name]
-        channel = self._channel(topic, schema_name, "ros2msg", text.encode(), "cdr")
-        if schema_name not in self._encoders:
-            self._encoders[schema_name] = serialize_dynamic(schema_name, text)[schema_name]
-        self._add(channel, stamp_ns, self._encoders[schema_name](message), log_time_ns)
+        channel = self._channel(topic, schema_name, "ros2msg", ros2_msgdef(schema_name).encode(), "cdr")
+        self._add(channel, stamp_ns, bytes(_typestore().serialize_cdr(_message(schema_name, message), schema_name)), log_time_ns)
 
     def write_record(self, schema: Schema | None, channel: Channel, message: Message) -> None:
         """Copy one message of another MCAP file verbatim (same schema, encoding and bytes)."""

@@ -17,7 +17,7 @@ import yaml
 from mcap.records import Channel, Message, Schema
 
 from unified_net.io.log_reader import LOG_SUFFIXES, SQLITE_MAGIC, LogReader, LogReadError, LogRecord
-from unified_net.io.mcap_io import ROS2_SCHEMAS, McapImageReader
+from unified_net.io.mcap_io import ROS2_SCHEMAS, McapImageReader, ros2_msgdef
 
 
 def _typestore():
@@ -88,10 +88,9 @@ class RosbagsReader(LogReader):
 
     def _raw(self, con, log_time: int, raw: bytes) -> tuple | None:
         """The message as mcap records (schema text of this project) for verbatim copies of images."""
-        text = ROS2_SCHEMAS.get(con.msgtype)
-        if text is None:
+        if con.msgtype not in ROS2_SCHEMAS:
             return None
-        schema = Schema(id=1 + list(ROS2_SCHEMAS).index(con.msgtype), name=con.msgtype, encoding="ros2msg", data=text.encode())
+        schema = Schema(id=1 + ROS2_SCHEMAS.index(con.msgtype), name=con.msgtype, encoding="ros2msg", data=ros2_msgdef(con.msgtype).encode())
         return schema, Channel(id=con.id, topic=con.topic, message_encoding="cdr", schema_id=schema.id, metadata={}), Message(con.id, int(log_time), bytes(raw), int(log_time), 0)
 
 
