@@ -101,7 +101,7 @@ def test_bad_int8_data_fails_in_one_line_before_the_export(tmp_path, tiny_ckpt, 
     for i in range(2):
         cv2.imwrite(str(frames / f"{i}.png"), np.full((96, 128, 3), 90, np.uint8))
     assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--int8", "--calib", str(frames), "--compare", f"images:{frames}"]) == 2
-    assert "carries no pose, detection or segmentation labels" in one_line(capsys)
+    assert "carries no labels (no boxes, keypoints, masks or points)" in one_line(capsys)
     assert sorted(tmp_path.iterdir()) == sorted([bad_log, frames])  # no output written
 
 
