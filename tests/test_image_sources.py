@@ -118,3 +118,23 @@ def test_unsupported_input(tmp_path):
         ImageSource(path)
     with pytest.raises(FileNotFoundError, match="nothing.mcap"):
         ImageSource(tmp_path / "nothing.mcap")
+
+
+def test_video_frames_carry_their_position_not_a_1970_capture_time(tmp_path, shared_data, tiny_ckpt):
+    """A video's stamps are positions in the file (from 0): the JSON lines give stamp_ns but no
+    capture_time, where a log's frames carry their capture date."""
+    import json
+
+    from unified_net.cli.main import main
+
+    path = tmp_path / "clip.avi"
+    base = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame0256.jpg")), (160, 96))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (160, 96))
+    for i in range(3):
+        writer.write(np.roll(base, 8 * i, axis=1))
+    writer.release()
+    assert not any(f.wall_clock for f in ImageSource(path))
+    out = tmp_path / "clip.jsonl"
+    assert main(["infer", str(path), "--model", str(tiny_ckpt), "--jsonl", str(out), "--threads", "1", "--no-progress"]) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [line["stamp_ns"] for line in lines] == [0, 100 * MS, 200 * MS] and not any("capture_time" in line for line in lines)

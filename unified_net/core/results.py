@@ -166,6 +166,7 @@ class Frame:
     topic: str = ""
     stamp_ns: int | None = None
     ground_frame: str | None = None
+    wall_clock: bool = True  # stamp_ns is a capture time (False: a video's position: no capture_time in the JSON)
     index: int | None = None
     log_time_ns: int | None = None
 
@@ -222,7 +223,7 @@ class Frame:
         # After the task keys: the order the JSON lines have always had.
         if self.index is not None:
             d["frame"] = int(self.index)
-        if self.stamp_ns is not None:
+        if self.stamp_ns is not None and self.wall_clock:
             d["capture_time"] = str(np.datetime64(int(self.stamp_ns), "ns")) + "Z"
         if self.log_time_ns is not None:
             d["log_time_ns"] = int(self.log_time_ns)

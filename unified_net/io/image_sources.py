@@ -118,6 +118,7 @@ class SourceFrame:
     # smaller): image is the reduced one, original_hw the size results are given in.
     reduction: int = 1
     original_hw: tuple[int, int] | None = None
+    wall_clock: bool = True  # stamp_ns is a capture time (False: a video's position, from 0)
 
 
 def decode_message(msg: ImageMessage, index: int, short_side: int | None = None) -> SourceFrame:
@@ -290,7 +291,7 @@ class ImageSource:
                     break
                 if index % self.every == 0 and self._in_window(t_ns):
                     ok, image = cap.retrieve()
-                    frame = SourceFrame(index, DEFAULT_TOPIC, f"{self.path.name}#{index}", t_ns, None, image if ok else None)
+                    frame = SourceFrame(index, DEFAULT_TOPIC, f"{self.path.name}#{index}", t_ns, None, image if ok else None, wall_clock=False)
                     if not ok:
                         frame.error = "undecodable video frame"
                     frame.decode_ms = (time.perf_counter() - t0) * 1e3

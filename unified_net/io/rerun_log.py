@@ -195,8 +195,10 @@ class RerunLogger:
         rec.set_time("frame", sequence=source.index)
         self._now = source.stamp_ns / 1e9 if source.stamp_ns is not None else source.index / 30.0  # seconds, for the trails
         self._camera_xy = None if source.camera is None else tuple(np.asarray(source.camera.translation, np.float64)[:2])
-        if source.stamp_ns is not None:
+        if source.stamp_ns is not None and source.wall_clock:
             rec.set_time("capture_time", timestamp=np.datetime64(int(source.stamp_ns), "ns"))
+        elif source.stamp_ns is not None:  # a video: its position, not a date in 1970
+            rec.set_time("video_time", duration=source.stamp_ns / 1e9)
 
         if source.encoded is not None and source.media_type is not None:
             rec.log(f"{root}/image", rr.EncodedImage(contents=source.encoded, media_type=source.media_type))
@@ -227,7 +229,7 @@ class RerunLogger:
 
         stages = {stage: float(ms) for stage, ms in timings_ms.items()}
         stages["log"] = (time.perf_counter() - t0) * 1e3
-        self._timings.append((source.index, source.stamp_ns, stages))
+        self._timings.append((source.index, source.stamp_ns if source.wall_clock else None, stages))  # a video's position: the frame timeline
         if len(self._timings) >= self._timing_batch:
             self._send_timings()
 

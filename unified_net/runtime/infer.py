@@ -137,7 +137,7 @@ def source_results(parser, sf: SourceFrame, maps: dict, lb: Letterbox, locate: C
     """A source frame's network maps (batch of one) -> its Frame in original pixels, with the
     frame's topic, index, stamps and (with `locate`, GroundProjector.locate) ground positions."""
     frame = parser.parse(maps, [lb], image_ids=[sf.image_id], topics=[sf.topic], stamps=[sf.stamp_ns])[0]
-    frame = replace(frame, index=sf.index, log_time_ns=sf.log_time_ns)
+    frame = replace(frame, index=sf.index, log_time_ns=sf.log_time_ns, wall_clock=sf.wall_clock)
     return frame if locate is None else locate(sf, frame)
 
 
