@@ -105,3 +105,11 @@ def test_infer_help_names_every_input_and_model_kind():
     out = subprocess.run([sys.executable, "-m", "unified_net", "infer", "--help"], capture_output=True, text=True, check=True).stdout
     flat = " ".join(out.split())
     assert "rosbag2 folder" in flat and ".db3" in flat and ".safetensors" in flat and ".onnx" in flat
+
+
+def test_a_topic_whose_log_times_are_not_times_has_no_rate():
+    from unified_net.io.log_reader import TopicStats
+
+    assert abs(TopicStats("x", count=31, first_ns=0, last_ns=1_000_000_000).rate_hz - 30.0) < 1e-9
+    assert TopicStats("x", count=90, first_ns=0, last_ns=209).rate_hz is None  # 90 messages in 209 ns: sequence numbers
+    assert TopicStats("x", count=1, first_ns=5, last_ns=5).rate_hz is None

@@ -95,6 +95,9 @@ class LogRecord(NamedTuple):
     raw: tuple | None = None  # (schema, channel, message) as mcap records
 
 
+MAX_RATE_HZ = 100_000.0  # a topic "faster" than this has log times that are not times
+
+
 @dataclass
 class TopicStats:
     """Messages of one topic: type, count, first and last log time (ns)."""
@@ -106,9 +109,13 @@ class TopicStats:
 
     @property
     def rate_hz(self) -> float | None:
+        """Messages per second over the log times; None where they tell no rate: fewer than two
+        messages, or log times all within a few microseconds (a recorder that wrote sequence
+        numbers or zeros, not times: MAX_RATE_HZ is far above any sensor's)."""
         if self.count < 2 or self.first_ns is None or self.last_ns == self.first_ns:
             return None
-        return (self.count - 1) / ((self.last_ns - self.first_ns) / 1e9)
+        rate = (self.count - 1) / ((self.last_ns - self.first_ns) / 1e9)
+        return None if rate > MAX_RATE_HZ else rate
 
 
 def field(msg: Any, name: str) -> Any:
