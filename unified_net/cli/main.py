@@ -77,6 +77,21 @@ def main(argv: list[str] | None = None) -> int:
     except expected_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # the machine's, not the input's: a full disk, a file that cannot be read or written
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
+        return 2
+
+
+def os_error_line(err: OSError) -> str:
+    """An OSError as one line naming its file (and for a full disk the free space there)."""
+    from pathlib import Path
+
+    from unified_net.core.outputs import disk_full, disk_full_error
+
+    if err.filename is None:
+        return f"{err.strerror or err}" + (" (a full disk: free some space and run again)" if disk_full(err) else "")
+    path = Path(err.filename)
+    return str(disk_full_error(path, path.parent)) if disk_full(err) else f"{path}: {err.strerror or err}"
 
 
 if __name__ == "__main__":

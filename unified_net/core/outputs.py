@@ -8,6 +8,7 @@ renamed into place only when the command has finished writing it.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import secrets
@@ -25,6 +26,46 @@ except ImportError:  # Windows: outputs are not locked
 
 class OutputError(ValueError):
     """An output path that cannot or must not be written; the message names it."""
+
+
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+NEARLY_FULL = 1 << 20  # bytes: a writer that fails without an errno (rerun's file thread) on a disk this full ran out of space
+
+
+def free_space(folder: Path) -> str:
+    """'12.0 KiB free in FOLDER' (the space an unprivileged writer may still use)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return f"free space in {folder} unknown"
+    free = st.f_bavail * st.f_frsize
+    size = next((f"{free / 2**k:.1f} {unit}" for k, unit in ((30, "GiB"), (20, "MiB"), (10, "KiB")) if free >= 2**k), f"{free} bytes")
+    return f"{size} free in {folder}"
+
+
+def disk_full(err: BaseException, folder: Path | None = None) -> bool:
+    """Whether `err` (or an error it was raised from or during) is a full disk or quota: an
+    OSError ENOSPC / EDQUOT anywhere in its chain (torch.save raises a RuntimeError from one),
+    or, given the `folder` written, a RuntimeError while less than 1 MiB is free there."""
+    seen = err
+    while seen is not None:
+        if isinstance(seen, OSError) and seen.errno in DISK_FULL:
+            return True
+        seen = seen.__cause__ or seen.__context__
+    if folder is not None and isinstance(err, RuntimeError):
+        try:
+            st = os.statvfs(folder)
+        except OSError:
+            return False
+        return st.f_bavail * st.f_frsize < NEARLY_FULL
+    return False
+
+
+def disk_full_error(path: Path, folder: Path) -> OutputError:
+    """The one line for a write to `path` that found the disk full (measured before the partial
+    output is removed)."""
+    kept = "the previous file is untouched" if os.path.lexists(path) else "nothing was written"
+    return OutputError(f"{path}: no space left on device ({free_space(folder)}); {kept}")
 
 
 def temp_beside(path: Path) -> Path:
@@ -79,8 +120,12 @@ def staged(path: str | Path) -> Iterator[Path]:
         else:
             os.replace(tmp, path)
         _fsync_dir(path.parent)  # makes the rename itself survive a power cut
-    except BaseException:
+    except BaseException as err:
+        full = isinstance(err, Exception) and disk_full(err, path.parent)
+        message = disk_full_error(path, path.parent) if full else None  # the free space while the partial output is there
         _remove(tmp)
+        if message is not None:
+            raise message from None
         raise
 
 

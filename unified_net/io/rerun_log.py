@@ -27,6 +27,8 @@ rows, for a fraction of the per-call cost.
 
 from __future__ import annotations
 
+import errno
+import os
 import time
 import uuid
 from collections.abc import Sequence
@@ -44,6 +46,8 @@ from unified_net.io.image_sources import SourceFrame
 
 APPLICATION_ID = "unified-net"
 TIMING_ROOT = "/timing"
+MIN_FREE = 1 << 20  # bytes a disk must have free before a recording is started on it
+FLUSH_TIMEOUT_S = 120.0  # seconds close() waits for the file writer
 FIELD_ROOT = "/field"
 FIELD_LINE_COLOR = (240, 240, 240)
 ROBOT_CLASSES = 10  # skeleton classes in the legend up front (the parser's default max_robots)
@@ -90,6 +94,11 @@ class RerunLogger:
         self.path = Path(path)
         self.topics: list[str] = list(topics)
         self.field = field
+        # rerun's file writer can stall `save` for good when its first write finds the disk full
+        # (rerun 0.41): a disk with less than MIN_FREE free is refused before it starts.
+        st = os.statvfs(self.path.parent)
+        if st.f_bavail * st.f_frsize < MIN_FREE:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
         self.rec.save(self.path, default_blueprint=blueprint(self.topics, self.field))
         if self.field is not None:
@@ -117,7 +126,7 @@ class RerunLogger:
         if not self._closed:
             self._closed = True
             self._send_timings()
-            self.rec.flush()
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)  # not rerun's default of forever: its writer thread may have died
             self.rec.disconnect()
 
     def _class_context(self) -> rr.AnnotationContext:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from unified_net.core.config import SourceConfig
 from unified_net.core.labels import scene_labels
-from unified_net.core.outputs import guard_outputs, staged
+from unified_net.core.outputs import free_space, guard_outputs, staged
 from unified_net.core.sample import Sample
 from unified_net.core.vocab import DETECTION_CLASSES, KEYPOINT_NAMES, SKELETON
 from unified_net.synth.field import SynthError, league_spec
@@ -117,9 +117,9 @@ def write_dataset(out_dir: str | Path, count: int, seed: int, width: int = 640, 
         for i, sample in enumerate(tqdm(source, total=len(source), desc="rendering", unit="img", disable=None if progress else True)):
             name = f"{i:06d}"
             if not cv2.imwrite(str(tmp / "images" / f"{name}.jpg"), sample.image, [cv2.IMWRITE_JPEG_QUALITY, quality]):
-                raise SynthError(f"{out / 'images' / (name + '.jpg')}: could not write the image")
+                raise SynthError(f"{out / 'images' / (name + '.jpg')}: could not write the image ({free_space(out.parent)})")
             if not cv2.imwrite(str(tmp / "masks" / f"{name}.png"), sample.labels["segmentation"].values):
-                raise SynthError(f"{out / 'masks' / (name + '.png')}: could not write the mask")
+                raise SynthError(f"{out / 'masks' / (name + '.png')}: could not write the mask ({free_space(out.parent)})")
             images.append({"id": i + 1, "file_name": f"{name}.jpg", "mask_file": f"{name}.png", "width": width, "height": height, "group": sample.group, "camera": sample.meta["camera"]})
             annotations += coco_annotations(sample, i + 1, len(annotations) + 1)
         info = {"description": "unified-net synthetic RoboCup scenes", "seed": seed, "count": count, "league": league, "width": width, "height": height,
@@ -170,8 +170,8 @@ def load_synthetic(cfg: SourceConfig) -> Sequence[Sample]:
     try:
         data = json.loads(ann_path.read_text())
         images, annotations, categories = data["images"], data["annotations"], data["categories"]
-    except json.JSONDecodeError as err:
-        raise SynthError(f"{ann_path}: not valid JSON ({err})") from None
+    except (json.JSONDecodeError, RecursionError) as err:  # RecursionError: arrays or objects nested thousands deep
+        raise SynthError(f"{ann_path}: not valid JSON ({'nested too deeply' if isinstance(err, RecursionError) else err})") from None
     except (KeyError, TypeError):
         raise SynthError(f"{ann_path}: needs 'images', 'annotations' and 'categories' lists") from None
     if not images:

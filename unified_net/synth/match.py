@@ -286,6 +286,8 @@ def recording_problem(path: Path) -> str | None:
     """None when `path` is an MCAP recording written by render_match (header library
     unified-net, a ground truth channel of GROUND_TRUTH_SCHEMA), else why it is not one:
     --overwrite replaces only such a file, never a robot's recording."""
+    import struct
+
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -294,7 +296,7 @@ def recording_problem(path: Path) -> str | None:
         with open(path, "rb") as f:
             reader = make_reader(f)
             header, summary = reader.get_header(), reader.get_summary()
-    except (McapError, OSError, ValueError, EOFError):
+    except (McapError, OSError, ValueError, EOFError, struct.error):  # struct.error: shorter than the MCAP magic
         return f"{not_ours} (not a complete MCAP file)"
     channels = summary.channels.values() if summary is not None else ()
     ours = header.library == "unified-net" and any(

@@ -22,7 +22,7 @@ import torch.distributed as dist
 
 from tasks.base import describe_unread, unread_labels
 from unified_net.core.config import Config, dump_config, require_path
-from unified_net.core.outputs import stale_temps
+from unified_net.core.outputs import OutputError, disk_full, disk_full_error, stale_temps
 from unified_net.core.progress import progress
 from unified_net.core.sample import Sample
 from unified_net.data.dataset import SourceList, TaskDataset, collate
@@ -282,6 +282,8 @@ class Trainer:
                     save_checkpoint(path, self.eval_model, self.cfg, epoch=self.epoch, step=self.step, best=self.best)
                 else:
                     save_checkpoint(path, self.model, self.cfg, **self.state())
+            except OutputError as err:  # a full disk: the line names the path and the free space
+                raise TrainingError(f"cannot write checkpoint at step {self.step}: {err}") from None
             except OSError as err:
                 raise TrainingError(f"cannot write checkpoint {path} at step {self.step}: {err.strerror or err}; the previous {path.name} is untouched") from None
         return path
@@ -472,8 +474,16 @@ class Trainer:
     def write_metrics(self, row: dict) -> None:
         self.history.append(row)
         if self.rank == 0:
-            with open(self.out / "metrics.jsonl", "a") as f:
-                f.write(json.dumps(row) + "\n")
+            path = self.out / "metrics.jsonl"
+            size = path.stat().st_size if path.exists() else 0
+            try:
+                with open(path, "a") as f:
+                    f.write(json.dumps(row) + "\n")
+            except OSError as err:
+                os.truncate(path, size)  # no half line: the rows before stay as they were
+                if disk_full(err):
+                    raise TrainingError(f"step {self.step}: {disk_full_error(path, self.out)}") from None
+                raise
 
     def run(self, resume: str | Path | None = None) -> dict:
         if self.rank == 0:
