@@ -179,7 +179,7 @@ def test_a_special_file_is_never_an_output(tmp_path, images, kind, name):
 
 @pytest.mark.parametrize("command", ["eval", "export", "tune", "bench", "synth"])
 def test_every_command_refuses_a_fifo_output(tmp_path, command):
-    fifo = tmp_path / "out.onnx"
+    fifo = tmp_path / ("out.pt" if command == "tune" else "out.onnx")  # tune refuses an .onnx name first
     os.mkfifo(fifo)
     model = REPO / "unified_net" / "weights" / "unified.safetensors"
     args = {
@@ -190,7 +190,7 @@ def test_every_command_refuses_a_fifo_output(tmp_path, command):
         "synth": ["synth", "--match", fifo, "--seconds", "1", "--overwrite"],
     }[command]
     refused(cli(*args, timeout=120), fifo, "is a FIFO, not a regular file")
-    assert snapshot(tmp_path) == {"out.onnx": stat.S_IFIFO}
+    assert snapshot(tmp_path) == {fifo.name: stat.S_IFIFO}
 
 
 # ----------------------------------------------------------------------------- only what we wrote

@@ -29,6 +29,7 @@ import numpy as np
 
 from unified_net.bench import training as train_bench
 from unified_net.bench.training import FP32_CEILING_GFLOPS
+from unified_net.cli.arguments import MAX_SIDE, MAX_THREADS, count, positive_int
 from unified_net.core.config import load_config, spec_input_paths
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import atomic_write, guard_outputs
@@ -77,6 +78,8 @@ def parse_sizes(text: str) -> list[tuple[int, int]]:
             raise ValueError(f"--sizes {item!r}: expected WIDTHxHEIGHT, e.g. 512x384")
         if int(w) % 32 or int(h) % 32 or not int(w) or not int(h):
             raise ValueError(f"--sizes {item!r}: width and height must be positive multiples of 32")
+        if max(int(w), int(h)) > MAX_SIDE:
+            raise ValueError(f"--sizes {item!r}: width and height must be at most {MAX_SIDE} pixels")
         sizes.append((int(w), int(h)))
     return sizes
 
@@ -86,8 +89,8 @@ def parse_threads(text: str) -> list[int]:
         threads = [int(t) for t in text.split(",")]
     except ValueError:
         raise ValueError(f"--threads {text!r}: expected a comma-separated list of integers, e.g. 1,2") from None
-    if any(t < 1 for t in threads):
-        raise ValueError(f"--threads {text!r}: thread counts must be >= 1")
+    if any(not 1 <= t <= MAX_THREADS for t in threads):
+        raise ValueError(f"--threads {text!r}: thread counts must lie in 1..{MAX_THREADS}")
     return threads
 
 
@@ -338,21 +341,21 @@ def targets(rows: list[Row], baseline: str, models: list[str], inference_sizes: 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", help="model config (repeatable); its file stem names the rows (--train: default configs/unified.yaml)")
     p.add_argument("--train", action="store_true", help="measure training instead: the whole step as `train` runs it vs the network step alone on a fixed batch")
-    p.add_argument("--train-steps", type=int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
+    p.add_argument("--train-steps", type=positive_int, default=12, metavar="N", help="--train: timed steps of each kind (in alternating blocks of 3)")
     p.add_argument("--profile", action="store_true", help="profile instead: time per operator type of torch eager, ORT FP32 and ORT INT8 (the first --sizes and --threads)")
-    p.add_argument("--profile-calls", type=int, default=10, metavar="N", help="--profile: profiled calls per backend (after one uncounted call)")
+    p.add_argument("--profile-calls", type=positive_int, default=10, metavar="N", help="--profile: profiled calls per backend (after one uncounted call)")
     p.add_argument("--checkpoint", help="weights for the (single) --config model; default: random weights")
     p.add_argument("--baseline", default=str(BASELINE_CONFIG), help="the paper's PoseNet config, measured as published in the same run")
     p.add_argument("--sizes", default=TARGET_SIZE, help="input sizes WIDTHxHEIGHT, comma-separated (e.g. 512x384,384x384,640x480,320x256)")
     p.add_argument("--threads", default=str(TARGET_THREADS), help="intra-op thread counts, comma-separated (e.g. 1,2)")
-    p.add_argument("--runs", type=int, default=20, help="timed runs per measurement (median reported)")
-    p.add_argument("--warmup", type=int, default=3, help="untimed runs first")
+    p.add_argument("--runs", type=positive_int, default=20, help="timed runs per measurement (median reported)")
+    p.add_argument("--warmup", type=count, default=3, help="untimed runs first")
     p.add_argument("--no-int8", action="store_true", help="skip the INT8 rows")
     p.add_argument("--calib", help="INT8 calibration frames (KIND:PATH, image folder, MCAP); default: random frames (speed only)")
-    p.add_argument("--log", default=str(DEFAULT_LOG), help="MCAP log for the end-to-end pipeline rows ('' to skip)")
+    p.add_argument("--log", default=None, help=f"MCAP log for the end-to-end pipeline rows (default {DEFAULT_LOG}, when present; '' to skip)")
     p.add_argument("--json", help="write the rows as a JSON list to this file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
-    p.add_argument("--synth", type=int, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
+    p.add_argument("--synth", type=count, default=50, metavar="N", help="also time the synthetic renderer on N 640x480 scenes, one core (0 to skip)")
 
 
 def _load(config: str, checkpoint: str | None, seed: int = 0):
@@ -415,6 +418,8 @@ def run_profile(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     # --json is refused (over an input, an existing file without --overwrite, a device...)
     # before the minutes of measuring, and locked while they last.
+    if args.log and not Path(args.log).is_file():
+        raise ValueError(f"--log {args.log}: no such file (give an MCAP log, or '' for no pipeline rows)")
     inputs = [*(args.config or []), args.checkpoint, args.baseline, args.log or None, *spec_input_paths([args.calib] if args.calib else [])]
     with guard_outputs({"--json": args.json} if args.json else {}, inputs, overwrite=args.overwrite):
         return _run(args)
@@ -425,8 +430,6 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.train and args.profile:
         raise ValueError("--train and --profile are two different measurements: give one of them")
-    if args.profile_calls < 1:
-        raise ValueError(f"--profile-calls {args.profile_calls}: must be >= 1")
     if args.train:
         return run_training_bench(args)
     if args.profile:
@@ -436,12 +439,10 @@ def _run(args: argparse.Namespace) -> int:
 
     reuse_freed_memory()  # as `infer` runs, for every row alike
     sizes, threads = parse_sizes(args.sizes), parse_threads(args.threads)
-    if args.runs < 1:
-        raise ValueError(f"--runs {args.runs}: must be >= 1")
     if args.checkpoint and len(args.config) != 1:
         raise ValueError("--checkpoint goes with exactly one --config")
-    log = Path(args.log) if args.log else None
-    if log is not None and not log.is_file():
+    log = Path(args.log) if args.log else DEFAULT_LOG if args.log is None else None
+    if log is not None and not log.is_file():  # the default log only: a --log given is checked at the start
         print(f"note: {log} not found; no pipeline rows")
         log = None
     baseline = Path(args.baseline).stem

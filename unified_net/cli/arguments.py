@@ -5,15 +5,40 @@ from __future__ import annotations
 import argparse
 import math
 
+MAX_THREADS = 1024  # as train.threads: more threads than this only crash the OpenMP runtime
+MAX_SIDE = 4096  # pixels, as model.input.test_short_side: larger inputs exhaust memory before they are useful
 
-def positive_int(text: str) -> int:
-    """argparse type: text -> an integer >= 1; anything else is argparse's error naming the flag."""
+
+def bounded_int(low: int, high: int | None = None, unit: str = ""):
+    """-> an argparse type: text -> an integer in low..high (high None: no upper bound)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            where = f"at least {low}" if high is None else f"in {low}..{high}"
+            raise argparse.ArgumentTypeError(f"must be {where}{unit}, got {value}")
+        return value
+
+    return parse
+
+
+positive_int = bounded_int(1)  # text -> an integer >= 1; anything else is argparse's error naming the flag
+count = bounded_int(0)  # text -> an integer >= 0
+thread_count = bounded_int(1, MAX_THREADS, " threads")
+side = bounded_int(1, MAX_SIDE, " pixels")
+
+
+def positive_float(text: str) -> float:
+    """argparse type: text -> a finite number > 0 (not nan, not inf)."""
     try:
-        value = int(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
 

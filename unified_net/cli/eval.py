@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int
+from unified_net.cli.arguments import positive_int, side, thread_count
 from unified_net.core.config import SourceConfig
 from unified_net.core.outputs import atomic_write, guard_outputs
 from unified_net.metrics import EvaluationError
@@ -35,8 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--limit", type=positive_int, default=None, help="evaluate at most this many images")
     p.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the metrics as JSON to OUT")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
-    p.add_argument("--short-side", type=positive_int, default=None, help="test size: short side in pixels (default: the checkpoint's model.input.test_short_side)")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads")
+    p.add_argument("--short-side", type=side, default=None, help="test size: short side in pixels (default: the checkpoint's model.input.test_short_side)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int
+from unified_net.cli.arguments import positive_int, side
 from unified_net.core.config import spec_input_paths
 from unified_net.core.outputs import guard_outputs
 
@@ -19,8 +19,8 @@ from unified_net.core.outputs import guard_outputs
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None, help="training checkpoint (.pt) or .safetensors model; default: the shipped model")
     parser.add_argument("--out", required=True, help="output .onnx path")
-    parser.add_argument("--height", type=positive_int, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
-    parser.add_argument("--width", type=positive_int, help="input width recorded in the model (multiple of 32)")
+    parser.add_argument("--height", type=side, help="input height recorded in the model (multiple of 32; default: the config's test size for 640x480)")
+    parser.add_argument("--width", type=side, help="input width recorded in the model (multiple of 32)")
     parser.add_argument("--published", action="store_true", help="export the graph as built (no BN folding / ConvT rewrite / channel padding)")
     parser.add_argument("--int8", action="store_true", help="also write an INT8 (static QDQ) model next to --out as NAME.int8.onnx")
     parser.add_argument(

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from unified_net.cli.arguments import positive_int, seconds
+from unified_net.cli.arguments import positive_float, positive_int, seconds, thread_count
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
@@ -40,13 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", type=seconds, default=None, metavar="S", help="skip frames before S seconds from the start")
     p.add_argument("--end", type=seconds, default=None, metavar="S", help="stop after S seconds from the start")
     p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
-    p.add_argument("--threads", type=positive_int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--threads", type=thread_count, default=None, metavar="K", help="CPU threads for the network")
     p.add_argument("--overwrite", action="store_true", help="replace output files that already exist")
     p.add_argument("--league", choices=("kid", "adult"), default="kid", help="field size for the top-down view and the ball radius (kid: 0.075 m, adult: 0.105 m)")
-    p.add_argument("--ball-radius", type=float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
+    p.add_argument("--ball-radius", type=positive_float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
     p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
                    help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
-    p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
+    p.add_argument("--max-distance", type=positive_float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -72,7 +72,7 @@ def ground_projector(source: ImageSource, args: argparse.Namespace):
     projector = GroundProjector.from_log(
         source.log, source.topics, ground_frames=args.ground_frame or DEFAULT_GROUND_FRAMES,
         ball_radius=league_spec(args.league).ball_diameter / 2 if args.ball_radius is None else args.ball_radius,
-        max_distance=args.max_distance or DEFAULT_MAX_DISTANCE,
+        max_distance=DEFAULT_MAX_DISTANCE if args.max_distance is None else args.max_distance,
     )
     missing = [projector.missing(t) for t in source.topics]
     return (None if all(missing) else projector), [m for m in missing if m]

@@ -80,7 +80,7 @@ def listing(reader: LogReader) -> str:
     if not any(r["role"] == "image" for r in topics.values()):
         lines.append("no image topic")
     if d["lost"]:
-        lines.append(f"recording cut off: {d['lost']}")
+        lines.append(f"recording incomplete: {d['lost']}")
     return "\n".join(lines)
 
 

@@ -23,8 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     what.add_argument("--out", metavar="DIR", help="write a dataset folder (images/, masks/, annotations.json)")
     what.add_argument("--match", metavar="OUT.mcap", help="record a temporally coherent match into an MCAP file")
     parser.add_argument("--count", type=positive_int, default=None, help="number of scenes for --out (required there)")
-    parser.add_argument("--seconds", type=float, default=10.0, help="match length for --match (default 10)")
-    parser.add_argument("--fps", type=float, default=10.0, help="match frame rate for --match (default 10)")
+    parser.add_argument("--seconds", type=float, default=None, help="match length for --match (default 10)")
+    parser.add_argument("--fps", type=float, default=None, help="match frame rate for --match (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed renders the same images (default 0)")
     parser.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     parser.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
@@ -49,12 +49,15 @@ def run(args: argparse.Namespace) -> int:
         if not 16 <= value <= MAX_SIDE:
             return _fail(f"{flag} must lie in 16..{MAX_SIDE} pixels, got {value}")
     for flag, value in (("--seconds", args.seconds), ("--fps", args.fps)):
-        if not (math.isfinite(value) and value > 0):
+        if value is not None and not (math.isfinite(value) and value > 0):
             return _fail(f"{flag} must be a positive finite number, got {value}")
     try:
         if args.out is not None:
             if args.count is None:
                 return _fail("--out needs --count N (how many scenes to render)")
+            other = [flag for flag, given in (("--seconds", args.seconds is not None), ("--fps", args.fps is not None), ("--no-masks", args.no_masks)) if given]
+            if other:
+                return _fail(f"{', '.join(other)} belong{'s' if len(other) == 1 else ''} to --match; a dataset folder (--out) is sized by --count and always holds masks")
             path = write_dataset(args.out, args.count, args.seed, args.width, args.height, progress=progress, league=args.league,
                                  quality=92 if args.quality is None else args.quality, overwrite=args.overwrite)
             print(f"wrote {args.count} scenes to {Path(args.out)} ({path.name}, images/, masks/)")
@@ -63,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
         if args.count is not None:
             return _fail("--count belongs to --out; a match is sized by --seconds and --fps")
-        summary = render_match(args.match, args.seconds, args.fps, args.seed, args.width, args.height, league=args.league,
+        summary = render_match(args.match, 10.0 if args.seconds is None else args.seconds, 10.0 if args.fps is None else args.fps, args.seed, args.width, args.height, league=args.league,
                                quality=80 if args.quality is None else args.quality, include_masks=not args.no_masks, progress=progress,
                                overwrite=args.overwrite)
         print(f"wrote {summary['frames']} frames ({summary['bytes'] / 1e6:.2f} MB) to {summary['path']}")

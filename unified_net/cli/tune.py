@@ -9,8 +9,9 @@ Out: the chosen per-class blob thresholds and pose grouping thresholds, with the
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from unified_net.cli.arguments import positive_int
+from unified_net.cli.arguments import thread_count
 from unified_net.cli.eval import sources_from_args
 from unified_net.core.outputs import guard_outputs
 
@@ -21,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--source", action="append", default=None, metavar="NAME", help="only the config's data.val source(s) of this name (repeatable)")
     p.add_argument("--out", required=True, help="where to write the checkpoint with the chosen operating points (.pt or .safetensors)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -32,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from unified_net.model.checkpoint import save_with_task_options
     from unified_net.runtime.runners import load_runner
 
+    if Path(args.out).suffix not in (".pt", ".safetensors"):
+        raise ValueError(f"--out {args.out}: tune writes a checkpoint, so the name must end in .pt or .safetensors (export makes .onnx files)")
     sources = sources_from_args(args)
     # Refused before the sweep, not after it; locked while it runs.
     with guard_outputs({"--out": args.out}, [args.checkpoint, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):

@@ -216,22 +216,23 @@ class GroundProjector:
 
     @classmethod
     def from_log(cls, reader: LogReader, image_topics: Sequence[str], **kwargs) -> GroundProjector:
-        """Read every CameraInfo and TF message of the log (one pass over their topics)."""
-        info_topics = {camera_info_topic(t, reader.channels): t for t in image_topics}
-        cameras: dict[str, list[tuple[int, CameraModel]]] = defaultdict(list)
+        """Read every CameraInfo and TF message of the log (one pass over their topics). The
+        CameraInfo topics are matched to the image topics after the pass: a log without a
+        summary (cut off mid-write) names its channels only as they are read."""
+        by_info: dict[str, list[tuple[int, CameraModel]]] = defaultdict(list)
         tf, problems = TfBuffer(), Counter()
         for topic, msgtype, _, msg in reader.geometry():
             try:
                 if msgtype == TF_MESSAGE:
                     tf.add(msg, static=topic.rstrip("/").endswith("tf_static"))
-                elif msgtype == CAMERA_INFO and topic in info_topics:
-                    cameras[info_topics[topic]].append((header_stamp_ns(msg), CameraModel.from_msg(msg)))
+                elif msgtype == CAMERA_INFO:
+                    by_info[topic].append((header_stamp_ns(msg), CameraModel.from_msg(msg)))
             except GeometryError as e:
                 problems[f"{topic}: {e}"] += 1
             except (AttributeError, KeyError, TypeError, ValueError) as e:
                 problems[f"{topic}: malformed {msgtype} ({type(e).__name__})"] += 1
-        for entries in cameras.values():
-            entries.sort(key=lambda e: e[0])
+        image_topics = list(image_topics) or reader.image_topics()  # those of a cut-off log are known now
+        cameras = {t: sorted(by_info[info], key=lambda e: e[0]) for t in image_topics if (info := camera_info_topic(t, reader.channels)) in by_info}
         for reason, n in reader.geometry_skipped.items():
             problems[reason] += n
         return cls(dict(cameras), tf, problems=problems, **kwargs)

@@ -22,7 +22,7 @@ import numpy as np
 
 from unified_net.core.preprocess import fit_scale
 from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced
-from unified_net.io.log_files import is_log, open_log
+from unified_net.io.log_files import is_log, not_regular, open_log
 from unified_net.io.log_reader import LOG_SUFFIXES, ImageMessage, LogReader
 
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg"}
@@ -181,6 +181,8 @@ class ImageSource:
         self.log: LogReader | None = None
         if not self.path.exists():
             raise FileNotFoundError(f"{self.path}: no such file or folder")
+        if not_regular(self.path):
+            raise ImageSourceError(not_regular(self.path))
         if is_log(self.path):
             self.kind = "log"
             self.log = open_log(self.path, topics)

@@ -7,10 +7,21 @@ the readers, which import log_reader's interface, so that the dependency goes on
 
 from __future__ import annotations
 
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 
-from unified_net.io.log_reader import LOG_SUFFIXES, MCAP_MAGIC, SQLITE_MAGIC, LogReader
+from unified_net.io.log_reader import LOG_SUFFIXES, MCAP_MAGIC, SQLITE_MAGIC, LogReader, LogReadError
+
+
+def not_regular(path: Path) -> str | None:
+    """Why an existing input that is neither a folder nor a regular file cannot be read (a FIFO
+    or a device blocks or never ends: it is refused before it is opened), else None."""
+    mode = path.stat().st_mode
+    if stat.S_ISDIR(mode) or stat.S_ISREG(mode):
+        return None
+    kind = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device", stat.S_IFSOCK: "a socket"}.get(stat.S_IFMT(mode), "a special file")
+    return f"{path}: is {kind}, not a regular file; give a log file, a folder, an image or a video"
 
 
 def _magic(path: Path, n: int) -> bytes:
@@ -36,6 +47,8 @@ def open_log(path: str | Path, topics: Sequence[str] | None = None, check: bool 
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such file or folder")
+    if not_regular(p):
+        raise LogReadError(not_regular(p))
     # The readers are imported on use: the mcap, protobuf and rosbags libraries cost start-up
     # time to every command that only might read a log (image_sources is loaded by `infer`).
     if p.is_dir():

@@ -21,11 +21,13 @@ import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage as PbCompressedImage
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage as PbRawImage
 from google.protobuf.timestamp_pb2 import Timestamp
+from mcap._message_queue import make_message_queue
+from mcap.data_stream import ReadDataStream
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.reader import SeekingReader, _chunks_matching_topics
+from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import build_file_descriptor_set
@@ -368,14 +370,46 @@ class McapImageReader(LogReader):
         else:
             yield from self._iter_stream(topics)
 
+    def _unchunk(self, chunk: Chunk, offset: int) -> list:
+        """The records inside one chunk; [] for a chunk that does not decompress or parse (a
+        corrupt zstd/lz4 payload, a bad length inside), noted in `lost`: the other chunks are read."""
+        try:
+            return breakup_chunk(chunk)
+        except Exception as e:  # zstandard.ZstdError, lz4's RuntimeError, EndOfFile, struct.error: the chunk's bytes are damaged
+            self._note_lost(f"the chunk at byte {offset} is unreadable ({type(e).__name__}); its messages are lost")
+            return []
+
+    def _note_lost(self, problem: str, cut: bool = False) -> None:
+        if self.lost and problem in self.lost:
+            return  # found again by a later pass over the file
+        self.lost = problem if not self.lost else f"{self.lost}; {problem}"
+        log.warning("%s: %s%s", self.path, "recording cut off: " if cut else "", problem)
+
     def _iter_indexed(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
+        """By the chunk index, in log-time order (the mcap library's SeekingReader loop, with
+        each chunk read on its own so that a damaged one loses only its own messages)."""
+        summary, wanted = self._summary, None if topics is None else list(topics)
+        queue = make_message_queue(log_time_order=True)
+        for chunk_index in _chunks_matching_topics(summary, wanted, None, None):
+            queue.push(chunk_index)
         with open(self.path, "rb") as f:
-            try:
-                for schema, channel, message in SeekingReader(f).iter_messages(topics=None if topics is None else list(topics), log_time_order=True):
-                    yield self._record(schema, channel, message)
-            except (McapError, EndOfFile, ValueError, OSError) as e:  # a corrupt chunk: keep what came before it
-                self.lost = f"unreadable data after the messages read ({type(e).__name__}: {e})"
-                log.warning("%s: %s", self.path, self.lost)
+            while queue:
+                item = queue.pop()
+                if not isinstance(item, ChunkIndex):
+                    yield self._record(*item[0])
+                    continue
+                try:
+                    f.seek(item.chunk_start_offset + 1 + 8)
+                    chunk = Chunk.read(ReadDataStream(f))
+                except (McapError, EndOfFile, ValueError, OSError) as e:  # the index points past the data: a chunk record cut short
+                    chunk = None
+                    self._note_lost(f"the chunk at byte {item.chunk_start_offset} is unreadable ({type(e).__name__}); its messages are lost")
+                records = self._unchunk(chunk, item.chunk_start_offset) if chunk is not None else []
+                for index, record in enumerate(records):
+                    if isinstance(record, Message) and record.channel_id in summary.channels:
+                        channel = summary.channels[record.channel_id]
+                        if wanted is None or channel.topic in wanted:
+                            queue.push(((summary.schemas.get(channel.schema_id), channel, record), item.chunk_start_offset, index))
 
     def _iter_stream(self, topics: Collection[str] | None) -> Iterator[LogRecord]:
         """Linear read for files without a usable summary: every complete record, then a
@@ -385,7 +419,7 @@ class McapImageReader(LogReader):
         channels: dict[int, Channel] = {}
         with open(self.path, "rb") as f:
             good_end = f.tell()
-            records = StreamReader(f, skip_magic=False).records
+            records = StreamReader(f, skip_magic=False, emit_chunks=True).records
             while True:
                 try:
                     record = next(records)
@@ -393,19 +427,24 @@ class McapImageReader(LogReader):
                     break
                 except Exception as e:  # EndOfFile, a short chunk, a bad length: the file was cut off here
                     lost = size - good_end
-                    self.lost = f"the last {lost} bytes ({100.0 * lost / max(1, size):.1f}% of the file) after byte {good_end} are incomplete ({type(e).__name__}); messages in them are lost"
-                    log.warning("%s: recording cut off: %s", self.path, self.lost)
+                    share = 100.0 * lost / max(1, size)
+                    self._note_lost(f"the last {lost} bytes ({share:.1f}% of the file) after byte {good_end} are incomplete ({type(e).__name__}); messages in them are lost", cut=True)
                     break
-                good_end = f.tell()
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    schema = schemas.get(record.schema_id)
-                    self.channels[record.topic] = schema.name if schema else "no schema"
-                elif isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        self.skipped["message before its channel"] += 1
-                    elif topics is None or channel.topic in topics:
-                        yield self._record(schemas.get(channel.schema_id), channel, record)
+                start, good_end = good_end, f.tell()
+                for inner in self._unchunk(record, start) if isinstance(record, Chunk) else [record]:
+                    yield from self._stream_record(inner, schemas, channels, topics)
+
+    def _stream_record(self, record, schemas: dict[int, Schema], channels: dict[int, Channel], topics: Collection[str] | None) -> Iterator[LogRecord]:
+        """One record of a linear read: a schema or channel is kept, a message of a wanted topic yielded."""
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+            schema = schemas.get(record.schema_id)
+            self.channels[record.topic] = schema.name if schema else "no schema"
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                self.skipped["message before its channel"] += 1
+            elif topics is None or channel.topic in topics:
+                yield self._record(schemas.get(channel.schema_id), channel, record)

@@ -111,8 +111,12 @@ def load_init_weights(model: torch.nn.Module, path: str | Path, fresh: list[str]
     """Weights of a checkpoint / shipped model into `model`, in place: every tensor whose name
     and shape match, except names starting with a prefix in `fresh`. -> {"loaded", "fresh",
     "missing", "mismatched"} name lists, so the caller can report what was not taken."""
-    ckpt = read_checkpoint(path)
     own = model.state_dict()
+    unmatched = [p for p in fresh if not any(name.startswith(p) for name in own)]
+    if unmatched:  # a misspelt prefix would silently load the old weights of what was meant to start fresh
+        raise CheckpointError(f"train.init_fresh: {', '.join(repr(p) for p in unmatched)} is the start of no tensor name of this model "
+                              f"(its modules: {', '.join(sorted({n.split('.')[0] for n in own}))})")
+    ckpt = read_checkpoint(path)
     report: dict[str, list[str]] = {"loaded": [], "fresh": [], "missing": [], "mismatched": []}
     take = {}
     for name, tensor in own.items():

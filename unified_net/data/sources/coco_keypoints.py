@@ -53,7 +53,7 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
         with warnings.catch_warnings():  # pycocotools' numpy-2 copy= deprecation, not ours
             warnings.simplefilter("ignore", DeprecationWarning)
             return mask_utils.decode(rle).astype(np.uint8)
-    except (KeyError, TypeError, ValueError, AttributeError) as err:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as err:  # OverflowError: RLE counts past uint32
         if isinstance(err, DataError):
             raise
         raise DataError(f"{where}: unreadable or missing crowd segmentation ({type(err).__name__}: {err})") from None
@@ -85,8 +85,8 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
     try:
         data = json.loads(ann_path.read_text())
         images, annotations, categories = data["images"], data["annotations"], data.get("categories", [])
-    except json.JSONDecodeError as err:
-        raise DataError(f"{ann_path}: not valid JSON ({err})") from None
+    except (json.JSONDecodeError, RecursionError) as err:  # RecursionError: arrays or objects nested thousands deep
+        raise DataError(f"{ann_path}: not valid JSON ({'nested too deeply' if isinstance(err, RecursionError) else err})") from None
     except (KeyError, TypeError):
         raise DataError(f"{ann_path}: a COCO file needs 'images' and 'annotations' lists") from None
     if not images:
@@ -136,6 +136,9 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
                 kps = kps.reshape(-1, 3)[order]
                 if not np.isfinite(kps).all():
                     raise DataError(f"{where}: annotation {ann.get('id')} has non-finite keypoint values")
+                if not np.isin(kps[:, 2], (0, 1, 2)).all():
+                    odd = sorted({float(v) for v in kps[:, 2] if v not in (0, 1, 2)})
+                    raise DataError(f"{where}: annotation {ann.get('id')} has keypoint visibility {', '.join(f'{v:g}' for v in odd)}, not 0, 1 or 2")
                 outside = (kps[:, 2] > 0) & ((kps[:, 0] < 0) | (kps[:, 1] < 0) | (kps[:, 0] > w) | (kps[:, 1] > h))
                 if outside.any():
                     log.warning("%s: annotation %s has keypoints outside the image; marked unlabelled", where, ann.get("id"))
@@ -156,9 +159,21 @@ def load_coco_keypoints(cfg: SourceConfig, progress: bool = True, max_bad_fracti
 
         return labels
 
+    names_of: dict[object, list[str]] = {}
+    for im in images:
+        names_of.setdefault(im["id"], []).append(im["file_name"])
+
+    def shared_id(image_info: dict) -> Callable[[np.ndarray], dict]:
+        def labels(image: np.ndarray) -> dict:
+            raise DataError(f"{ann_path}: image id {image_info['id']!r} is given to {len(names_of[image_info['id']])} images "
+                            f"({', '.join(names_of[image_info['id']])}): whose annotations are whose cannot be told")
+
+        return labels
+
     records = []
     for im in sorted(images, key=lambda im: im["file_name"]):
         url = im.get("youtube_url")
         group = url.split("?")[0] if url else no_video[im["file_name"]]
-        records.append(Record(image_dir / im["file_name"], im["file_name"], group, labels_for(im, by_image.get(im["id"], []))))
+        labels = shared_id(im) if len(names_of[im["id"]]) > 1 else labels_for(im, by_image.get(im["id"], []))
+        records.append(Record(image_dir / im["file_name"], im["file_name"], group, labels))
     return materialise(records, cfg, progress, max_bad_fraction)

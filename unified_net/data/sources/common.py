@@ -158,7 +158,8 @@ def boxes_array(boxes: list[list[float]]) -> np.ndarray:
 
 def check_box(box: list[float], h: int, w: int, where: str) -> list[float]:
     """xyxy box -> the box clipped to the image; DataError (a bad record, not a negative) when
-    it is not finite, inverted or empty, or lies wholly outside the image."""
+    it is not finite, inverted or empty, lies wholly outside the image, or reaches more than
+    one image width or height beyond it (1e308: a broken label, not an object at the edge)."""
     if not np.isfinite(box).all():
         raise DataError(f"{where}: box {box} is not finite")
     x1, y1, x2, y2 = box
@@ -167,6 +168,8 @@ def check_box(box: list[float], h: int, w: int, where: str) -> list[float]:
     clipped = [max(0.0, x1), max(0.0, y1), min(float(w), x2), min(float(h), y2)]
     if not (clipped[2] > clipped[0] and clipped[3] > clipped[1]):
         raise DataError(f"{where}: box {box} lies outside the {w}x{h} image")
+    if min(x1, x2) < -w or max(x1, x2) > 2 * w or min(y1, y2) < -h or max(y1, y2) > 2 * h:
+        raise DataError(f"{where}: box {box} reaches more than the image's own size beyond the {w}x{h} image")
     return clipped
 
 
