@@ -190,7 +190,7 @@ def ground_projector(
     projector = GroundProjector.from_log(
         source.log, source.topics, ground_frames=ground_frames or DEFAULT_GROUND_FRAMES,
         ball_radius=league_spec(league).ball_diameter / 2 if ball_radius is None else ball_radius,
-        max_distance=max_distance or DEFAULT_MAX_DISTANCE,
+        max_distance=DEFAULT_MAX_DISTANCE if max_distance is None else max_distance,
     )  # fmt: skip
     missing = [projector.missing(t) for t in source.topics]
     return (None if all(missing) else projector), [m for m in missing if m]

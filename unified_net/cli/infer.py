@@ -15,7 +15,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from unified_net.cli.arguments import add_tta_arguments, positive_int, positive_seconds, seconds
+from unified_net.cli.arguments import add_tta_arguments, positive_float, positive_int, positive_seconds, seconds, thread_count
 from unified_net.cli.info import listing
 from unified_net.core import signals
 from unified_net.core.memory import reuse_freed_memory
@@ -46,13 +46,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", type=seconds, default=None, metavar="S", help="skip frames before S seconds from the start")
     p.add_argument("--end", type=seconds, default=None, metavar="S", help="stop after S seconds from the start")
     p.add_argument("--backend", choices=("torch", "onnx"), default=None, help="default: onnx for a .onnx model, else torch")
-    p.add_argument("--threads", type=positive_int, default=None, metavar="K", help="CPU threads for the network")
+    p.add_argument("--threads", type=thread_count, default=None, metavar="K", help="CPU threads for the network")
     p.add_argument("--overwrite", action="store_true", help="replace output files that already exist")
     p.add_argument("--league", choices=("kid", "adult"), default="kid", help="field size for the top-down view and the ball radius (kid: 0.075 m, adult: 0.105 m)")
-    p.add_argument("--ball-radius", type=float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
+    p.add_argument("--ball-radius", type=positive_float, default=None, metavar="M", help="height of the ball's centre above the ground (default: the league's)")
     p.add_argument("--ground-frame", action="append", default=None, metavar="FRAME",
                    help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
-    p.add_argument("--max-distance", type=float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
+    p.add_argument("--max-distance", type=positive_float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
     p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
     p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
     add_tta_arguments(p)
