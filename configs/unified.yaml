@@ -4,7 +4,8 @@
 # Paths are relative to this file's folder (configs/), so it runs from any working directory.
 #   unified-net train --config configs/unified.yaml --out runs/unified   (add --resume to continue)
 # Recipe for a 2-core CPU (see the README's model card):
-# - 256x192 crops at the inference scale (640x480 -> 384x288, scale jitter around it), so balls
+# - 256x192 crops at the inference scale (640x480 -> 384x288, padded to the 384x320 network input;
+#   scale jitter around it), so balls
 #   and posts keep the size the model sees live, and a third of the samples letterboxed whole
 #   (from step 1100 of the shipped run on: before, large robots were almost always cut);
 # - focal loss on the blob and keypoint heatmaps (sigmoid maps), limb MSE per target mass;
@@ -50,7 +51,7 @@
 model:
   backbone: resnet18
   planes: 128
-  input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 at inference
+  input: {height: 192, width: 256, test_short_side: 288}   # 640x480 -> 384x288 image in a 384x320 network input at inference
 tasks:
   robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2,
                fuse_s2: false, peak_nms_kernel: 9, limb_quantile: 0.25}   # decoding as tune chose for run 8: stride-4 maps alone

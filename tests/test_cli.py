@@ -52,3 +52,34 @@ def test_unknown_task_in_config_is_one_clear_message(tmp_path, capsys):
     assert main(["train", "--config", str(cfg)]) == 2
     err = capsys.readouterr().err
     assert "cfg.yaml" in err and "unknown task 'ball_detector'" in err
+
+
+def test_demo_says_when_it_replaces_its_earlier_outputs(tmp_path, monkeypatch, capsys):
+    """make demo's second run names the outputs of the first before it replaces them."""
+    from unified_net.cli import demo
+    from unified_net.synth.match import render_match
+
+    log = tmp_path / "short.mcap"
+    render_match(log, seconds=0.5, fps=4, seed=1, width=160, height=120, include_masks=False, progress=False)
+    monkeypatch.setattr(demo, "SAMPLE_LOG", log)
+    monkeypatch.setattr(demo, "OUT_DIR", tmp_path / "demo")
+    assert demo.main() == 0
+    assert "replacing" not in capsys.readouterr().out
+    assert demo.main() == 0
+    out = capsys.readouterr().out
+    assert "replacing the earlier demo outputs" in out and "sample_match.rrd" in out and "sample_match.jsonl" in out
+
+
+def test_the_shipped_config_states_the_inference_size_export_uses(repo_root):
+    """configs/unified.yaml's comment and the model card name the image size and the network
+    input size that export and bench use for a 640x480 camera (the sides rounded up to 64)."""
+    from unified_net.core.config import load_config
+    from unified_net.export.onnx_export import default_input_size
+
+    cfg = load_config(repo_root / "configs" / "unified.yaml")
+    h, w = default_input_size(cfg)
+    short = cfg.model.input.test_short_side
+    image = f"{round(640 * short / 480)}x{short}"
+    line = next(line for line in (repo_root / "configs" / "unified.yaml").read_text().splitlines() if "test_short_side" in line and line.strip().startswith("input"))
+    assert f"{image} image in a {w}x{h} network input" in line
+    assert f"a {image} image, letterboxed into the\n  {w}x{h} network input" in (repo_root / "README.md").read_text()

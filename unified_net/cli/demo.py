@@ -46,8 +46,11 @@ def main() -> int:
         print(f"default model: {model}")
     except CheckpointError:
         model = fallback_model()
-    rrd = OUT_DIR / "sample_match.rrd"
-    code = cli(["infer", str(SAMPLE_LOG), "--model", str(model), "--rrd", str(rrd), "--jsonl", str(OUT_DIR / "sample_match.jsonl"), "--overwrite"])
+    rrd, jsonl = OUT_DIR / "sample_match.rrd", OUT_DIR / "sample_match.jsonl"
+    earlier = [p for p in (rrd, jsonl) if p.exists()]
+    if earlier:  # the demo's own outputs of an earlier run: said before they are replaced
+        print(f"replacing the earlier demo outputs: {', '.join(str(p) for p in earlier)}")
+    code = cli(["infer", str(SAMPLE_LOG), "--model", str(model), "--rrd", str(rrd), "--jsonl", str(jsonl), "--overwrite"])
     if code == 0:
         rel = rrd.relative_to(REPO) if rrd.is_relative_to(REPO) else rrd
         print(f"\nwrote {rel}; open it with:\n  .venv/bin/rerun {rel}")
