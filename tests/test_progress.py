@@ -68,3 +68,5 @@ def test_tune_reports_its_network_pass(tiny_ckpt, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "\r" not in err
     assert re.search(r"^tune: network pass: 3/3 \(100 %\) img", err, re.M), err
+    # then each task's sweep, counted (its length is the task's own)
+    assert re.search(r"^tune: ball_goal sweep: [1-9]\d* decoding", err, re.M) and re.search(r"^tune: robot_pose sweep: [1-9]\d* decoding", err, re.M), err

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from unified_net.core.progress import progress as progress_bar
 from unified_net.core.sample import Sample
 from unified_net.decode.parser import FrameParser
 from unified_net.evaluation.run import evaluate_samples
@@ -23,7 +24,8 @@ from unified_net.evaluation.run import evaluate_samples
 def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequence[Sample], test_short_side: int, where: str = "validation",
                             progress: bool = False) -> tuple[dict[str, dict], list[str]]:
     """-> ({task: chosen options}, report lines). Tasks the data does not label are left out.
-    `progress`: a bar over the network pass (the sweeps after it decode cached maps)."""
+    `progress`: a bar over the network pass, then one per task over its sweep's decodings of
+    the cached maps (their number is the task's own: the bar counts them, without a total)."""
     cache: dict[int, dict[str, np.ndarray]] = {}
     baseline = evaluate_samples(runner, task_options, samples, test_short_side, where, cache=cache, progress=progress, desc="tune: network pass")
     chosen: dict[str, dict] = {}
@@ -32,10 +34,13 @@ def choose_operating_points(runner, task_options: dict[str, dict], samples: Sequ
         if task.name not in baseline:
             continue
 
-        def evaluate(options: dict, name: str = task.name) -> dict:
-            """This task's options -> its metrics alone (the other tasks not decoded)."""
-            return evaluate_samples(runner, {**task_options, name: options}, samples, test_short_side, where, cache=cache, only=[name])[name]
+        with progress_bar(f"tune: {task.name} sweep", enabled=progress, unit="decoding") as bar:
 
-        chosen[task.name], lines = task.tune(evaluate, task_options[task.name])
+            def evaluate(options: dict, name: str = task.name) -> dict:
+                """This task's options -> its metrics alone (the other tasks not decoded)."""
+                bar.update(1)
+                return evaluate_samples(runner, {**task_options, name: options}, samples, test_short_side, where, cache=cache, only=[name])[name]
+
+            chosen[task.name], lines = task.tune(evaluate, task_options[task.name])
         report += [*lines, ""]
     return chosen, report
