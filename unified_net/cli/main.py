@@ -21,7 +21,7 @@ SUBCOMMANDS = {
     "eval": ("unified_net.cli.eval", "evaluate a checkpoint (pose AP, detection F1, segmentation IoU)"),
     "tune": ("unified_net.cli.tune", "choose decoding thresholds on validation data and store them in the checkpoint"),
     "export": ("unified_net.cli.export", "export a checkpoint to ONNX (optionally INT8)"),
-    "infer": ("unified_net.cli.infer", "run the network on a log (MCAP, rosbag2 folder, .db3 bag), image folder or video; write .rrd/.jsonl/.mcap"),
+    "infer": ("unified_net.cli.infer", "run the network on a log (MCAP, rosbag2 folder, .db3 bag), image folder or video, a camera or a stream; write .rrd/.jsonl/.mcap, serve live viewers"),
     "info": ("unified_net.cli.info", "list what a log holds: storage, duration, topics with type, count and rate"),
     "bench": ("unified_net.bench.inference", "measure speed: torch vs ONNX Runtime FP32/INT8 vs the paper's PoseNet"),
     "synth": ("unified_net.cli.synth", "render synthetic RoboCup scenes or a recorded match"),
