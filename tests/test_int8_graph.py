@@ -309,7 +309,7 @@ def test_int8_ready_graph_quantizes_closer_to_fp32(tmp_path, monkeypatch):
 
     new = error(quantize.quantize_int8(top, tmp_path / "new.int8.onnx", frames, log=lambda *_: None, float_modules=float_modules))
 
-    def old_graph(model, frames):  # before: conv padding and concat equalization only
+    def old_graph(model, frames, tick=None):  # before: conv padding and concat equalization only
         model = pad_convs_for_int8(model)[0]
         return equalize_concats(model, quantize.concat_channel_ranges(model, frames))[0], [], []
 

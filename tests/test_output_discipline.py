@@ -95,13 +95,13 @@ def test_infer_without_outputs_or_frames_warns(log_copy, tiny_ckpt, capsys):
     assert main(["infer", str(log_copy), "--model", str(tiny_ckpt), "--start", "1000", "--no-progress"]) == 0
     err = capsys.readouterr().err
     # said first, before the log is read (it used to come after the whole log was processed)
-    assert err.splitlines()[0] == "warning: no output requested (--rrd, --jsonl or --mcap-out): the results are only counted"
+    assert err.splitlines()[0] == "warning: no output requested (--rrd, --jsonl, --mcap-out or a live viewer): the results are only counted"
     assert "warning: no frame was processed (no frame in the chosen window, topics and --every)" in err
 
 
 @pytest.mark.parametrize("flag,value,problem", [
     ("--end", "inf", "must be a finite number of seconds >= 0, got inf"),
-    ("--threads", "-2", "must be at least 1, got -2"),
+    ("--threads", "-2", "must be in 1..1024 threads, got -2"),
     ("--every", "0", "must be at least 1, got 0"),
 ])
 def test_infer_numbers_are_checked(log_copy, flag, value, problem, capsys):
@@ -205,7 +205,7 @@ def test_train_refuses_a_finished_run_without_resume_or_overwrite(tmp_path, caps
     capsys.readouterr()
     before = {p.name: p.read_bytes() for p in run.iterdir()}
     assert main(base) == 2
-    assert one_error_line(capsys) == (f"error: {run}: already holds a run (config.yaml, metrics.jsonl, last.pt, best.pt); "
+    assert one_error_line(capsys) == (f"error: {run}: already holds a run (config.yaml, metrics.jsonl, last.pt, best.pt, train.rrd); "
                                       "pass --resume to continue it or --overwrite to start again from scratch")
     assert {p.name: p.read_bytes() for p in run.iterdir()} == before
     assert main(base + ["--overwrite"]) == 0

@@ -113,7 +113,7 @@ def test_full_disk_at_checkpoint_time_keeps_the_previous_checkpoint(tmp_path, mo
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(torch, "save", disk_fills_up)
-    with pytest.raises(TrainingError, match=r"cannot write checkpoint .*last\.pt at step 3: No space left on device; the previous last\.pt is untouched"):
+    with pytest.raises(TrainingError, match=r"cannot write checkpoint at step 3: .*last\.pt: no space left on device \(.* free in .*\); the previous file is untouched"):
         trainer.run()
     monkeypatch.undo()
     good = read_checkpoint(tmp_path / "last.pt")

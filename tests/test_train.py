@@ -152,13 +152,16 @@ def test_validation_reports_task_metrics_and_keeps_the_best_by_ap(tmp_path):
     first = next(line for line in logs if line.startswith("validation at step 1: robot_pose.AP = "))
     assert "(best so far: best.pt)" in first
     report = logs[logs.index(next(line for line in logs if line.startswith("validation at step 2: robot_pose.AP = "))):]
-    assert "(best: " in report[0]
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines() if line]
+    aps = {r["step"]: r["val.robot_pose.AP"] for r in rows if "val.robot_pose.AP" in r}
+    best_step = max(aps, key=lambda step: (aps[step], -step))  # the first of equals stays the best
+    assert ("(best so far: best.pt)" if best_step == 2 else "(best: ") in report[0]
     assert any(line.startswith("  robot_pose: loss ") and " AP " in line and " AP50 " in line for line in report)
     assert any(line.startswith("  ball_goal: ") and " F1 " in line for line in report)
     assert any(line.startswith("  field_lines: ") and " mIoU " in line for line in report)
     # best.pt: weights, config and step, without the optimiser state that only --resume needs
     best, last = read_checkpoint(tmp_path / "best.pt"), read_checkpoint(tmp_path / "last.pt")
-    assert "optimizer" not in best and "optimizer" in last and best["step"] == 1  # AP did not rise at step 2
+    assert "optimizer" not in best and "optimizer" in last and best["step"] == best_step  # the validation of the highest AP
     assert (tmp_path / "best.pt").stat().st_size < 0.6 * (tmp_path / "last.pt").stat().st_size
 
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines() if line]

@@ -103,8 +103,8 @@ class RerunLogger:
         self.field = field
         # rerun's file writer can stall `save` for good when its first write finds the disk full
         # (rerun 0.41): a disk with less than MIN_FREE free is refused before it starts.
-        st = os.statvfs(self.path.parent)
-        if st.f_bavail * st.f_frsize < MIN_FREE:
+        st = os.statvfs(self.path.parent) if self.path is not None else None  # a live stream only: no file
+        if st is not None and st.f_bavail * st.f_frsize < MIN_FREE:
             raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
         self.rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
         if sinks:

@@ -10,11 +10,14 @@ images with the Frames the model gives them. Out: one .rrd (timeline "step") wit
                            (points and boxes, skeletons, the segmentation), at each validation
 and a default blueprint: the loss and learning-rate plots, the metric plots, the images.
 On --resume the recording is written again from metrics.jsonl's rows, then continued, so the
-file always shows the whole run.
+file always shows the whole run. It is written beside train.rrd under a temporary name and
+renamed over it when the run ends or is interrupted; a run that fails (a full disk, a NaN)
+leaves the previous train.rrd as it was.
 """
 
 from __future__ import annotations
 
+import os
 import uuid
 from pathlib import Path
 
@@ -22,6 +25,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from unified_net.core.outputs import temp_beside
 from unified_net.core.results import Detections, Frame, RobotPoses, Segmentation
 from unified_net.io.colors import POSE_COLOR, SEGMENTATION_COLORS, detection_color
 
@@ -44,20 +48,30 @@ class TrainRecording:
 
     def __init__(self, path: str | Path, rows: list[dict] = ()):
         self.path = Path(path)
+        self.partial = temp_beside(self.path)
         self.rec = rr.RecordingStream("unified-net-train", recording_id=str(uuid.uuid4()))
-        self.rec.save(self.path, default_blueprint=_blueprint())
+        self.rec.save(self.partial, default_blueprint=_blueprint())
         for row in rows:  # a resumed run: what came before, from metrics.jsonl
             self.log_row(row)
 
     def __enter__(self) -> TrainRecording:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind, *exc: object) -> None:
+        self.close(keep=kind is None or issubclass(kind, KeyboardInterrupt))
 
-    def close(self) -> None:
-        self.rec.flush()
-        self.rec.disconnect()
+    def close(self, keep: bool = True) -> None:
+        """Finish the file: renamed over train.rrd (`keep`), or removed (a failed run, or a file
+        rerun could not finish: its writer stops on a full disk)."""
+        try:
+            self.rec.flush()
+            self.rec.disconnect()
+        except RuntimeError:  # "File-writer thread shut down prematurely": not a whole recording
+            keep = False
+        if keep:
+            os.replace(self.partial, self.path)
+        else:
+            self.partial.unlink(missing_ok=True)
 
     def log_row(self, row: dict) -> None:
         """One metrics.jsonl row: its numbers as scalars at its step."""

@@ -496,14 +496,18 @@ class Trainer:
             self.resume(resume)
         if self.rank == 0:  # the run as a recording, the earlier rows of a resumed run first
             self.recording = TrainRecording(self.out / RECORDING, self.metrics_rows())
+        finished = False
         try:
-            return self._loop()
+            result = self._loop()
+            finished = True
+            return result
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the step in flight is discarded
+            finished = True  # what was trained is in last.pt: the recording keeps it too
             self.log(f"interrupted at step {self.step} (epoch {self.epoch}). {self.last_good()}")
             raise
         finally:
             if self.recording is not None:
-                self.recording.close()
+                self.recording.close(keep=finished)  # a failed run leaves the previous train.rrd
                 self.recording = None
 
     def metrics_rows(self) -> list[dict]:
