@@ -324,8 +324,10 @@ def test_cli_writes_a_folder_and_reports_bad_arguments(tmp_path, capsys):
     assert (tmp_path / "cli" / "annotations.json").is_file() and len(list((tmp_path / "cli" / "masks").glob("*.png"))) == 2
     assert cli_main(["synth", "--out", str(tmp_path / "cli2"), "--no-progress"]) == 2
     assert "--count" in capsys.readouterr().err
-    assert cli_main(["synth", "--match", str(tmp_path / "nowhere" / "m.mcap"), "--seconds", "1", "--no-progress"]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "a_file").write_text("not a folder")
+    assert cli_main(["synth", "--match", str(tmp_path / "a_file" / "m.mcap"), "--seconds", "1", "--no-progress"]) == 2  # its folder cannot be made
+    err = capsys.readouterr().err
+    assert "a_file" in err and "Traceback" not in err
 
 
 def test_bench_synth_reports_a_rate():
@@ -379,3 +381,11 @@ def test_synthetic_scenes_label_the_visible_marks_on_request():
             assert (b.labels["segmentation"].values[v - 1 : v + 2, u - 1 : u + 2] == 2).any()  # on a visible line pixel
         seen += len(marks.classes)
     assert seen >= 10
+
+
+def test_synth_match_makes_its_output_folder_as_every_output_does(tmp_path):
+    from unified_net.cli.main import main
+
+    out = tmp_path / "new" / "folder" / "m.mcap"
+    assert main(["synth", "--match", str(out), "--seconds", "0.5", "--fps", "2", "--width", "160", "--height", "120", "--no-progress"]) == 0
+    assert out.is_file() and out.stat().st_size > 0

@@ -322,9 +322,7 @@ def render_match(out_mcap: str | Path, seconds: float, fps: float, seed: int, wi
         raise SynthError(f"image size {width}x{height} is too small (at least 16x16)")
     if not 1 <= quality <= 100:
         raise SynthError(f"JPEG quality must lie in 1..100, got {quality}")
-    out = Path(out_mcap)
-    if not out.parent.is_dir():
-        raise SynthError(f"{out.parent}: output folder does not exist")
+    out = Path(out_mcap)  # its folder is made if missing, as for every other output
     rng = np.random.default_rng(seed)
     sim = MatchSimulation(rng, width, height, league)
     n = max(1, int(round(seconds * fps)))
