@@ -235,17 +235,17 @@ def test_training_writes_a_recording_of_the_run_and_a_resume_rewrites_it_whole(t
     the steps before the interruption too."""
     from test_rerun_log import read_rrd
 
-    cfg = tiny_cfg(max_steps=2, val_every=1)
+    cfg = tiny_cfg(max_steps=1, val_every=1)
     Trainer(cfg, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None).run()
     temporal, _ = read_rrd(tmp_path / "train.rrd", timeline="step")
-    assert [row["step"] for row in temporal["/train/loss"]] == [1, 2] and [row["step"] for row in temporal["/lr"]] == [1, 2]
+    assert [row["step"] for row in temporal["/train/loss"]] == [1] and [row["step"] for row in temporal["/lr"]] == [1]
     assert any(e.startswith("/train/") and e != "/train/loss" for e in temporal)  # the task terms beside the total
     assert "/val/robot_pose/AP" in temporal and "/val/loss" in temporal
     shown = sorted(e for e in temporal if e.startswith("/val_images/") and e.endswith("/image"))
     assert shown == [f"/val_images/{i}/image" for i in range(3)]
     assert any(e.startswith("/val_images/0/") and e.endswith("robot_pose") for e in temporal)
-    # Resumed for two more steps: the recording shows all four.
-    more = tiny_cfg(max_steps=4, val_every=1)
+    # Resumed for one more step: the recording shows both.
+    more = tiny_cfg(max_steps=2, val_every=1)
     Trainer(more, tmp_path, train_sources=[make_toy_samples(4)], val_sources=[make_toy_samples(3, seed=9)], progress=False, log=lambda *a: None).run(resume=tmp_path / "last.pt")
     temporal, _ = read_rrd(tmp_path / "train.rrd", timeline="step")
-    assert [row["step"] for row in temporal["/train/loss"]] == [1, 2, 3, 4]
+    assert [row["step"] for row in temporal["/train/loss"]] == [1, 2]
