@@ -66,13 +66,18 @@ def test_an_image_folder_plays_in_natural_order(tmp_path, shared_data):
     assert ImageSource(tmp_path, every=3).frame_total() == 3  # the progress total: 1, 10_x, frame10
 
 
-def test_video_source_with_window_and_every(tmp_path, shared_data):
-    path = tmp_path / "clip.avi"
+def write_clip(path, shared_data, frames: int):
+    """An MJPG .avi at 10 fps of a real frame (160x96) shifted 8 px per frame -> its path."""
     base = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame0256.jpg")), (160, 96))
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (160, 96))
-    for i in range(10):
+    for i in range(frames):
         writer.write(np.roll(base, 8 * i, axis=1))
     writer.release()
+    return path
+
+
+def test_video_source_with_window_and_every(tmp_path, shared_data):
+    path = write_clip(tmp_path / "clip.avi", shared_data, 10)
     got = list(ImageSource(path))
     assert len(got) == 10 and got[0].image.shape == (96, 160, 3)
     assert [f.stamp_ns for f in got[:3]] == [0, 100 * MS, 200 * MS]
@@ -127,12 +132,7 @@ def test_video_frames_carry_their_position_not_a_1970_capture_time(tmp_path, sha
 
     from unified_net.cli.main import main
 
-    path = tmp_path / "clip.avi"
-    base = cv2.resize(cv2.imread(str(shared_data / "frames" / "frame0256.jpg")), (160, 96))
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (160, 96))
-    for i in range(3):
-        writer.write(np.roll(base, 8 * i, axis=1))
-    writer.release()
+    path = write_clip(tmp_path / "clip.avi", shared_data, 3)
     assert not any(f.wall_clock for f in ImageSource(path))
     out = tmp_path / "clip.jsonl"
     assert main(["infer", str(path), "--model", str(tiny_ckpt), "--jsonl", str(out), "--threads", "1", "--no-progress"]) == 0

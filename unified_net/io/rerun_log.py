@@ -282,8 +282,9 @@ class RerunLogger:
                     self.rec.log(f"{ball}/distance", rr.Scalars(float(np.hypot(d.ground[0] - self._camera_xy[0], d.ground[1] - self._camera_xy[1]))))
         for key in [k for k in trails if k not in seen and now - trails[k][-1][0] > TRAIL_SECONDS]:
             del trails[key]  # long gone: no trail to keep
-        strips = [np.array([[x, y, 0.01] for _, x, y in trails[k]], np.float32) for k in sorted(seen, key=str) if len(trails[k]) > 1]
-        colors = [detection_color(cls) for cls, _ in sorted((k for k in seen if len(trails[k]) > 1), key=str)]
+        drawn = sorted((k for k in seen if len(trails[k]) > 1), key=str)
+        strips = [np.array([[x, y, 0.01] for _, x, y in trails[k]], np.float32) for k in drawn]
+        colors = [detection_color(cls) for cls, _ in drawn]
         self._log_or_clear(f"{path}/tracks", rr.LineStrips3D(strips, colors=colors, radii=0.02) if strips else None)
 
     def _log_poses(self, path: str, result: RobotPoses) -> None:

@@ -13,7 +13,7 @@ track takes within the gate starts one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -50,7 +50,6 @@ class Track:
     time: float  # seconds: the last observation
     clock: float  # seconds: the time the filter's state refers to (it coasts through misses)
     hits: int = 1
-    history: list[tuple[float, float, float]] = field(default_factory=list)  # (t, x, y) observations
 
 
 def _filter(xy: np.ndarray, noise: float, speed: float) -> cv2.KalmanFilter:
@@ -106,8 +105,6 @@ class Tracker:
                 else:
                     track.filter.correct(xy.reshape(2, 1))
                     track.time, track.hits = time, track.hits + 1
-                track.history.append((time, float(xy[0]), float(xy[1])))
-                del track.history[:-64]  # a trail, not the whole match
                 state = track.filter.statePost[:, 0]
                 out[i] = (track.id, (float(state[2]), float(state[3])) if space == GROUND and track.hits > 1 else None)
         return out  # type: ignore[return-value]
