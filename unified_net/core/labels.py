@@ -87,11 +87,6 @@ class Boxes:
         keep = np.where(area > 0, visible >= MIN_VISIBLE_SHARE * np.maximum(area, 1e-9), inside)
         return self.keep(keep, clipped[keep].astype(np.float32))
 
-    def of(self, classes) -> Boxes:
-        """Only the boxes (and labelled classes) among `classes`."""
-        wanted = frozenset(classes)
-        return replace(self.keep(np.array([c in wanted for c in self.classes], bool)), labelled=self.labelled & wanted)
-
     def to_json(self) -> dict:
         return {"xyxy": self.xyxy.tolist(), "classes": list(self.classes), "labelled": sorted(self.labelled), "attrs": {k: list(v) for k, v in self.attrs.items()}}
 
