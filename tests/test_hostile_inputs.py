@@ -127,3 +127,108 @@ def test_a_torso21_alias_chain_is_refused_in_bounded_memory(tmp_path, repo_root)
     assert len(lines) == 1 and str(ann) in lines[0] and "expands to more than 5,000,000 nodes through its aliases" in lines[0], result.stderr
     assert peak < PEAK_RSS_LIMIT
     assert snapshot(tmp_path) == before
+
+
+def coco_with_crowd(tmp_path: Path, segmentation) -> Path:
+    """A COCO keypoint file of one real 64x48 image whose one crowd region is `segmentation`."""
+    (tmp_path / "images").mkdir(exist_ok=True)
+    cv2.imwrite(str(tmp_path / "images" / "a.jpg"), np.full((48, 64, 3), 90, np.uint8))
+    ann = tmp_path / "ann.json"
+    ann.write_text(json.dumps({
+        "images": [{"id": 1, "file_name": "a.jpg", "width": 64, "height": 48}],
+        "annotations": [{"id": 1, "image_id": 1, "iscrowd": 1, "category_id": 1, "num_keypoints": 0, "keypoints": [0] * 18, "segmentation": segmentation}],
+        "categories": [{"id": 1, "name": "robot", "keypoints": ["head", "trunk", "left_hand", "right_hand", "left_foot", "right_foot"]}],
+    }))
+    return ann
+
+
+@pytest.mark.parametrize("segmentation, problem", [
+    ({"size": [60000, 60000], "counts": [0, 60000 * 60000]}, "crowd RLE size [60000, 60000] differs from the image 48x64"),
+    ([[0, 0, 1e308, 0, 1e308, 1e308]], "crowd polygon coordinates beyond 4x the image's 64x48"),
+], ids=["uncompressed-rle-60000", "polygon-1e308"])
+def test_a_crowd_region_larger_than_its_image_is_a_bad_record_in_bounded_memory(tmp_path, repo_root, segmentation, problem):
+    """pycocotools allocates an RLE's own size and rasterises polygons point by point: 3.4 GB,
+    or a segfault, from a 200-byte annotation unless the sizes are checked first."""
+    ann = coco_with_crowd(tmp_path, segmentation)
+    before = snapshot(tmp_path)
+    model = repo_root / "unified_net" / "weights" / "unified.safetensors"
+    result, peak = run_limited(["eval", "--checkpoint", str(model), "--data", f"coco_keypoints:{ann}", "--no-progress"], repo_root)
+    assert result.returncode == 2, result.stderr  # a data error, not a crash (a segfault is -11)
+    assert "Traceback" not in result.stderr and str(ann) in result.stderr and problem in result.stderr, result.stderr
+    assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
+    assert snapshot(tmp_path) == before
+
+
+def zstd_bomb_mcap(path: Path, raw_bytes: int) -> None:
+    """An MCAP (no summary, as a recorder that was killed leaves it) of one real JPEG frame,
+    then a sensor_msgs/Image of `raw_bytes` zero bytes in one zstd chunk of a few KB."""
+    import zlib
+
+    import zstandard
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
+    from mcap.writer import MCAP0_MAGIC
+
+    from unified_net.io.mcap_io import _message, _typestore, ros2_msgdef
+
+    ts, out = _typestore(), RecordBuilder()
+    Header(profile="ros2", library="test").write(out)
+    for i, name in enumerate(("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image"), start=1):
+        Schema(id=i, name=name, encoding="ros2msg", data=ros2_msgdef(name).encode()).write(out)
+        Channel(id=i, topic=f"/camera{i}", message_encoding="cdr", schema_id=i, metadata={}).write(out)
+    header = {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "camera"}
+    jpeg = cv2.imencode(".jpg", np.full((48, 64, 3), 90, np.uint8))[1].tobytes()
+    small = bytes(ts.serialize_cdr(_message("sensor_msgs/msg/CompressedImage", {"header": header, "format": "jpeg", "data": jpeg}), "sensor_msgs/msg/CompressedImage"))
+    inner = RecordBuilder()
+    Message(channel_id=1, sequence=0, log_time=10**9, publish_time=10**9, data=small).write(inner)
+    inner = inner.end()
+    Chunk(message_start_time=10**9, message_end_time=10**9, uncompressed_size=len(inner), uncompressed_crc=zlib.crc32(inner), compression="", data=inner).write(out)
+    width = 4096
+    image = {"header": header, "height": raw_bytes // (3 * width), "width": width, "encoding": "rgb8", "is_bigendian": 0, "step": 3 * width, "data": b""}
+    cdr = bytearray(ts.serialize_cdr(_message("sensor_msgs/msg/Image", image), "sensor_msgs/msg/Image"))
+    cdr[-4:] = struct.pack("<I", raw_bytes)  # the data field's length; its zero bytes are streamed into the compressor
+    message = RecordBuilder()
+    Message(channel_id=2, sequence=1, log_time=2 * 10**9, publish_time=2 * 10**9, data=bytes(cdr)).write(message)
+    record = bytearray(message.end())
+    record[1:9] = struct.pack("<Q", len(record) - 9 + raw_bytes)
+    compressor = zstandard.ZstdCompressor(level=1).compressobj(size=len(record) + raw_bytes)
+    parts, zeros = [compressor.compress(bytes(record))], bytes(64 << 20)
+    for _ in range(raw_bytes // len(zeros)):
+        parts.append(compressor.compress(zeros))
+    parts.append(compressor.flush())
+    Chunk(message_start_time=2 * 10**9, message_end_time=2 * 10**9, uncompressed_size=len(record) + raw_bytes, uncompressed_crc=0, compression="zstd", data=b"".join(parts)).write(out)
+    DataEnd(data_section_crc=0).write(out)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(out)
+    path.write_bytes(MCAP0_MAGIC + out.end() + MCAP0_MAGIC)
+
+
+def test_a_zstd_chunk_that_expands_to_1_gb_is_refused_before_it_is_decompressed(tmp_path, repo_root):
+    bag = tmp_path / "bomb.mcap"
+    zstd_bomb_mcap(bag, 1 << 30)
+    assert bag.stat().st_size < 200_000
+    before = snapshot(tmp_path)
+    out = tmp_path / "out.jsonl"
+    result, peak = run_limited(["infer", str(bag), "--jsonl", str(out), "--threads", "1", "--no-progress"], repo_root)
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    assert "declares 1024 MiB uncompressed, above the limit of 256 MiB; its messages are lost" in result.stderr, result.stderr
+    assert [json.loads(line)["stamp_ns"] for line in out.read_text().splitlines()] == [10**9]  # the frame before it is read
+    assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
+    assert {k: v for k, v in snapshot(tmp_path).items() if k != "out.jsonl"} == before
+
+
+def test_a_raw_image_above_the_pixel_limit_is_skipped(tmp_path, repo_root):
+    """64 MP of mono8 (64 MB, under the chunk limit): skipped by the pixel limit, as an encoded one is."""
+    from unified_net.io.mcap_io import Ros2ImageWriter
+
+    bag = tmp_path / "raw.mcap"
+    with Ros2ImageWriter(bag) as w:
+        w.write_compressed("/camera", 10**9, cv2.imencode(".jpg", np.full((48, 64, 3), 90, np.uint8))[1].tobytes())
+        w.write_raw("/camera_raw", 2 * 10**9, np.zeros((8000, 8000), np.uint8), "mono8")
+    before = snapshot(tmp_path)
+    out = tmp_path / "out.jsonl"
+    result, peak = run_limited(["infer", str(bag), "--jsonl", str(out), "--threads", "1", "--no-progress"], repo_root)
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    assert "image of 8000x8000 = 64 MP is above the limit of 50 MP" in result.stdout + result.stderr, result.stdout + result.stderr
+    assert len(out.read_text().splitlines()) == 1
+    assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
+    assert {k: v for k, v in snapshot(tmp_path).items() if k != "out.jsonl"} == before

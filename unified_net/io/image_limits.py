@@ -109,11 +109,11 @@ def check_size(data: bytes) -> bool:
     """ImageTooLarge when the image has more than MAX_PIXELS pixels; False when it is not to be
     decoded (no size can be read)."""
     size = image_size(data)
-    _check_pixels(size)
+    check_pixels(size)
     return size is not None
 
 
-def _check_pixels(size: tuple[int, int] | None) -> None:
+def check_pixels(size: tuple[int, int] | None) -> None:
     """ImageTooLarge when an image of `size` (w, h; None: unknown) has more than MAX_PIXELS."""
     if size is not None and size[0] * size[1] > MAX_PIXELS:
         raise ImageTooLarge(f"image of {size[0]}x{size[1]} = {_mp(size[0] * size[1])} is above the limit of {_mp(MAX_PIXELS)} (UNIFIED_NET_MAX_PIXELS); not decoded")
@@ -143,7 +143,7 @@ def decode_reduced(data: bytes, fit: Callable[[int, int], float] | None) -> tupl
     if not data:
         return None, 1, None
     size = image_size(data)  # read once: the header walk (or libjpeg's 1/8 look) is per frame
-    _check_pixels(size)
+    check_pixels(size)
     if size is None:
         return None, 1, None
     factor = reduction(size[0], size[1], fit) if fit is not None and is_jpeg(data) else 1

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from unified_net.core.preprocess import fit_scale
-from unified_net.io.image_limits import IMAGE_SUFFIXES, decode_reduced
+from unified_net.io.image_limits import IMAGE_SUFFIXES, check_pixels, decode_reduced
 from unified_net.io.log_files import is_log, not_regular, open_log
 from unified_net.io.log_reader import LOG_SUFFIXES, ImageMessage, LogReader
 
@@ -55,7 +55,7 @@ class ImageSourceError(ValueError):
 
 def raw_to_bgr(data: bytes, width: int, height: int, encoding: str, step: int = 0) -> np.ndarray:
     """Raw pixel rows (each `step` bytes, >= width * channels) -> (height, width, 3) uint8 BGR.
-    Raises ValueError for an unknown encoding or too little data."""
+    Raises ValueError for an unknown encoding, too little data or more pixels than the limit."""
     key = encoding.lower()
     if key not in _RAW_ENCODINGS:
         raise ValueError(f"unsupported raw encoding {encoding!r} (supported: {', '.join(sorted(_RAW_ENCODINGS))})")
@@ -64,6 +64,7 @@ def raw_to_bgr(data: bytes, width: int, height: int, encoding: str, step: int = 
     step = step or row
     if width <= 0 or height <= 0 or step < row:
         raise ValueError(f"bad raw image layout {width}x{height}, step {step} for {encoding}")
+    check_pixels((width, height))  # ImageTooLarge: the BGR copy would be 3 bytes per pixel more
     if len(data) < step * height:
         raise ValueError(f"raw {encoding} image {width}x{height} needs {step * height} bytes, got {len(data)}")
     rows = np.frombuffer(data, dtype=np.uint8, count=step * height).reshape(height, step)[:, :row]

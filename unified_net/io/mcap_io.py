@@ -11,6 +11,7 @@ arrays -> an MCAP file any MCAP tool (Foxglove, rerun, ros2 bag) reads.
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import json
 import logging
@@ -52,6 +53,10 @@ from unified_net.io.log_reader import (  # noqa: F401  (re-exported: the names c
 )
 
 log = logging.getLogger(__name__)
+
+# A chunk is decompressed whole, so a few KB of zstd can ask for GBs: writers chunk at 1-8 MiB
+# (rosbag2's default 768 KiB, the mcap library's 1 MiB), and 50 MP of raw RGB is 150 MiB.
+MAX_CHUNK_BYTES = 256 << 20
 
 ROS2_CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ROS2_TF = "tf2_msgs/msg/TFMessage"
@@ -357,6 +362,15 @@ class McapImageReader(LogReader):
     def _unchunk(self, chunk: Chunk, offset: int) -> list:
         """The records inside one chunk; [] for a chunk that does not decompress or parse (a
         corrupt zstd/lz4 payload, a bad length inside), noted in `lost`: the other chunks are read."""
+        declared = chunk.uncompressed_size
+        if chunk.compression == "zstd":  # zstandard allocates the frame header's size, whatever the chunk says
+            import zstandard
+
+            with contextlib.suppress(zstandard.ZstdError):
+                declared = max(declared, zstandard.frame_content_size(chunk.data))
+        if declared > MAX_CHUNK_BYTES:
+            self._note_lost(f"the chunk at byte {offset} declares {declared / 2**20:.0f} MiB uncompressed, above the limit of {MAX_CHUNK_BYTES >> 20} MiB; its messages are lost")
+            return []
         try:
             return breakup_chunk(chunk)
         except Exception as e:  # zstandard.ZstdError, lz4's RuntimeError, EndOfFile, struct.error: the chunk's bytes are damaged

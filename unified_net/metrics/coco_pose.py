@@ -68,8 +68,16 @@ def coco_rle(segmentation: dict | list, h: int, w: int) -> dict:
     """COCO segmentation (polygons, uncompressed or compressed RLE) of an h x w image -> one pycocotools RLE dict."""
     from pycocotools import mask as mask_utils
 
+    # Checked before pycocotools sees them: it allocates an RLE's own size (not the image's)
+    # and rasterises polygons point by point, so 60000x60000 or 1e308 exhaust memory or segfault.
     if isinstance(segmentation, list):
+        for polygon in segmentation:
+            xy = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+            if not np.isfinite(xy).all() or (np.abs(xy) > 4 * max(h, w)).any():
+                raise ValueError(f"crowd polygon coordinates beyond 4x the image's {w}x{h} (or not finite)")
         return mask_utils.merge(mask_utils.frPyObjects(segmentation, h, w))
+    if list(segmentation["size"]) != [h, w]:
+        raise ValueError(f"crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
     if isinstance(segmentation.get("counts"), list):
         return mask_utils.frPyObjects(segmentation, h, w)
     counts = segmentation["counts"]

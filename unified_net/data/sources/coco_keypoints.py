@@ -46,16 +46,11 @@ def _crowd_mask(segmentation, h: int, w: int, where: str) -> np.ndarray:
     from unified_net.metrics.coco_pose import coco_rle
 
     try:
-        compressed = not isinstance(segmentation, list) and not isinstance(segmentation.get("counts"), list)
-        if compressed and list(segmentation["size"]) != [h, w]:
-            raise DataError(f"{where}: crowd RLE size {segmentation['size']} differs from the image {h}x{w} (h x w)")
         rle = coco_rle(segmentation, h, w)
         with warnings.catch_warnings():  # pycocotools' numpy-2 copy= deprecation, not ours
             warnings.simplefilter("ignore", DeprecationWarning)
             return mask_utils.decode(rle).astype(np.uint8)
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as err:  # OverflowError: RLE counts past uint32
-        if isinstance(err, DataError):
-            raise
         raise DataError(f"{where}: unreadable or missing crowd segmentation ({type(err).__name__}: {err})") from None
 
 
