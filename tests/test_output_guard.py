@@ -274,3 +274,44 @@ def test_a_killed_runs_temporaries_are_cleared_by_the_next_run(tmp_path):
     result = cli("synth", "--match", out, "--seconds", "0.2", "--fps", "5", "--width", "64", "--height", "48", "--no-progress")
     assert result.returncode == 0, result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["match.mcap"]
+
+
+def test_the_default_data_of_a_checkpoint_and_yolo_list_files_are_inputs_too(tmp_path):
+    """Without --data, eval and tune read the checkpoint config's data.val and export --int8 its
+    data.train: those files are inputs as much as given ones; so are the images and labels a
+    YOLO list file names, wherever they lie."""
+    import yaml
+
+    from unified_net.core.config import load_config
+    from unified_net.model.checkpoint import save_checkpoint
+    from unified_net.model.network import UnifiedNet
+
+    voc = tmp_path / "voc"
+    voc.mkdir()
+    (voc / "00001.jpg").write_bytes(jpeg())
+    (voc / "00001.xml").write_text("<annotation><filename>00001.jpg</filename></annotation>\n")
+    yolo_images, yolo_labels = tmp_path / "elsewhere" / "images", tmp_path / "elsewhere" / "labels"
+    yolo_images.mkdir(parents=True)
+    yolo_labels.mkdir()
+    (yolo_images / "0001.jpg").write_bytes(jpeg())
+    (yolo_labels / "0001.txt").write_text("0 0.5 0.5 0.2 0.2\n")
+    listing = tmp_path / "yolo" / "train.txt"
+    listing.parent.mkdir()
+    listing.write_text(f"{yolo_images / '0001.jpg'}\n")
+    (listing.parent / "obj.names").write_text("ball\n")
+    config = yaml.safe_load((REPO / "configs" / "tiny.yaml").read_text())
+    config["data"]["val"] = [{"kind": "voc", "path": str(voc)}]
+    config["data"]["train"] = [{"kind": "yolo", "path": str(listing)}]
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(config))
+    cfg = load_config(tmp_path / "cfg.yaml")
+    checkpoint = tmp_path / "model.pt"
+    save_checkpoint(checkpoint, UnifiedNet(cfg).eval(), cfg)
+    before = snapshot(tmp_path)
+    label = voc / "00001.xml"
+    refused(cli("eval", "--checkpoint", checkpoint, "--json", label, "--overwrite", "--no-progress"), label, f"is inside the input folder {voc}")
+    refused(cli("tune", "--checkpoint", checkpoint, "--out", voc / "tuned.pt", "--no-progress"), voc / "tuned.pt", f"is inside the input folder {voc}")
+    out = yolo_images / "model.onnx"
+    refused(cli("export", "--checkpoint", checkpoint, "--int8", "--out", out, "--no-progress"), out, f"is inside the input folder {yolo_images}")
+    label = yolo_labels / "0001.txt"
+    refused(cli("eval", "--checkpoint", checkpoint, "--data", f"yolo:{listing}", "--json", label, "--overwrite", "--no-progress"), label, f"is inside the input folder {yolo_labels}")
+    assert snapshot(tmp_path) == before

@@ -31,7 +31,7 @@ import numpy as np
 from unified_net.bench import training as train_bench
 from unified_net.bench.training import FP32_CEILING_GFLOPS
 from unified_net.cli.arguments import MAX_SIDE, MAX_THREADS, add_tta_arguments, count, positive_int
-from unified_net.core.config import load_config, spec_input_paths
+from unified_net.core.config import load_config
 from unified_net.core.memory import reuse_freed_memory
 from unified_net.core.outputs import atomic_write, guard_outputs
 from unified_net.core.preprocess import letterbox, normalize
@@ -434,9 +434,11 @@ def run_profile(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     # --json is refused (over an input, an existing file without --overwrite, a device...)
     # before the minutes of measuring, and locked while they last.
+    from unified_net.data.sources import spec_inputs  # loads torch: not at the command line's start
+
     if args.log and not Path(args.log).is_file():
         raise ValueError(f"--log {args.log}: no such file (give an MCAP log, or '' for no pipeline rows)")
-    inputs = [*(args.config or []), args.checkpoint, args.baseline, args.log or None, *spec_input_paths([args.calib] if args.calib else [])]
+    inputs = [*(args.config or []), args.checkpoint, args.baseline, args.log or None, *spec_inputs([args.calib] if args.calib else [])]
     with guard_outputs({"--json": args.json} if args.json else {}, inputs, overwrite=args.overwrite):
         return _run(args)
 

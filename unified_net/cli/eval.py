@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         return run_tracks(args)
     sources = sources_from_args(args)
     outputs = {"--json": args.json_out} if args.json_out else {}
-    inputs = [args.checkpoint, args.images, *(p for s in sources or [] for p in s.input_paths())]
+    inputs = [args.checkpoint, args.images, *data_inputs(args.checkpoint, sources)]
     if args.plots is not None:  # a folder of plots: new, empty, or (with --overwrite) one of plots only
         check_outputs({"--plots": args.plots}, inputs, overwrite=args.overwrite, folders=True, ours=plots_only)
     # Refused before the evaluation, not after it; locked while it runs.
@@ -85,6 +85,20 @@ def plots_only(folder: Path) -> str | None:
     """None when `folder` holds nothing but PNG files (earlier plots: --overwrite replaces them)."""
     other = [p.name for p in folder.iterdir() if p.suffix.lower() != ".png"]
     return None if not other else f"it holds files other than plots ({', '.join(sorted(other)[:3])})"
+
+
+def data_inputs(checkpoint: str, sources, default: str = "val") -> list[Path]:
+    """The files and folders the data is read from, for the output guard: `sources`, or the
+    checkpoint config's data.<default> sources when None (what eval, tune and export read then)."""
+    from unified_net.data.sources import source_inputs
+    from unified_net.model.checkpoint import config_of, read_checkpoint
+
+    if sources is None:
+        try:
+            sources = getattr(config_of(read_checkpoint(checkpoint), checkpoint).data, default)
+        except (OSError, ValueError):  # the command itself reports an unreadable checkpoint
+            sources = []
+    return [p for s in sources for p in source_inputs(s)]
 
 
 def sources_from_args(args: argparse.Namespace):

@@ -12,7 +12,6 @@ import argparse
 from pathlib import Path
 
 from unified_net.cli.arguments import positive_int, side
-from unified_net.core.config import spec_input_paths
 from unified_net.core.outputs import guard_outputs
 
 
@@ -73,6 +72,8 @@ def _int8_data(args: argparse.Namespace, cfg, hw: tuple[int, int]):
 
 
 def run(args: argparse.Namespace) -> int:
+    from unified_net.cli.eval import data_inputs
+    from unified_net.data.sources import spec_inputs
     from unified_net.model.checkpoint import default_model_path
 
     if (args.calib or args.compare or args.int8_float) and not args.int8:
@@ -83,7 +84,11 @@ def run(args: argparse.Namespace) -> int:
     args.checkpoint = args.checkpoint or str(default_model_path())
     outputs = {"--out": out} | ({"--int8 output": int8_path(out)} if args.int8 else {})
     # Refused before any work; locked while the export runs.
-    with guard_outputs(outputs, [args.checkpoint, *spec_input_paths(args.calib or []), *spec_input_paths(args.compare or [])], overwrite=args.overwrite):
+    inputs = [args.checkpoint]
+    if args.int8:  # calibration and comparison data: the given specs, else the config's train and val sources
+        inputs += spec_inputs(args.calib) if args.calib else data_inputs(args.checkpoint, None, "train")
+        inputs += spec_inputs(args.compare) if args.compare else data_inputs(args.checkpoint, None, "val")
+    with guard_outputs(outputs, inputs, overwrite=args.overwrite):
         _export(args, out)
     return 0
 

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 
 from unified_net.cli.arguments import thread_count
-from unified_net.cli.eval import sources_from_args
+from unified_net.cli.eval import data_inputs, sources_from_args
 from unified_net.core.outputs import guard_outputs
 
 
@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out}: tune writes a checkpoint, so the name must end in .pt or .safetensors (export makes .onnx files)")
     sources = sources_from_args(args)
     # Refused before the sweep, not after it; locked while it runs.
-    with guard_outputs({"--out": args.out}, [args.checkpoint, *(p for s in sources or [] for p in s.input_paths())], overwrite=args.overwrite):
+    with guard_outputs({"--out": args.out}, [args.checkpoint, *data_inputs(args.checkpoint, sources)], overwrite=args.overwrite):
         runner, cfg, short_side = load_runner(args.checkpoint, "torch", args.threads)
         sources = sources if sources is not None else validation_sources(cfg, args.checkpoint)
         samples = load_samples(sources, progress=not args.no_progress)

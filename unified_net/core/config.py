@@ -103,11 +103,6 @@ class SourceConfig(Strict):
         return [Path(self.path)] + ([Path(images)] if images else [])
 
 
-def spec_input_paths(specs: list[str]) -> list[Path]:
-    """The paths of data given as KIND:PATH specs or as plain paths (an image folder, a log)."""
-    return [p for spec in specs for p in ([Path(spec)] if Path(spec).exists() or ":" not in spec else SourceConfig.parse_spec(spec).input_paths())]
-
-
 class AugmentConfig(Strict):
     """One affine per sample + photometric jitter. Defaults: the paper's geometric ranges,
     NimbRoNet3-like photometric ranges."""

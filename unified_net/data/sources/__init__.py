@@ -17,6 +17,7 @@ loader by cfg.kind from LOADERS.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 from unified_net.core.config import SourceConfig, require_path
 from unified_net.data.sources.coco_keypoints import load_coco_keypoints
@@ -27,9 +28,9 @@ from unified_net.data.sources.seg_masks import load_seg_masks
 from unified_net.data.sources.synthetic import load_synthetic_source
 from unified_net.data.sources.torso21 import load_torso21
 from unified_net.data.sources.voc import load_voc
-from unified_net.data.sources.yolo import load_yolo
+from unified_net.data.sources.yolo import list_file_inputs, load_yolo
 
-__all__ = ["LOADERS", "DataError", "DataNotFoundError", "SampleList", "load_source", "source_name"]
+__all__ = ["LOADERS", "DataError", "DataNotFoundError", "SampleList", "load_source", "source_inputs", "source_name", "spec_inputs"]
 
 
 LOADERS: dict[str, Callable[..., SampleList]] = {
@@ -42,6 +43,24 @@ LOADERS: dict[str, Callable[..., SampleList]] = {
     "synthetic": load_synthetic_source,
     "packed": load_packed,
 }
+
+
+# Kinds whose files are not all under cfg.path and cfg.images (SourceConfig.input_paths).
+MORE_INPUTS: dict[str, Callable[[SourceConfig], list[Path]]] = {"yolo": list_file_inputs}
+
+
+def source_inputs(cfg: SourceConfig) -> list[Path]:
+    """The files and folders a source is read from, which no output may be or replace."""
+    more = MORE_INPUTS.get(cfg.kind)
+    try:
+        return cfg.input_paths() + (more(cfg) if more else [])
+    except (OSError, ValueError):  # an unreadable list or bad options: the loader names the problem
+        return cfg.input_paths()
+
+
+def spec_inputs(specs: list[str]) -> list[Path]:
+    """The inputs of data given as KIND:PATH specs or as plain paths (an image folder, a log)."""
+    return [p for spec in specs for p in ([Path(spec)] if Path(spec).exists() or ":" not in spec else source_inputs(SourceConfig.parse_spec(spec)))]
 
 
 def load_source(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:

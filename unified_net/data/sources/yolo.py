@@ -128,6 +128,20 @@ def _read_yolo_boxes(path: Path, names: list[str], h: int, w: int) -> tuple[list
     return boxes, classes
 
 
+def list_file_inputs(cfg: SourceConfig) -> list[Path]:
+    """A list .txt's inputs beyond cfg.path: the folders of the images it lists and of their
+    label files, and its names file ([] for a folder source, whose folder holds them all)."""
+    path = Path(cfg.path)
+    if not path.is_file():
+        return []
+    opts = parse_options(YoloOptions, cfg)
+    root = path.parent / opts.root if opts.root else path.parent
+    images = [_resolve_listed(e.strip(), root, path.parent) for e in path.read_text(errors="replace").splitlines() if e.strip()]
+    labels = [label for label in map(_label_path, images) if label is not None]
+    names = [path.parent / opts.names] if opts.names else []
+    return sorted({p.parent for p in images + labels}) + names
+
+
 def load_yolo(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float = 0.05) -> SampleList:
     """YOLO/YOEO `cls cx cy w h` (normalised) labels, listed by a txt of image paths or found
     in a folder -> detection samples (plus segmentation where masks exist). An image without
