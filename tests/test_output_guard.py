@@ -315,3 +315,17 @@ def test_the_default_data_of_a_checkpoint_and_yolo_list_files_are_inputs_too(tmp
     label = yolo_labels / "0001.txt"
     refused(cli("eval", "--checkpoint", checkpoint, "--data", f"yolo:{listing}", "--json", label, "--overwrite", "--no-progress"), label, f"is inside the input folder {yolo_labels}")
     assert snapshot(tmp_path) == before
+
+
+def test_a_run_that_fails_leaves_no_empty_output_folders(tmp_path):
+    voc = tmp_path / "voc"
+    voc.mkdir()
+    (voc / "00001.xml").write_text("<annotation><filename>00001.jpg</filename></annotation>\n")  # no labelled class: a data error
+    (voc / "00001.jpg").write_bytes(jpeg())
+    out = tmp_path / "new" / "metrics" / "m.json"
+    result = cli("eval", "--data", f"voc:{voc}", "--json", out, "--no-progress")
+    assert result.returncode == 2 and "no labelled classes" in result.stderr, result.stderr
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "kept").mkdir()
+    result = cli("eval", "--data", f"voc:{voc}", "--json", tmp_path / "kept" / "new" / "m.json", "--no-progress")
+    assert result.returncode == 2 and sorted(p.name for p in tmp_path.iterdir()) == ["kept", "voc"] and (tmp_path / "kept").is_dir()

@@ -8,6 +8,7 @@ renamed into place only when the command has finished writing it.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -240,11 +241,12 @@ def lock_path(out: Path) -> Path:
     return out.parent / f".{out.name}.lock"
 
 
-def _lock(flag: str, out: Path) -> int:
-    """Take the advisory lock of `out` (its parent folder is created) -> the lock file's
-    descriptor, holding this process's PID. OutputError naming the holder's PID when another
-    run has it."""
+def _lock(flag: str, out: Path, created: list[Path]) -> int:
+    """Take the advisory lock of `out` (its parent folder is created, the new folders appended
+    to `created`) -> the lock file's descriptor, holding this process's PID. OutputError naming
+    the holder's PID when another run has it."""
     path = lock_path(out)
+    created.extend(reversed([p for p in path.parents if not p.exists()]))  # outermost first
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -300,13 +302,15 @@ def lock_outputs(outputs: Mapping[str, str | Path]) -> Iterator[None]:
     """Hold an advisory lock on each output (flag -> path) while the block runs, so that a
     second run to the same output fails at its start naming this one's PID; once locked, the
     stale temporaries of a killed run are removed. The lock files are removed at the end (a
-    SIGKILL leaves one, which the next run takes over)."""
+    SIGKILL leaves one, which the next run takes over), and so are the folders made for the
+    outputs if they are still empty (the run was refused or failed before writing)."""
     held: list[tuple[int, Path]] = []
+    created: list[Path] = []
     try:
         for flag, out in outputs.items():
             if fcntl is None:
                 break  # no flock (Windows): no lock
-            held.append((_lock(flag, Path(out)), lock_path(Path(out))))
+            held.append((_lock(flag, Path(out), created), lock_path(Path(out))))
         for out in outputs.values():
             clear_stale_temps(Path(out))
         yield
@@ -314,6 +318,9 @@ def lock_outputs(outputs: Mapping[str, str | Path]) -> Iterator[None]:
         for fd, path in reversed(held):
             path.unlink(missing_ok=True)  # removed while still locked: see _lock's check
             os.close(fd)
+        for folder in reversed(created):  # a refused or failed run leaves no empty folders behind
+            with contextlib.suppress(OSError):
+                folder.rmdir()
 
 
 @contextmanager
