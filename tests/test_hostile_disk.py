@@ -53,6 +53,7 @@ def assert_disk_full(result: subprocess.CompletedProcess, out: Path) -> None:
     assert "Traceback" not in result.stderr, result.stderr
     errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, result.stderr
+    assert not [line for line in result.stderr.splitlines() if "ERROR" in line or "WARN" in line], result.stderr  # nor rerun's own lines about it
     assert f"{out}: no space left on device (" in errors[0] and f"free in {out.parent})" in errors[0], errors[0]
     assert not [p.name for p in out.parent.iterdir() if ".tmp" in p.name or p.name.endswith(".lock")]
 

@@ -39,6 +39,9 @@ def viewer_writers(args: argparse.Namespace, stack: ExitStack, topics: Sequence[
     """The live viewers infer's flags ask for, started and entered on `stack` -> their writers."""
     writers: list = []
     if args.rerun_serve is not None or args.rerun_spawn:
+        import unified_net.io.rerun_quiet  # noqa: F401  (before rerun: see the module)
+
+        # isort: split
         import rerun as rr
 
         from unified_net.io.rerun_log import RerunLogger

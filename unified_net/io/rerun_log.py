@@ -37,6 +37,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+import unified_net.io.rerun_quiet  # noqa: F401  (before rerun: see the module)
+
+# isort: split
 import rerun as rr
 import rerun.blueprint as rrb
 
