@@ -232,3 +232,36 @@ def test_a_raw_image_above_the_pixel_limit_is_skipped(tmp_path, repo_root):
     assert len(out.read_text().splitlines()) == 1
     assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
     assert {k: v for k, v in snapshot(tmp_path).items() if k != "out.jsonl"} == before
+
+
+def tiff_declaring(width: int, height: int) -> bytes:
+    """A real 64x48 deflate TIFF whose ImageWidth / ImageLength tags say width x height."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.full((48, 64, 3), 90, np.uint8)).save(buf, format="TIFF", compression="tiff_adobe_deflate")
+    data = bytearray(buf.getvalue())
+    assert data[:4] == b"II*\0"
+    ifd = struct.unpack_from("<I", data, 4)[0]
+    for i in range(struct.unpack_from("<H", data, ifd)[0]):
+        entry = ifd + 2 + 12 * i
+        tag, kind = struct.unpack_from("<HH", data, entry)
+        if tag in (256, 257):  # ImageWidth, ImageLength: SHORT or LONG
+            struct.pack_into("<H" if kind == 3 else "<I", data, entry + 8, width if tag == 256 else height)
+    return bytes(data)
+
+
+def test_infer_skips_a_deflate_tiff_declaring_256_mp_in_bounded_memory(tmp_path, repo_root):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    cv2.imwrite(str(frames / "0001.jpg"), np.full((480, 640, 3), 90, np.uint8))
+    (frames / "0002.tif").write_bytes(tiff_declaring(16000, 16000))
+    assert image_limits.image_size((frames / "0002.tif").read_bytes()) == (16000, 16000)
+    before = snapshot(frames)
+    result, peak = run_limited(["infer", str(frames), "--jsonl", str(tmp_path / "out.jsonl"), "--threads", "1", "--no-progress"], repo_root)
+    assert result.returncode == 0, result.stderr
+    assert "skipped 1: 0002.tif: image of 16000x16000 = 256 MP is above the limit of 50 MP" in result.stdout + result.stderr
+    assert peak < PEAK_RSS_LIMIT, f"peak RSS {peak / 2**20:.0f} MiB"
+    assert snapshot(frames) == before

@@ -22,7 +22,7 @@ from __future__ import annotations
 import io
 import os
 import struct
-import warnings
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -43,6 +43,9 @@ class ImageTooLarge(ValueError):
     """An image whose header declares more pixels than MAX_PIXELS."""
 
 
+_PILLOW_LIMIT = threading.Lock()  # decode threads: one changes Pillow's limit at a time
+
+
 def encoded_size(data: bytes) -> tuple[int, int] | None:
     """(width, height) from the image's header (nothing decoded), or None where none can be read."""
     if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
@@ -52,15 +55,17 @@ def encoded_size(data: bytes) -> tuple[int, int] | None:
         return abs(w), abs(h)
     if is_jpeg(data):
         return _jpeg_size(data)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+    # Pillow's open reads the header only; its own bomb limit is lifted for it so that the
+    # size it reads is the real one (ours, far lower, is checked on it).
+    with _PILLOW_LIMIT:
+        pillow_limit, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
+        try:
             with Image.open(io.BytesIO(data)) as im:
                 return im.size
-    except Image.DecompressionBombError:  # Pillow's own limit (2 x 89 MP), far above ours
-        return (2 * Image.MAX_IMAGE_PIXELS + 1, 1)
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, struct.error):
-        return None
+        except (UnidentifiedImageError, OSError, SyntaxError, ValueError, struct.error):
+            return None
+        finally:
+            Image.MAX_IMAGE_PIXELS = pillow_limit
 
 
 def _jpeg_size(data: bytes) -> tuple[int, int] | None:
