@@ -50,6 +50,23 @@ def test_voc_boxes_that_cannot_be_right_are_bad_records(tmp_path, box, problem):
         load("voc", tmp_path)
 
 
+def test_images_without_xml_that_are_left_out_are_counted_and_named(tmp_path, caplog):
+    for name in ("a", "b", "c"):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), scene())
+    (tmp_path / "a.xml").write_text(VOC.format(10, 10, 30, 40))
+    with caplog.at_level("WARNING"):
+        samples = load("voc", tmp_path)
+    assert [s.image_id for s in samples] == ["a.png"]
+    assert f"{tmp_path}: 2 of 3 images have no XML and are left out (e.g. b.png" in caplog.text
+
+
+def test_a_folder_whose_only_xml_is_broken_names_that_file(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), scene())
+    (tmp_path / "a.xml").write_text(VOC.format(10, 10, 30, 40)[:-len("</annotation>")])  # cut off
+    with pytest.raises(DataError, match=rf"no readable XML names an object; 1 unreadable, e.g. {tmp_path / 'a.xml'}: not valid XML"):
+        load("voc", tmp_path)
+
+
 @pytest.mark.parametrize("line,problem", [
     ("0 nan 0.5 0.1 0.1", "is not finite"),
     ("0 3.0 3.0 0.1 0.1", "lies outside the 160x120 image"),

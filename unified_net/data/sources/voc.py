@@ -93,6 +93,9 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
     seen = set().union(*(p[1] for p in parsed.values() if isinstance(p, tuple)))
     labelled = frozenset(opts.labelled_classes if opts.labelled_classes is not None else seen)
     if not labelled:
+        broken = [str(p) for p in parsed.values() if isinstance(p, DataError)]
+        if broken:  # the classes would have come from those files: name them, not the symptom
+            raise DataError(f"{folder}: no readable XML names an object; {len(broken)} unreadable, e.g. {broken[0]}")
         raise DataError(f"{folder}: no labelled classes (no XML has a known object; set options.labelled_classes)")
 
     blocks = block_groups([p.stem for p in images], opts.block_size)
@@ -125,4 +128,8 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
         for image, entry in parsed.items()
         if entry is not None or opts.missing_xml != "skip"
     ]
+    unlabelled = [image.name for image, entry in parsed.items() if entry is None]
+    if unlabelled and opts.missing_xml == "skip":
+        log.warning("%s: %d of %d images have no XML and are left out (e.g. %s; options.missing_xml: negative_all or negative_ball "
+                    "takes them as negatives)", folder, len(unlabelled), len(images), unlabelled[0])
     return materialise(records, cfg, progress, max_bad_fraction)
