@@ -114,6 +114,17 @@ class Task:
         chosen, lines = sweep_operating_points(evaluate, options, self.head_meta().operating_points, self.headline)
         return chosen, [f"{self.name}: operating points {', '.join(chosen) or '(none to sweep)'} (best first headline number)", *lines]
 
+    def track_options(self) -> dict[str, Any] | None:
+        """The options to decode with when the results are tracked across frames, or None (the
+        task's own): a task whose detections a tracker follows may decode weaker candidates
+        here (lower thresholds), which `weak` tells apart."""
+        return None
+
+    def weak(self, item: Any) -> bool:
+        """True for a result item that only `track_options` decodes (below the task's operating
+        point): the tracker keeps it where it continues a track, and drops it otherwise."""
+        return False
+
     def plot_options(self) -> dict[str, Any] | None:
         """The options `eval --plots` decodes with to draw this task's curves (e.g. its
         thresholds lowered, so that a curve reaches below the operating point), or None: no

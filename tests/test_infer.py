@@ -193,7 +193,7 @@ def test_failure_in_the_reader_thread_removes_partial_outputs(tmp_path, tiny_ckp
     args = parse_args([str(cut), "--model", str(tiny_ckpt), "--jsonl", str(out / "m.jsonl")])
     with pytest.raises(NoImageTopicError, match="no image topic"):
         infer.infer(args)
-    assert list(out.iterdir()) == []
+    assert not out.exists()  # nor the folder made for it
 
 
 def test_cli_reports_real_rosbag_without_images(shared_data, tiny_ckpt, capsys):

@@ -48,6 +48,40 @@ def test_spaces_and_kinds_do_not_mix_and_the_gate_holds():
     assert out[0][1] is None  # an image track has no ground velocity
 
 
+def test_weak_observations_only_continue_the_tracks_the_strong_ones_left():
+    tracker = Tracker(TrackerConfig(gate_px=50))
+    (ball, _), = tracker.update(0.0, [("ball", (100, 100), None)])
+    # a strong and a weak ball near the track: the strong one takes it, the weak one starts nothing
+    out = tracker.update(DT, [("ball", (300, 100), None), ("ball", (104, 100), None)], weak=[False, True])
+    assert out[0][0] == 2 and out[1] == (ball, None)  # the far strong ball starts track 2; the weak one continues track 1
+    out = tracker.update(2 * DT, [("ball", (108, 100), None), ("ball", (500, 400), None)], weak=[False, True])
+    assert out[0][0] == ball and out[1] is None  # a weak ball that continues no track is no track
+    assert sorted(t.id for t in tracker.tracks) == [1, 2]
+
+
+def test_weak_candidates_are_kept_where_they_continue_a_track_and_dropped_elsewhere():
+    threshold = {"ball": 0.5}
+    track = FrameTracker(weak=lambda name, d: d.score < threshold[d.cls])
+    kept = []
+    for k, score in enumerate([0.9, 0.9, 0.3, 0.3, 0.9]):  # a blurred ball: two frames below its threshold
+        ball = Detection("ball", score, 100 + 5 * k, 200)
+        stray = Detection("ball", 0.3, 400, 50)  # weak and far from any track
+        frame = Frame(640, 480, {"ball_goal": Detections((ball, stray))}, stamp_ns=int(k * DT * 1e9))
+        kept.append([(d["score"], d["track_id"]) for d in track(frame).to_dict()["detections"]])
+    assert kept == [[(0.9, 1)], [(0.9, 1)], [(0.3, 1)], [(0.3, 1)], [(0.9, 1)]]
+
+
+def test_the_tracking_parser_decodes_weaker_balls_that_the_model_parser_calls_weak():
+    from unified_net.decode.parser import FrameParser
+
+    parser = FrameParser({"ball_goal": {"threshold": {"ball": 0.4, "goalpost": 0.3, "robot": 0.3}}})
+    tracking = parser.for_tracking()
+    (task,) = tracking.tasks
+    assert task.thresholds() == pytest.approx((0.4 * 0.55, 0.3, 0.3))  # the ball's candidates only
+    assert parser.weak("ball_goal", Detection("ball", 0.3, 0, 0)) and not parser.weak("ball_goal", Detection("ball", 0.5, 0, 0))
+    assert not parser.weak("ball_goal", Detection("robot", 0.31, 0, 0))
+
+
 @pytest.mark.parametrize("with_ground", [True, False])
 def test_frames_gain_track_ids_in_their_json(with_ground):
     track = FrameTracker()
@@ -101,10 +135,14 @@ def test_synthetic_match_truth_carries_identities(tmp_path):
 
 def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root):
     """The stock command on the sample match: robots and balls keep ids over frames, ground
-    tracks report velocities; --no-track gives the same lines without the tracking keys."""
+    tracks report velocities; --no-track gives the same lines without the tracking keys and
+    without the weak balls (below the operating point) that continued a track."""
     import json
 
     from unified_net.cli.main import main
+    from unified_net.model.checkpoint import default_model_path, read_checkpoint
+
+    ball_threshold = read_checkpoint(default_model_path())["config"]["tasks"]["ball_goal"]["threshold"]["ball"]
 
     log = repo_root / "logs" / "sample_match.mcap"
     tracked, plain = tmp_path / "tracked.jsonl", tmp_path / "plain.jsonl"
@@ -116,6 +154,7 @@ def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root
     assert len(with_ids) == len(without) >= 5
     robot_ids = [r["track_id"] for line in with_ids for r in line["robots"]]
     assert robot_ids and len(set(robot_ids)) < len(robot_ids)  # some robot kept its id from one frame to the next
+    weak = 0
     for a, b in zip(with_ids, without):
         for d in a["detections"]:
             assert ("track_id" in d) == (d["class"] in ("ball", "robot"))
@@ -123,7 +162,10 @@ def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root
             d.pop("track_id", None), d.pop("velocity", None)
         for r in a["robots"]:
             r.pop("track_id")
-        assert a == b
+        continued = [d for d in a["detections"] if d["class"] == "ball" and d["score"] < ball_threshold]
+        weak += len(continued)
+        assert dict(a, detections=[d for d in a["detections"] if d not in continued]) == b
+    assert weak <= len(with_ids)  # at most one weak ball a frame here (one ball on the field)
 
     # The recording draws the ground tracks as trails and the ball's speed and distance as series.
     from test_rerun_log import read_rrd

@@ -132,8 +132,8 @@ class Network:
         FileNotFoundError, one that is no recording a ValueError (both name it)."""
         source = ImageSource(path, topics=topics, every=every, start_s=start, end_s=end, short_side=self.short_side)
         projector, notes = ground_projector(source, league, ball_radius, ground_frames, max_distance)
-        trackers = TopicTrackers(TrackerConfig(max_age=track_max_age)) if track else None
-        return LogFrames(self, source, frame_steps(projector, trackers), projector, notes)
+        trackers = TopicTrackers(TrackerConfig(max_age=track_max_age), weak=self.parser.weak) if track else None
+        return LogFrames(self, source, frame_steps(projector, trackers), projector, notes, self.parser.for_tracking() if track else self.parser)
 
 
 def _as_image(item, i: int) -> tuple[str, np.ndarray]:
@@ -202,8 +202,8 @@ class LogFrames:
     `notes` says what else the run met (topics in pixels only, a cut-off recording, frames
     without ground positions): complete once the iteration has ended."""
 
-    def __init__(self, net: Network, source: ImageSource, steps, projector: GroundProjector | None, geometry_notes: list[str]):
-        self.net, self.source, self.steps, self.projector = net, source, steps, projector
+    def __init__(self, net: Network, source: ImageSource, steps, projector: GroundProjector | None, geometry_notes: list[str], parser: FrameParser):
+        self.net, self.source, self.steps, self.projector, self.parser = net, source, steps, projector, parser
         self.skipped: Counter[str] = Counter()
         self.geometry_notes = geometry_notes
 
@@ -228,6 +228,6 @@ class LogFrames:
                 except ValueError as err:  # an image the network cannot take (extreme aspect ratio)
                     self.skipped[str(err)] += 1
                     continue
-                yield source_results(self.net.parser, sf, self.net.runner(x), lb, locate)
+                yield source_results(self.parser, sf, self.net.runner(x), lb, locate)
         finally:
             self.skipped.update(self.source.skipped)

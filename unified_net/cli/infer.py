@@ -108,7 +108,8 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
 
         projector, geometry_notes = ground_projector(source, args.league, args.ball_radius, args.ground_frame, args.max_distance)
         net = load(args.model, args.backend or "auto", args.threads)
-        runner, parser, short_side = net.runner, net.parser, net.short_side
+        runner, short_side = net.runner, net.short_side
+        parser = net.parser if args.no_track else net.parser.for_tracking()  # tracked: weak candidates continue tracks
         if tta.enabled:  # recorded logs only: a multiple of the real-time cost per frame
             runner = TtaRunner.from_tasks(runner, net.config.tasks, tta)
         source.short_side = short_side  # large JPEGs are decoded at reduced size from here on
@@ -129,7 +130,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"], keep=(keep_source, source.topics) if args.keep_topics else None)))
         writers += viewers
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
-                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age))),
+                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age), weak=net.parser.weak)),
                                total=source.frame_total(), **({"queue_size": 1} if live is not None else {}))  # live: the newest frames, not a backlog
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)

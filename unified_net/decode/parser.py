@@ -42,6 +42,16 @@ class FrameParser:
         self.tasks = [build_task(name, options) for name, options in task_options.items()]
         self.metas = [task.head_meta() for task in self.tasks]
 
+    def for_tracking(self) -> FrameParser:
+        """The parser of tracked frames: each task decoded with its track_options (weaker
+        candidates, which the tracker keeps only where they continue a track: see `weak`)."""
+        return FrameParser({t.name: t.track_options() or self.task_options[t.name] for t in self.tasks})
+
+    def weak(self, task_name: str, item) -> bool:
+        """Whether `item` of task `task_name`'s result lies below that task's operating point
+        (this parser's options: ask the parser the tracked frames did not come from)."""
+        return any(t.name == task_name and t.weak(item) for t in self.tasks)
+
     def _maps(self, outputs: dict[str, np.ndarray], meta, batch: int, net_hw: tuple[int, int]) -> dict[str, np.ndarray]:
         """One task's maps from the outputs, checked against its contract."""
         maps = {}

@@ -9,6 +9,7 @@ geometry places them, else in the image.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -21,51 +22,68 @@ POSE_KIND = "pose"  # robot poses' tracks: a kind of their own, apart from the r
 
 
 class FrameTracker:
-    """One topic's tracks. `frame_time`: seconds of a frame without a stamp (its index / fps)."""
+    """One topic's tracks. `fps`: the rate that times a frame without a stamp (its index / fps);
+    `weak(result name, item)`: the item lies below its task's operating point (FrameParser.weak
+    of the model's own parser, the frames coming from its for_tracking parser): it is kept only
+    where it continues a track. None: every item is a detection."""
 
-    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, fps: float = 30.0):
+    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, fps: float = 30.0,
+                 weak: Callable[[str, object], bool] | None = None):
         self.tracker = Tracker(config)
         self.classes = frozenset(classes)
         self.fps = fps
         self.frames = 0
+        self.weak = weak
 
     def __call__(self, frame: Frame) -> Frame:
         time = frame.stamp_ns / 1e9 if frame.stamp_ns is not None else self.frames / self.fps
         self.frames += 1
-        observations, where = [], []  # where: (result name, item index)
+        observations, where, weak = [], [], []  # where: (result name, item index)
         for name, result in frame.results.items():
             if isinstance(result, Detections):
                 for i, d in enumerate(result.items):
                     if d.cls in self.classes:
                         observations.append((d.cls, (d.x, d.y), d.ground))
                         where.append((name, i))
+                        weak.append(self.weak is not None and self.weak(name, d))
             elif isinstance(result, RobotPoses):
                 for i, robot in enumerate(result.robots):
                     present = robot.present()
                     if present.any():
                         observations.append((POSE_KIND, tuple(np.asarray(robot.keypoints)[present, :2].mean(0)), None))
                         where.append((name, i))
-        assigned: dict[tuple[str, int], tuple] = dict(zip(where, self.tracker.update(time, observations)))
+                        weak.append(self.weak is not None and self.weak(name, robot))
+        assigned = dict(zip(where, self.tracker.update(time, observations, weak)))
         results = {}
         for name, result in frame.results.items():
             if isinstance(result, Detections):
-                items = tuple(replace(d, track_id=assigned[(name, i)][0], velocity=assigned[(name, i)][1]) if (name, i) in assigned else d for i, d in enumerate(result.items))
-                result = replace(result, items=items)
+                result = replace(result, items=tuple(_tracked(d, assigned.get((name, i))) for i, d in enumerate(result.items) if self._kept(name, d, (name, i), assigned)))
             elif isinstance(result, RobotPoses):
-                robots = tuple(replace(r, track_id=assigned[(name, i)][0]) if (name, i) in assigned else r for i, r in enumerate(result.robots))
-                result = replace(result, robots=robots)
+                result = replace(result, robots=tuple(_tracked(r, assigned.get((name, i))) for i, r in enumerate(result.robots) if self._kept(name, r, (name, i), assigned)))
             results[name] = result
         return replace(frame, results=results)
+
+    def _kept(self, name: str, item, key: tuple[str, int], assigned: dict) -> bool:
+        """An item stays unless it is weak and continued no track (or is weak and untracked)."""
+        return assigned.get(key) is not None or self.weak is None or not self.weak(name, item)
+
+
+def _tracked(item, assignment: tuple | None):
+    """The item with its track id (and, for a detection, its ground velocity) set."""
+    if assignment is None:
+        return item
+    track_id, velocity = assignment
+    return replace(item, track_id=track_id, velocity=velocity) if hasattr(item, "velocity") else replace(item, track_id=track_id)
 
 
 class TopicTrackers:
     """A FrameTracker per topic (frame.topic), each made on the topic's first frame."""
 
-    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES):
-        self.config, self.classes = config, classes
+    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, weak: Callable[[str, object], bool] | None = None):
+        self.config, self.classes, self.weak = config, classes, weak
         self.topics: dict[str, FrameTracker] = {}
 
     def __call__(self, frame: Frame) -> Frame:
         if frame.topic not in self.topics:
-            self.topics[frame.topic] = FrameTracker(self.config, self.classes)
+            self.topics[frame.topic] = FrameTracker(self.config, self.classes, weak=self.weak)
         return self.topics[frame.topic](frame)

@@ -8,7 +8,8 @@ and, for a track on the ground, its velocity (vx, vy) in m/s in the ground frame
 A track lives in the space of its first observation: on the ground (metres) when the camera
 geometry placed it, else in the image (pixels); observations of the other space never join
 it. A track survives misses up to `max_age` seconds and then ends; a new observation that no
-track takes within the gate starts one.
+track takes within the gate starts one. Weak observations (below their operating point, e.g.
+a ball blurred by a camera pan) only continue tracks, in a second assignment after the others.
 """
 
 from __future__ import annotations
@@ -87,33 +88,44 @@ class Tracker:
         self.tracks: list[Track] = []
         self.next_id: dict[str, int] = {}
 
-    def update(self, time: float, observations: list[tuple[str, tuple[float, float], tuple[float, float] | None]]) -> list[tuple[int, tuple[float, float] | None]]:
-        """One frame at `time` (seconds) -> (track id, ground velocity or None) per observation."""
+    def update(self, time: float, observations: list[tuple[str, tuple[float, float], tuple[float, float] | None]],
+               weak: list[bool] | None = None) -> list[tuple[int, tuple[float, float] | None] | None]:
+        """One frame at `time` (seconds) -> per observation (track id, ground velocity or None).
+        `weak[i]`: observation i lies below its operating point; the weak ones join only the
+        tracks the others left (ByteTrack's second association), never start one, and get None
+        where they join none."""
         c = self.config
+        weak = weak or [False] * len(observations)
         self.tracks = [t for t in self.tracks if time - t.time <= c.max_age]
         out: list[tuple[int, tuple[float, float] | None] | None] = [None] * len(observations)
         for kind in dict.fromkeys(k for k, _, _ in observations):
-            idx = [i for i, (k, _, _) in enumerate(observations) if k == kind]
             tracks = [t for t in self.tracks if t.kind == kind]
-            points = [(GROUND, np.asarray(observations[i][2], np.float32)) if observations[i][2] is not None else (IMAGE, np.asarray(observations[i][1], np.float32)) for i in idx]
-            taken = self._assign(time, tracks, points)
-            for row, i in enumerate(idx):
-                space, xy = points[row]
-                track = taken.get(row)
-                if track is None:
-                    track = self._start(kind, space, xy, time)
-                else:
-                    track.filter.correct(xy.reshape(2, 1))
-                    track.time, track.hits = time, track.hits + 1
-                state = track.filter.statePost[:, 0]
-                out[i] = (track.id, (float(state[2]), float(state[3])) if space == GROUND and track.hits > 1 else None)
-        return out  # type: ignore[return-value]
+            predicted = [_predict(t, time) for t in tracks]
+            for second in (False, True):
+                idx = [i for i, (k, _, _) in enumerate(observations) if k == kind and weak[i] == second]
+                points = [(GROUND, np.asarray(observations[i][2], np.float32)) if observations[i][2] is not None else (IMAGE, np.asarray(observations[i][1], np.float32)) for i in idx]
+                taken = self._assign(tracks, predicted, points)
+                for row, i in enumerate(idx):
+                    space, xy = points[row]
+                    track = taken.get(row)
+                    if track is None and second:
+                        continue
+                    if track is None:
+                        track = self._start(kind, space, xy, time)
+                    else:
+                        track.filter.correct(xy.reshape(2, 1))
+                        track.time, track.hits = time, track.hits + 1
+                    state = track.filter.statePost[:, 0]
+                    out[i] = (track.id, (float(state[2]), float(state[3])) if space == GROUND and track.hits > 1 else None)
+                joined = {id(t) for t in taken.values()}
+                left = [j for j, t in enumerate(tracks) if id(t) not in joined]
+                tracks, predicted = [tracks[j] for j in left], [predicted[j] for j in left]
+        return out
 
-    def _assign(self, time: float, tracks: list[Track], points: list[tuple[str, np.ndarray]]) -> dict[int, Track]:
+    def _assign(self, tracks: list[Track], predicted: list[np.ndarray], points: list[tuple[str, np.ndarray]]) -> dict[int, Track]:
         """Observation row -> the track it joins (Hungarian assignment on distance to each
-        track's prediction, within the gate of its space); every track is predicted to `time`."""
+        track's prediction, within the gate of its space)."""
         c = self.config
-        predicted = [_predict(t, time) for t in tracks]
         if not tracks or not points:
             return {}
         gate = {GROUND: c.gate_m, IMAGE: c.gate_px}
