@@ -119,6 +119,19 @@ def test_mot_metrics_count_perfect_tracks_and_an_identity_swap():
     assert swapped["id_switches"] == 2 and swapped["IDF1"] == pytest.approx(0.5) and swapped["MOTA"] == pytest.approx(0.95)
 
 
+def test_matches_pool_into_one_score_with_their_identities_kept_apart():
+    from unified_net.tracking.metrics import accumulate, summarise
+
+    def frames(misses):  # one robot, truth id 0 and track id 7 in every match
+        for k in range(20):
+            yield {"robot": [(0, (100.0 + k, 50.0))]}, {"robot": [] if k < misses else [(7, (100.0 + k, 50.0))]}
+
+    pooled = summarise([accumulate(frames(0)), accumulate(frames(10))])["robot"]
+    assert pooled["objects"] == 40 and pooled["misses"] == 10 and pooled["id_switches"] == 0
+    assert pooled["MOTA"] == pytest.approx(1 - 10 / 40)  # every object counts once, not a mean of the matches' MOTA
+    assert summarise([accumulate(frames(10))])["robot"]["MOTA"] == pytest.approx(0.5)
+
+
 def test_synthetic_match_truth_carries_identities(tmp_path):
     from unified_net.synth.match import render_match
     from unified_net.tracking.metrics import read_truth

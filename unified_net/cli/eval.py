@@ -127,9 +127,9 @@ def run_tracks(args: argparse.Namespace) -> int:
     import tempfile
 
     from unified_net.cli import infer as infer_cli
-    from unified_net.tracking.metrics import read_truth, track_report, tracks_of_lines
+    from unified_net.tracking.metrics import read_truth, summarise, track_report, tracks_of_lines
 
-    results = {}
+    results, accumulators = {}, []
     outputs = {"--json": args.json_out} if args.json_out else {}
     with guard_outputs(outputs, [args.checkpoint, *args.tracks], overwrite=args.overwrite), tempfile.TemporaryDirectory(prefix="unified-net-tracks-") as scratch:
         for log in args.tracks:
@@ -140,9 +140,13 @@ def run_tracks(args: argparse.Namespace) -> int:
             infer_args = [str(log), "--jsonl", str(lines), "--model", args.checkpoint, "--overwrite"]
             infer_args += (["--threads", str(args.threads)] if args.threads else []) + (["--no-progress"] if args.no_progress else [])
             infer_cli.infer(parser.parse_args(infer_args))
-            results[str(log)] = tracks_of_lines(lines, truth)
+            results[str(log)], accs = tracks_of_lines(lines, truth)
+            accumulators.append(accs)
     for log, result in results.items():
         print("\n".join([f"tracking on {log}:", *track_report(result)]))
+    if len(accumulators) > 1:  # the matches together: every object counts once
+        results["all"] = summarise(accumulators)
+        print("\n".join([f"tracking on all {len(accumulators)} matches:", *track_report(results["all"])]))
     if args.json_out:
         atomic_write(Path(args.json_out), lambda f: f.write((json.dumps(results, indent=2) + "\n").encode()))
         print(f"metrics written to {args.json_out}")

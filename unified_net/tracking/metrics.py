@@ -46,8 +46,9 @@ def read_truth(path: str | Path, topic: str = "/ground_truth") -> dict[int, dict
     return truth
 
 
-def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict[str, dict]:
-    """(truth, hypotheses) per frame, in time order -> per class MOTA, MOTP, IDF1, ID switches."""
+def accumulate(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict:
+    """(truth, hypotheses) per frame, in time order -> a motmetrics accumulator per class (a
+    truth object and a hypothesis match within `max_distance` pixels)."""
     import motmetrics as mm
 
     accumulators = {cls: mm.MOTAccumulator(auto_id=True) for cls in classes}
@@ -58,11 +59,22 @@ def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], c
             hyp_xy = np.array([p for _, p in hyp], np.float64).reshape(-1, 2)
             distances = mm.distances.norm2squared_matrix(gt_xy, hyp_xy, max_d2=max_distance**2)
             acc.update([i for i, _ in gt], [i for i, _ in hyp], np.sqrt(distances))
+    return accumulators
+
+
+def summarise(accumulators: list[dict]) -> dict[str, dict]:
+    """One accumulator dict per recording (accumulate) -> per class MOTA, MOTP, IDF1, ID switches
+    and the counts, over all the recordings together (motmetrics' overall: identities stay
+    apart between recordings)."""
+    import motmetrics as mm
+
     names = ["mota", "motp", "idf1", "num_switches", "num_frames", "num_objects", "num_misses", "num_false_positives"]
     host = mm.metrics.create()
     out = {}
-    for cls, acc in accumulators.items():
-        row = host.compute(acc, metrics=names, name=cls).iloc[0]
+    for cls in accumulators[0]:
+        accs = [a[cls] for a in accumulators]
+        table = host.compute_many(accs, metrics=names, names=[str(i) for i in range(len(accs))], generate_overall=len(accs) > 1)
+        row = table.iloc[-1]  # the single recording's row, or OVERALL
         out[cls] = {
             "MOTA": _number(row["mota"]), "MOTP_px": _number(row["motp"]), "IDF1": _number(row["idf1"]),
             "id_switches": int(row["num_switches"]), "frames": int(row["num_frames"]), "objects": int(row["num_objects"]),
@@ -71,15 +83,20 @@ def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], c
     return out
 
 
+def mot_metrics(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict[str, dict]:
+    """(truth, hypotheses) per frame, in time order -> per class MOTA, MOTP, IDF1, ID switches."""
+    return summarise([accumulate(frames, classes, max_distance)])
+
+
 def _number(value) -> float | None:
     value = float(value)
     return None if not np.isfinite(value) else value
 
 
-def tracks_of_lines(jsonl: str | Path, truth: dict[int, dict[str, Points]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict[str, dict]:
+def tracks_of_lines(jsonl: str | Path, truth: dict[int, dict[str, Points]], classes=("ball", "robot"), max_distance: float = 20.0) -> tuple[dict, dict]:
     """infer's JSON lines of a recording (tracked detections: `track_id`, `x`, `y`) scored
-    against its truth (read_truth), frame by frame by stamp -> mot_metrics' result, plus the
-    frames of the truth that no line covers."""
+    against its truth (read_truth), frame by frame by stamp -> (summarise's result plus the
+    frames of the truth that no line covers, the accumulators for pooling recordings)."""
     hyp: dict[int, dict[str, Points]] = {}
     for line in Path(jsonl).read_text().splitlines():
         d = json.loads(line)
@@ -89,9 +106,10 @@ def tracks_of_lines(jsonl: str | Path, truth: dict[int, dict[str, Points]], clas
                 objects.setdefault(det["class"], []).append((int(det["track_id"]), (float(det["x"]), float(det["y"]))))
         hyp[int(d["stamp_ns"])] = objects
     stamps = sorted(truth)
-    result = mot_metrics(((truth[t], hyp.get(t, {})) for t in stamps), classes, max_distance)
+    accumulators = accumulate(((truth[t], hyp.get(t, {})) for t in stamps), classes, max_distance)
+    result = summarise([accumulators])
     result["frames_without_results"] = sum(1 for t in stamps if t not in hyp)
-    return result
+    return result, accumulators
 
 
 def track_report(result: dict) -> list[str]:
