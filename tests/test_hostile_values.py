@@ -169,6 +169,12 @@ def test_absurd_values_are_refused_in_one_line_before_any_work(tmp_path, repo_ro
     assert snapshot(tmp_path) == before and sorted(p.name for p in cwd.iterdir()) == ["configs", "unified_net"]
 
 
+def test_bench_reads_its_checkpoint_before_it_exports_the_baseline(tmp_path, repo_root):
+    result = cli(["bench", "--config", str(repo_root / "configs" / "tiny.yaml"), "--checkpoint", str(tmp_path / "no.pt"), "--no-int8"], tmp_path, timeout=120)
+    assert f"{tmp_path / 'no.pt'}: checkpoint not found" in error_line(result)
+    assert "exported" not in result.stdout  # no half-minute baseline export before the refusal
+
+
 # ---------------------------------------------------------------------------------------
 # item 4: values that name nothing, labels out of range
 

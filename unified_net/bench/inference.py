@@ -462,6 +462,10 @@ def _run(args: argparse.Namespace) -> int:
     tta = parse_tta(args.tta, args.tta_scales)
     if args.checkpoint and len(args.config) != 1:
         raise ValueError("--checkpoint goes with exactly one --config")
+    if args.checkpoint:  # read now, not after the baseline's half-minute export
+        from unified_net.model.checkpoint import read_checkpoint
+
+        read_checkpoint(args.checkpoint)
     log = Path(args.log) if args.log else DEFAULT_LOG if args.log is None else None
     if log is not None and not log.is_file():  # the default log only: a --log given is checked at the start
         print(f"note: {log} not found; no pipeline rows")
