@@ -103,6 +103,10 @@ def test_bad_int8_data_fails_in_one_line_before_the_export(tmp_path, tiny_ckpt, 
     assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--int8", "--calib", str(frames), "--compare", f"images:{frames}"]) == 2
     assert "carries no labels (no boxes, keypoints, masks or points)" in one_line(capsys)
     assert sorted(tmp_path.iterdir()) == sorted([bad_log, frames])  # no output written
+    # A float-module name that names no part of the model: refused before the FP32 export.
+    assert main(["export", "--checkpoint", str(tiny_ckpt), "--out", str(out), "--int8", "--calib", str(frames), "--int8-float", "nonsense.layer"]) == 2
+    assert "--int8-float nonsense.layer: no layer of the model is named so (its modules: backbone, decoder, heads)" in one_line(capsys)
+    assert sorted(tmp_path.iterdir()) == sorted([bad_log, frames])
 
 
 def test_nan_weights_are_named_in_a_warning(tmp_path, repo_root, capsys):

@@ -96,9 +96,13 @@ def run(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace, out: Path) -> None:
     """The export itself, once its outputs are guarded: the FP32 model, then the INT8 one."""
     from unified_net.export.onnx_export import default_input_size, export_onnx
+    from unified_net.export.quantize import QuantizeError
     from unified_net.model.checkpoint import load_model
 
     model, cfg = load_model(args.checkpoint)
+    top = sorted(name for name, _ in model.named_children())
+    for prefix in (m for m in args.int8_float or [] if m != "none" and m.split(".")[0] not in top):  # before any output is written
+        raise QuantizeError(f"--int8-float {prefix}: no layer of the model is named so (its modules: {', '.join(top)})")
     hw = default_input_size(cfg)
     if args.height or args.width:
         hw = (args.height or hw[0], args.width or hw[1])

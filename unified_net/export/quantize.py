@@ -277,6 +277,7 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, frames: list[Calibrati
     model = onnx.load(str(fp32_path))
     input_name = model.graph.input[0].name
     float_modules = default_float_modules(model) if float_modules is None else list(float_modules)
+    module_float_nodes(model, float_modules)  # a name that matches no layer: refused before the minutes of calibration
     props = {p.key: p.value for p in model.metadata_props}
     props[METADATA_PREFIX + "graph"] = json.dumps("int8")
     props[METADATA_PREFIX + "calibration_frames"] = json.dumps(len(frames))
