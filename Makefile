@@ -16,9 +16,12 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m unified_net.cli.demo
 
+# Two pytest workers (pytest-xdist), one thread each: the suite's long tests (a plugin trained,
+# a handful of scenes overfitted) then run beside the rest; 11 minutes on 2 cores instead of 19.
+TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(VENV)/bin/ruff check unified_net heads tasks tests
-	$(PY) -m pytest -q
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check unified_net heads tasks tests
