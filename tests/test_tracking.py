@@ -224,3 +224,17 @@ def test_bench_tracking_measures_a_simulated_topic_whose_tracks_hold():
     ids = [[d.track_id for d in track(f).results["detections"].items] for f in simulated_frames(60, robots=4)]
     assert all(row == ids[0] for row in ids) and ids[0] == [1, 1, 2, 3, 4]  # the ball, then robots 1..4
     assert tracking_ms(frames=30) > 0
+
+
+def test_each_kind_keeps_its_own_settings_and_one_max_age_overrides_them_all():
+    from unified_net.tracking.frames import KIND_SETTINGS, tracker_settings
+
+    tracker = Tracker(TrackerConfig(max_age=0.3), kinds={"ball": TrackerConfig(max_age=2.0)})
+    first = [i for i, _ in tracker.update(0.0, [("ball", (100, 100), None), ("robot", (300, 100), None)])]
+    later = [i for i, _ in tracker.update(1.0, [("ball", (102, 100), None), ("robot", (302, 100), None)])]  # both unseen for 1 s
+    assert later[0] == first[0] and later[1] != first[1]  # the ball's track outlives the robot's
+    config, kinds = tracker_settings()
+    assert kinds == KIND_SETTINGS and kinds["ball"].max_age > config.max_age
+    config, kinds = tracker_settings(0.7)
+    assert config.max_age == 0.7 and {k: c.max_age for k, c in kinds.items()} == {k: 0.7 for k in KIND_SETTINGS}
+    assert kinds["robot"].gate_m == KIND_SETTINGS["robot"].gate_m  # only the age is overridden

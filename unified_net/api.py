@@ -33,8 +33,7 @@ from unified_net.model.checkpoint import CheckpointError, default_model_path
 from unified_net.runtime.infer import network_input, source_results
 from unified_net.runtime.runners import load_runner
 from unified_net.synth.field import league_spec
-from unified_net.tracking.frames import TopicTrackers
-from unified_net.tracking.tracker import TrackerConfig
+from unified_net.tracking.frames import TopicTrackers, tracker_settings
 
 BACKENDS = ("auto", "torch", "onnx")
 Image = np.ndarray | str | Path
@@ -118,7 +117,7 @@ class Network:
         ground_frames: Sequence[str] | None = None,
         max_distance: float | None = None,
         track: bool = True,
-        track_max_age: float = 0.5,
+        track_max_age: float | None = None,
     ) -> LogFrames:
         """A recording -> an iterable of its frames' Frames, as `unified-net infer` makes them.
         path: an .mcap file, a rosbag2 folder, a .db3 bag, an image folder or a video;
@@ -128,11 +127,12 @@ class Network:
         radius (or ball_radius, m), ground_frames the TF frames tried (default map, then
         base_footprint), max_distance (m, default 20) the farthest kept. With `track` the balls
         and robots carry track ids (and ground velocities, m/s) across frames, tracks ending
-        after track_max_age seconds unseen (unified_net.tracking). A missing path is a
+        after track_max_age seconds unseen (None: each kind's own, ball 2 s, robot 4 s;
+        unified_net.tracking). A missing path is a
         FileNotFoundError, one that is no recording a ValueError (both name it)."""
         source = ImageSource(path, topics=topics, every=every, start_s=start, end_s=end, short_side=self.short_side)
         projector, notes = ground_projector(source, league, ball_radius, ground_frames, max_distance)
-        trackers = TopicTrackers(TrackerConfig(max_age=track_max_age), weak=self.parser.weak) if track else None
+        trackers = TopicTrackers(*tracker_settings(track_max_age), weak=self.parser.weak) if track else None
         return LogFrames(self, source, frame_steps(projector, trackers), projector, notes, self.parser.for_tracking() if track else self.parser)
 
 

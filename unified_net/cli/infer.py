@@ -28,8 +28,7 @@ from unified_net.io.log_files import open_log
 from unified_net.io.log_reader import NoImageTopicError
 from unified_net.runtime.infer import Summary, run_pipeline
 from unified_net.synth.field import league_spec
-from unified_net.tracking.frames import TopicTrackers
-from unified_net.tracking.tracker import TrackerConfig
+from unified_net.tracking.frames import TopicTrackers, tracker_settings
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,7 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="TF frame of ground positions, tried in order (repeatable; default: map, then base_footprint)")
     p.add_argument("--max-distance", type=positive_float, default=None, metavar="M", help="drop ground positions farther than this from the camera (default 20 m)")
     p.add_argument("--no-track", action="store_true", help="no tracks: frames stand alone (no track_id or velocity in the results)")
-    p.add_argument("--track-max-age", type=positive_seconds, default=0.5, metavar="S", help="seconds a ball or robot track survives unseen (default 0.5)")
+    p.add_argument("--track-max-age", type=positive_seconds, default=None, metavar="S",
+                   help="seconds a ball or robot track survives unseen (default: ball 2, robot 4, robot pose 0.5)")
     add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_viewer_arguments(p)
@@ -130,7 +130,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"], keep=(keep_source, source.topics) if args.keep_topics else None)))
         writers += viewers
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
-                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(TrackerConfig(max_age=args.track_max_age), weak=net.parser.weak)),
+                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(*tracker_settings(args.track_max_age), weak=net.parser.weak)),
                                total=source.frame_total(), **({"queue_size": 1} if live is not None else {}))  # live: the newest frames, not a backlog
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)

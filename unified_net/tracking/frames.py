@@ -9,7 +9,7 @@ geometry places them, else in the image.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 import numpy as np
@@ -19,17 +19,31 @@ from unified_net.tracking.tracker import Tracker, TrackerConfig
 
 TRACKED_CLASSES = ("ball", "robot")  # goal posts stand still: nothing to follow
 POSE_KIND = "pose"  # robot poses' tracks: a kind of their own, apart from the robot detections
+# Per kind, chosen on six synthetic 10 s matches and checked on three others (README, Tracking):
+# a ball blurred by a camera pan stays unseen for a second or more, and a robot hidden behind
+# another comes back near where it went (a tighter gate and less acceleration keep it from
+# taking a neighbour's track meanwhile). Other kinds (poses) use TrackerConfig's defaults.
+KIND_SETTINGS = {"ball": TrackerConfig(max_age=2.0), "robot": TrackerConfig(max_age=4.0, gate_m=0.6, accel_m=2.0)}
+
+
+def tracker_settings(max_age: float | None = None) -> tuple[TrackerConfig, dict[str, TrackerConfig]]:
+    """max_age: seconds a track of any kind survives unseen, or None for each kind's own (KIND_SETTINGS)
+    -> (the settings of kinds without their own, the per-kind settings) for Tracker."""
+    if max_age is None:
+        return TrackerConfig(), dict(KIND_SETTINGS)
+    return TrackerConfig(max_age=max_age), {k: replace(c, max_age=max_age) for k, c in KIND_SETTINGS.items()}
 
 
 class FrameTracker:
     """One topic's tracks. `fps`: the rate that times a frame without a stamp (its index / fps);
     `weak(result name, item)`: the item lies below its task's operating point (FrameParser.weak
     of the model's own parser, the frames coming from its for_tracking parser): it is kept only
-    where it continues a track. None: every item is a detection."""
+    where it continues a track. None: every item is a detection. `config` / `kinds`: Tracker's
+    settings (kinds None: KIND_SETTINGS)."""
 
     def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, fps: float = 30.0,
-                 weak: Callable[[str, object], bool] | None = None):
-        self.tracker = Tracker(config)
+                 weak: Callable[[str, object], bool] | None = None, kinds: Mapping[str, TrackerConfig] | None = None):
+        self.tracker = Tracker(config, KIND_SETTINGS if kinds is None else kinds)
         self.classes = frozenset(classes)
         self.fps = fps
         self.frames = 0
@@ -79,11 +93,12 @@ def _tracked(item, assignment: tuple | None):
 class TopicTrackers:
     """A FrameTracker per topic (frame.topic), each made on the topic's first frame."""
 
-    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, weak: Callable[[str, object], bool] | None = None):
-        self.config, self.classes, self.weak = config, classes, weak
+    def __init__(self, config: TrackerConfig | None = None, kinds: Mapping[str, TrackerConfig] | None = None, classes=TRACKED_CLASSES,
+                 weak: Callable[[str, object], bool] | None = None):
+        self.config, self.classes, self.weak, self.kinds = config, classes, weak, kinds
         self.topics: dict[str, FrameTracker] = {}
 
     def __call__(self, frame: Frame) -> Frame:
         if frame.topic not in self.topics:
-            self.topics[frame.topic] = FrameTracker(self.config, self.classes, weak=self.weak)
+            self.topics[frame.topic] = FrameTracker(self.config, self.classes, weak=self.weak, kinds=self.kinds)
         return self.topics[frame.topic](frame)

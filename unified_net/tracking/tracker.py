@@ -8,12 +8,13 @@ and, for a track on the ground, its velocity (vx, vy) in m/s in the ground frame
 A track lives in the space of its first observation: on the ground (metres) when the camera
 geometry placed it, else in the image (pixels); observations of the other space never join
 it. A track survives misses up to `max_age` seconds and then ends; a new observation that no
-track takes within the gate starts one. Weak observations (below their operating point, e.g.
+track takes within the gate starts one. Each kind may have settings of its own (`kinds`). Weak observations (below their operating point, e.g.
 a ball blurred by a camera pan) only continue tracks, in a second assignment after the others.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import cv2
@@ -81,12 +82,17 @@ def _predict(track: Track, time: float) -> np.ndarray:
 
 
 class Tracker:
-    """Tracks per kind (e.g. one per detection class): `update` once per frame, in time order."""
+    """Tracks per kind (e.g. one per detection class): `update` once per frame, in time order.
+    `kinds`: a kind's own settings (the others use `config`)."""
 
-    def __init__(self, config: TrackerConfig | None = None):
+    def __init__(self, config: TrackerConfig | None = None, kinds: Mapping[str, TrackerConfig] | None = None):
         self.config = config or TrackerConfig()
+        self.kinds = dict(kinds or {})
         self.tracks: list[Track] = []
         self.next_id: dict[str, int] = {}
+
+    def settings(self, kind: str) -> TrackerConfig:
+        return self.kinds.get(kind, self.config)
 
     def update(self, time: float, observations: list[tuple[str, tuple[float, float], tuple[float, float] | None]],
                weak: list[bool] | None = None) -> list[tuple[int, tuple[float, float] | None] | None]:
@@ -94,9 +100,8 @@ class Tracker:
         `weak[i]`: observation i lies below its operating point; the weak ones join only the
         tracks the others left (ByteTrack's second association), never start one, and get None
         where they join none."""
-        c = self.config
         weak = weak or [False] * len(observations)
-        self.tracks = [t for t in self.tracks if time - t.time <= c.max_age]
+        self.tracks = [t for t in self.tracks if time - t.time <= self.settings(t.kind).max_age]
         out: list[tuple[int, tuple[float, float] | None] | None] = [None] * len(observations)
         for kind in dict.fromkeys(k for k, _, _ in observations):
             tracks = [t for t in self.tracks if t.kind == kind]
@@ -104,7 +109,7 @@ class Tracker:
             for second in (False, True):
                 idx = [i for i, (k, _, _) in enumerate(observations) if k == kind and weak[i] == second]
                 points = [(GROUND, np.asarray(observations[i][2], np.float32)) if observations[i][2] is not None else (IMAGE, np.asarray(observations[i][1], np.float32)) for i in idx]
-                taken = self._assign(tracks, predicted, points)
+                taken = self._assign(self.settings(kind), tracks, predicted, points)
                 for row, i in enumerate(idx):
                     space, xy = points[row]
                     track = taken.get(row)
@@ -122,10 +127,10 @@ class Tracker:
                 tracks, predicted = [tracks[j] for j in left], [predicted[j] for j in left]
         return out
 
-    def _assign(self, tracks: list[Track], predicted: list[np.ndarray], points: list[tuple[str, np.ndarray]]) -> dict[int, Track]:
+    @staticmethod
+    def _assign(c: TrackerConfig, tracks: list[Track], predicted: list[np.ndarray], points: list[tuple[str, np.ndarray]]) -> dict[int, Track]:
         """Observation row -> the track it joins (Hungarian assignment on distance to each
         track's prediction, within the gate of its space)."""
-        c = self.config
         if not tracks or not points:
             return {}
         gate = {GROUND: c.gate_m, IMAGE: c.gate_px}
@@ -141,7 +146,7 @@ class Tracker:
         return {int(r): tracks[j] for r, j in zip(rows, cols) if cost[r, j] < 1e9}
 
     def _start(self, kind: str, space: str, xy: np.ndarray, time: float) -> Track:
-        c = self.config
+        c = self.settings(kind)
         accel, noise, speed = (c.accel_m, c.noise_m, c.speed_m) if space == GROUND else (c.accel_px, c.noise_px, c.speed_px)
         track_id = self.next_id.get(kind, 1)
         self.next_id[kind] = track_id + 1
