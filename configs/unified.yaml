@@ -47,6 +47,11 @@
 #   Run 14 (not shipped): EMA of the weights (train.ema_decay 0.998), seed 14, re-spanned to 750
 #   steps (FP32, the cores were shared): HRP val pose AP 54.2 EMA / 54.5 raw: EMA dropped. A next
 #   run should set seed 15 and keep the full schedule.
+#   Run 15 (shipped, this file): from run 8's weights (git history: unified.safetensors before
+#   run 15), run 10's schedule (lr 1.5e-4, 50 warm-up steps, 1600 steps) with photometric
+#   augmentation (gamma, white balance, dim halls, motion blur), seed 15, FP32 (no bf16 units on
+#   that CPU), 1.8 hours: HRP val pose AP 64.2 -> 65.5; ball_goal thresholds re-tuned, pose
+#   decoding kept (README model card). A next run from these weights should set seed 16.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -55,7 +60,8 @@ model:
 tasks:
   robot_pose: {multi_scale: true, limb_encoding: heatmap, s2_planes: 64, keypoint_loss: focal, limb_loss: mse_per_mass, limb_weight: 3.0, peak_threshold: 0.2,
                fuse_s2: false, peak_nms_kernel: 9, limb_quantile: 0.25}   # decoding as tune chose for run 8: stride-4 maps alone
-  ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal, threshold: 0.3}
+  ball_goal: {weight: 1.0, classes: [ball, goalpost, robot], box_size: true, heatmap_loss: focal,
+              threshold: {ball: 0.6, goalpost: 0.35, robot: 0.35}}   # as tune chose for run 15
   field_lines: {weight: 4.0}   # its cross-entropy is small beside the focal terms
 data:
   train:
@@ -98,15 +104,19 @@ data:
     scale: [0.6, 1.4]
     rotation: 15
     translation: 0.1
+    gamma: 0.4              # run 15: photometric augmentation for other halls (README: augmentation)
+    white_balance: 0.15
+    darken: 0.2
+    motion_blur: 0.15
 train:
   epochs: 100               # the schedule is max_steps long: about 2.4 epochs of 1093 steps
-  max_steps: 2400          # run 8: 2400 (one session on 2 cores); run 7: 2600
+  max_steps: 1600          # run 15 (and 10): 1600 from the previous shipped weights; run 8: 2400, run 7: 2600
   batch_size: 16
-  lr: 4.0e-4
+  lr: 1.5e-4                # run 15 (and 10); runs 7-9: 4e-4
   weight_decay: 1.0e-4
   schedule: cosine
-  warmup_steps: 100
-  seed: 15                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-14: 9-14)
+  warmup_steps: 50
+  seed: 16                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-15: 9-15)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
