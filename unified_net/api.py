@@ -33,7 +33,7 @@ from unified_net.model.checkpoint import CheckpointError, default_model_path
 from unified_net.runtime.infer import network_input, source_results
 from unified_net.runtime.runners import load_runner
 from unified_net.synth.field import league_spec
-from unified_net.tracking.frames import TopicTrackers, tracker_settings
+from unified_net.tracking.frames import TopicTrackers
 
 BACKENDS = ("auto", "torch", "onnx")
 Image = np.ndarray | str | Path
@@ -132,7 +132,7 @@ class Network:
         FileNotFoundError, one that is no recording a ValueError (both name it)."""
         source = ImageSource(path, topics=topics, every=every, start_s=start, end_s=end, short_side=self.short_side)
         projector, notes = ground_projector(source, league, ball_radius, ground_frames, max_distance)
-        trackers = TopicTrackers(*tracker_settings(track_max_age), weak=self.parser.weak) if track else None
+        trackers = TopicTrackers(track_max_age, weak=self.parser.weak) if track else None
         return LogFrames(self, source, frame_steps(projector, trackers), projector, notes, self.parser.for_tracking() if track else self.parser)
 
 

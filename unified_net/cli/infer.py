@@ -28,7 +28,7 @@ from unified_net.io.log_files import open_log
 from unified_net.io.log_reader import NoImageTopicError
 from unified_net.runtime.infer import Summary, run_pipeline
 from unified_net.synth.field import league_spec
-from unified_net.tracking.frames import TopicTrackers, tracker_settings
+from unified_net.tracking.frames import TopicTrackers
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -130,7 +130,7 @@ def infer(args: argparse.Namespace, on_frame: Callable[[int], None] | None = Non
             writers.append(stack.enter_context(McapResultsWriter(partial["mcap_out"], keep=(keep_source, source.topics) if args.keep_topics else None)))
         writers += viewers
         summary = run_pipeline(source, runner, parser, writers, short_side=short_side, progress=not args.no_progress, on_frame=on_frame,
-                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(*tracker_settings(args.track_max_age), weak=net.parser.weak)),
+                               locate=frame_steps(projector, None if args.no_track else TopicTrackers(args.track_max_age, weak=net.parser.weak)),
                                total=source.frame_total(), **({"queue_size": 1} if live is not None else {}))  # live: the newest frames, not a backlog
     summary.notes += [f"wrote {p}" for p in outputs.values()]
     summary.skipped.update(source.skipped)

@@ -9,7 +9,7 @@ geometry places them, else in the image.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -38,12 +38,11 @@ class FrameTracker:
     """One topic's tracks. `fps`: the rate that times a frame without a stamp (its index / fps);
     `weak(result name, item)`: the item lies below its task's operating point (FrameParser.weak
     of the model's own parser, the frames coming from its for_tracking parser): it is kept only
-    where it continues a track. None: every item is a detection. `config` / `kinds`: Tracker's
-    settings (kinds None: KIND_SETTINGS)."""
+    where it continues a track. None: every item is a detection. `max_age`: as tracker_settings."""
 
-    def __init__(self, config: TrackerConfig | None = None, classes=TRACKED_CLASSES, fps: float = 30.0,
-                 weak: Callable[[str, object], bool] | None = None, kinds: Mapping[str, TrackerConfig] | None = None):
-        self.tracker = Tracker(config, KIND_SETTINGS if kinds is None else kinds)
+    def __init__(self, max_age: float | None = None, classes=TRACKED_CLASSES, fps: float = 30.0,
+                 weak: Callable[[str, object], bool] | None = None):
+        self.tracker = Tracker(*tracker_settings(max_age))
         self.classes = frozenset(classes)
         self.fps = fps
         self.frames = 0
@@ -93,12 +92,11 @@ def _tracked(item, assignment: tuple | None):
 class TopicTrackers:
     """A FrameTracker per topic (frame.topic), each made on the topic's first frame."""
 
-    def __init__(self, config: TrackerConfig | None = None, kinds: Mapping[str, TrackerConfig] | None = None, classes=TRACKED_CLASSES,
-                 weak: Callable[[str, object], bool] | None = None):
-        self.config, self.classes, self.weak, self.kinds = config, classes, weak, kinds
+    def __init__(self, max_age: float | None = None, classes=TRACKED_CLASSES, weak: Callable[[str, object], bool] | None = None):
+        self.max_age, self.classes, self.weak = max_age, classes, weak
         self.topics: dict[str, FrameTracker] = {}
 
     def __call__(self, frame: Frame) -> Frame:
         if frame.topic not in self.topics:
-            self.topics[frame.topic] = FrameTracker(self.config, self.classes, weak=self.weak, kinds=self.kinds)
+            self.topics[frame.topic] = FrameTracker(self.max_age, self.classes, weak=self.weak)
         return self.topics[frame.topic](frame)

@@ -8,8 +8,9 @@ and, for a track on the ground, its velocity (vx, vy) in m/s in the ground frame
 A track lives in the space of its first observation: on the ground (metres) when the camera
 geometry placed it, else in the image (pixels); observations of the other space never join
 it. A track survives misses up to `max_age` seconds and then ends; a new observation that no
-track takes within the gate starts one. Each kind may have settings of its own (`kinds`). Weak observations (below their operating point, e.g.
-a ball blurred by a camera pan) only continue tracks, in a second assignment after the others.
+track takes within the gate starts one. Each kind may have settings of its own (`kinds`).
+Weak observations (below their operating point, e.g. a ball blurred by a camera pan) only
+continue tracks, in a second assignment after the others.
 """
 
 from __future__ import annotations
