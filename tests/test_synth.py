@@ -144,6 +144,29 @@ def test_keypoints_visible_only_inside_the_frame():
     assert seen > 20
 
 
+def test_robot_truncation_grows_as_the_image_border_cuts_it():
+    """A robot in the middle of the view has truncation 0; walked sideways out of the view, the
+    share of it beyond the border grows until only a sliver shows."""
+    frame = _quiet(sample_frame(np.random.default_rng(1), 320, 240))
+    cam = Camera(320, 240, math.radians(70), (0.0, 0.0, 0.6), yaw=0.0, pitch=0.15)
+    look = sample_robot_look(np.random.default_rng(0), frame.world.spec)
+    frame.world.people, frame.world.clutter = [], []
+    truncation, widths = [], []
+    for y in (0.0, 1.5, 1.6, 1.75, 1.9):  # the view's edge 2.5 m ahead: about 2.5 tan(35 deg) = 1.75 m aside
+        robot = Humanoid(look, sample_pose(np.random.default_rng(0), "standing"), 2.5, y, math.pi)
+        rendered = render_frame(Frame(frame.world, cam, [robot], None), np.random.default_rng(0))
+        assert rendered.robot_index == [0] and len(rendered.robot_truncation) == 1
+        truncation.append(rendered.robot_truncation[0])
+        box = rendered.boxes[rendered.box_classes.index("robot")]
+        widths.append(float(box[2] - box[0]))
+    assert truncation[0] == truncation[1] == 0.0  # at 1.5 m aside the robot still touches no border
+    assert 0.0 < truncation[2] < truncation[3] < truncation[4] < 1.0 and 0.3 < truncation[3] < 0.7
+    # Cut by the left border only: the visible width is the uncut width (at 1.5 m, wider than in
+    # the middle: perspective) less the truncated share.
+    for t, w in zip(truncation[2:], widths[2:]):
+        assert w == pytest.approx((1 - t) * widths[1], abs=3.0)
+
+
 def test_keypoints_hidden_by_another_object_are_zero():
     frame = _quiet(sample_frame(np.random.default_rng(1), 320, 240))
     spec = frame.world.spec

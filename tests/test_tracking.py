@@ -3,8 +3,11 @@ ground velocity matches the motion; Frames gain track ids in their JSON."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from unified_net.core.results import Detection, Detections, Frame, RobotPose, RobotPoses
 from unified_net.tracking.frames import FrameTracker
@@ -132,6 +135,28 @@ def test_matches_pool_into_one_score_with_their_identities_kept_apart():
     assert summarise([accumulate(frames(10))])["robot"]["MOTA"] == pytest.approx(0.5)
 
 
+def test_dont_care_truth_neither_hits_nor_misses():
+    """A robot cut by the border (id None) costs nothing when missed, and a track on it is no
+    false positive; a track beside it that belongs to a counted robot keeps its match."""
+    from unified_net.tracking.metrics import mot_metrics, without_dont_care
+
+    def frames(on_sliver: bool):
+        for k in range(10):
+            truth = {"robot": [(0, (100.0 + k, 50.0)), (None, (2.0, 60.0))]}
+            hyp = [(7, (101.0 + k, 50.0))] + ([(9, (3.0, 60.0))] if on_sliver else [])
+            yield truth, {"robot": hyp}
+
+    for on_sliver in (False, True):
+        m = mot_metrics(frames(on_sliver))["robot"]
+        assert m["objects"] == 10 and m["misses"] == 0 and m["false_positives"] == 0 and m["MOTA"] == 1.0
+    # Only one hypothesis goes to the don't-care object; a second one beside it is a false positive.
+    kept, hyp = without_dont_care([(None, (2.0, 60.0))], [(9, (3.0, 60.0)), (8, (6.0, 60.0))], 20.0)
+    assert kept == [] and hyp == [(8, (6.0, 60.0))]
+    # The one-to-one assignment gives the counted robot its own hypothesis first when that is closer.
+    kept, hyp = without_dont_care([(0, (10.0, 0.0)), (None, (25.0, 0.0))], [(7, (11.0, 0.0))], 20.0)
+    assert kept == [(0, (10.0, 0.0))] and hyp == [(7, (11.0, 0.0))]
+
+
 def test_synthetic_match_truth_carries_identities(tmp_path):
     from unified_net.synth.match import render_match
     from unified_net.tracking.metrics import read_truth
@@ -143,7 +168,15 @@ def test_synthetic_match_truth_carries_identities(tmp_path):
     balls = [objs.get("ball", []) for objs in truth.values()]
     assert all(i == 0 for frame in balls for i, _ in frame) and any(balls)
     robots = {i for objs in truth.values() for i, _ in objs.get("robot", [])}
-    assert robots and robots <= set(range(10))
+    assert robots and robots - {None} <= set(range(10))
+    # Each robot's truncation is recorded, and those cut beyond DONT_CARE_TRUNCATION are don't-care.
+    from unified_net.tracking.metrics import DONT_CARE_TRUNCATION
+
+    with open(path, "rb") as f:
+        entries = [r for _, _, m in make_reader(f).iter_messages(topics=["/ground_truth"]) for r in json.loads(m.data)["robots"]]
+    assert entries and all(0.0 <= r["truncated"] <= 1.0 for r in entries)
+    ids = [i for objs in truth.values() for i, _ in objs.get("robot", [])]
+    assert sum(i is None for i in ids) == sum(r["truncated"] > DONT_CARE_TRUNCATION for r in entries)
 
 
 def test_infer_writes_track_ids_and_no_track_leaves_them_out(tmp_path, repo_root):

@@ -7,8 +7,8 @@ frame_id "camera_optical_frame") on /camera/image_raw/compressed, its `sensor_ms
 observer on the field; base_footprint -> camera_link: the head, pan/tilt/roll and walking bob) and
 /tf_static (camera_link -> camera_optical_frame), and per frame the ground truth as a JSON
 message on /ground_truth (boxes xyxy in pixels, the identity of the ball and of each robot
-(`id`, the same in every frame), robot keypoints (x, y, v), camera model, world positions in
-the map frame, optionally the segmentation mask as a base64 index PNG), all with
+(`id`, the same in every frame), robot keypoints (x, y, v) and `truncated` (the share of the
+robot's projected extent beyond the image border), camera model, world positions in the map frame, optionally the segmentation mask as a base64 index PNG), all with
 the frame's stamp.
 
 The simulation is simple and deterministic in the seed: the observing robot walks towards the
@@ -266,6 +266,7 @@ def ground_truth_message(frame: Frame, rendered, index: int, stamp_ns: int, incl
             entry["keypoints"] = [[round(float(x), 2), round(float(y), 2), int(v)] for x, y, v in rendered.keypoints[kp_row]]
             entry["pose"] = body.pose_name
             entry["world"] = [round(body.x, 3), round(body.y, 3), round(body.yaw, 3)]
+            entry["truncated"] = round(rendered.robot_truncation[kp_row], 3)
             kp_row += 1
             robots.append(entry)
         else:

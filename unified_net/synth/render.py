@@ -4,7 +4,8 @@ In: a Frame (World, Camera, robots as Humanoids, a Ball or None, motion blur as 
 angle rad) or None) and a numpy Generator (only the sensor noise draws from it). Out: a
 Rendered: image (H, W, 3) uint8 BGR, seg (H, W) uint8 (0 background, 1 field, 2 lines), boxes
 (N, 4) float32 xyxy pixels of the *visible* projection of each ball / goal post / robot with
-their classes, keypoints (R, 6, 3) float32 (x, y, v) of the robots that got a box, in box order.
+their classes, keypoints (R, 6, 3) float32 (x, y, v) of the robots that got a box, in box order,
+and each such robot's truncation (the share of its projected extent beyond the image border).
 
 How an image is made: the ground and the hall walls are ray-cast on a half-resolution grid
 of rays (undistorted once per lens; the floor hit of a ray is a homography of its undistorted
@@ -31,7 +32,7 @@ Label choices:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import cv2
@@ -70,6 +71,9 @@ class Rendered:
     box_classes: list[str]
     keypoints: np.ndarray
     robot_index: list[int]  # which Frame.robots each keypoint row belongs to
+    # per keypoint row: 1 - (area of the robot's projected bounding box inside the image) / (its
+    # whole area), KITTI's truncation; 1.0 where part of the robot lies behind the camera
+    robot_truncation: list[float] = field(default_factory=list)
 
 
 _CIRCLE12 = np.stack([np.cos(np.arange(12) * math.pi / 6), np.sin(np.arange(12) * math.pi / 6), np.zeros(12)], axis=1)  # unit circle in z = 0
@@ -269,7 +273,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
             boxes.append(box)
             classes.append("ball")
     post_boxes = _post_boxes(posts, groups, proj, idbuf)
-    robot_boxes, keypoints, robot_index = _robot_labels(cam, bodies.keypoints, groups, proj, idbuf, rank)
+    robot_boxes, keypoints, robot_index, truncation = _robot_labels(cam, bodies.keypoints, groups, proj, idbuf, rank)
     boxes += post_boxes + robot_boxes
     classes += ["goalpost"] * len(post_boxes) + ["robot"] * len(robot_boxes)
 
@@ -277,7 +281,7 @@ def render_frame(frame: Frame, rng: np.random.Generator) -> Rendered:
     return Rendered(
         image=image, seg=seg,
         boxes=np.asarray(boxes, np.float32).reshape(-1, 4), box_classes=classes,
-        keypoints=np.asarray(keypoints, np.float32).reshape(-1, 6, 3), robot_index=robot_index,
+        keypoints=np.asarray(keypoints, np.float32).reshape(-1, 6, 3), robot_index=robot_index, robot_truncation=truncation,
     )
 
 
@@ -407,22 +411,36 @@ def _post_boxes(posts: list[Solid], groups: _Groups, proj: _Projected, idbuf: np
 
 
 def _robot_labels(cam: Camera, keypoints_world: np.ndarray | None, groups: _Groups, proj: _Projected, idbuf: np.ndarray,
-                  rank: list[int]) -> tuple[list[list[float]], list[np.ndarray], list[int]]:
-    """(xyxy boxes, keypoints (6, 3) each, index into Frame.robots) of the robots that are visible."""
-    boxes, keypoints, robot_index = [], [], []
+                  rank: list[int]) -> tuple[list[list[float]], list[np.ndarray], list[int], list[float]]:
+    """(xyxy boxes, keypoints (6, 3) each, index into Frame.robots, truncation) of the robots that are visible."""
+    boxes, keypoints, robot_index, truncation = [], [], [], []
+    h, w = idbuf.shape
     first, vstart = groups.first, proj.vstart
     if groups.n_robots:  # every robot's keypoints in one projection, as lists for the loop below
         kuv_all, kz_all = cam.project(keypoints_world[:groups.n_robots].reshape(-1, 3))
         kuv_all, kz_all = kuv_all.reshape(-1, 6, 2).tolist(), kz_all.reshape(-1, 6).tolist()
     for i in range(groups.n_robots):
         lo, hi = 10 + 12 * i, 10 + 12 * i + 11
-        box = _box_around(idbuf, lo, hi, proj.uv[vstart[first[i]]:vstart[first[i + 1]]], 2)
+        uv = proj.uv[vstart[first[i]]:vstart[first[i + 1]]]
+        box = _box_around(idbuf, lo, hi, uv, 2)
         if not box:
             continue
         boxes.append(box)
         robot_index.append(i)
         keypoints.append(_robot_keypoints(idbuf, rank, lo, hi, kuv_all[i], kz_all[i]))
-    return boxes, keypoints, robot_index
+        truncation.append(_truncation(uv, w, h))
+    return boxes, keypoints, robot_index, truncation
+
+
+def _truncation(uv: np.ndarray, w: int, h: int) -> float:
+    """Projected vertices uv (N, 2) pixels (nan behind the camera) -> the share of their bounding
+    box outside the w x h image (1.0 when some lie behind the camera)."""
+    if not np.isfinite(uv).all():
+        return 1.0
+    (x0, y0), (x1, y1) = uv.min(axis=0), uv.max(axis=0)
+    area = max(x1 - x0, 1e-6) * max(y1 - y0, 1e-6)
+    inside = max(0.0, min(x1, w) - max(x0, 0.0)) * max(0.0, min(y1, h) - max(y0, 0.0))
+    return float(min(1.0, max(0.0, 1.0 - inside / area)))
 
 
 def _robot_keypoints(idbuf: np.ndarray, rank: list[int], lo: int, hi: int, kuv: list[list[float]], kz: list[float]) -> np.ndarray:

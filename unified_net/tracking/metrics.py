@@ -2,8 +2,11 @@
 
 In: per frame and class the truth as (identity, (x, y)) and the hypotheses as (track id,
 (x, y)), image pixels at the same anchor (ball: box centre; robot: bottom centre). A truth
-object and a hypothesis match within `max_distance` pixels. Out per class: MOTA, MOTP (mean
-matched distance, px), IDF1, ID switches, the frames, objects, misses and false positives.
+object and a hypothesis match within `max_distance` pixels. A truth object whose identity is
+None is don't-care (KITTI's rule for objects cut by the image border: a robot with more than
+DONT_CARE_TRUNCATION of its extent outside the image): a hypothesis on it is neither a hit nor
+a false positive, and missing it costs nothing. Out per class: MOTA, MOTP (mean matched
+distance, px), IDF1, ID switches, the frames, objects, misses and false positives.
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-Points = list[tuple[int, tuple[float, float]]]
+Points = list[tuple[int | None, tuple[float, float]]]
+# KITTI counts objects up to this truncation ("hard"); a robot cut further by the image border
+# shows a sliver (down to a few pixels) whose visible box centre no detector can place.
+DONT_CARE_TRUNCATION = 0.5
 
 
 def anchor(cls: str, box) -> tuple[float, float]:
@@ -24,8 +30,9 @@ def anchor(cls: str, box) -> tuple[float, float]:
 
 
 def read_truth(path: str | Path, topic: str = "/ground_truth") -> dict[int, dict[str, Points]]:
-    """A synthetic match recording's ground truth -> {stamp_ns: {class: [(id, anchor)]}}.
-    ValueError naming the file when it has no ground truth with identities (render it again
+    """A synthetic match recording's ground truth -> {stamp_ns: {class: [(id, anchor)]}}, with id
+    None for a robot truncated beyond DONT_CARE_TRUNCATION (recordings written before
+    `truncated` was recorded count every robot). ValueError naming the file when it has no ground truth with identities (render it again
     with `unified-net synth --match`: recordings of earlier versions carry no `id`)."""
     from mcap.reader import make_reader
 
@@ -37,7 +44,8 @@ def read_truth(path: str | Path, topic: str = "/ground_truth") -> dict[int, dict
             objects: dict[str, Points] = {}
             for entry in [*gt.get("detections", []), *gt.get("robots", [])]:
                 if "id" in entry:
-                    objects.setdefault(entry["class"], []).append((int(entry["id"]), anchor(entry["class"], entry["box"])))
+                    identity = None if entry.get("truncated", 0.0) > DONT_CARE_TRUNCATION else int(entry["id"])
+                    objects.setdefault(entry["class"], []).append((identity, anchor(entry["class"], entry["box"])))
                 elif entry["class"] in ("ball", "robot"):
                     raise ValueError(f"{path}: the ground truth on {topic} carries no identities (written by an earlier version); render the match again with `unified-net synth --match`")
             truth[stamp] = objects
@@ -48,18 +56,39 @@ def read_truth(path: str | Path, topic: str = "/ground_truth") -> dict[int, dict
 
 def accumulate(frames: Iterable[tuple[dict[str, Points], dict[str, Points]]], classes=("ball", "robot"), max_distance: float = 20.0) -> dict:
     """(truth, hypotheses) per frame, in time order -> a motmetrics accumulator per class (a
-    truth object and a hypothesis match within `max_distance` pixels)."""
+    truth object and a hypothesis match within `max_distance` pixels; don't-care truth removed
+    with the hypotheses on it, see without_dont_care)."""
     import motmetrics as mm
 
     accumulators = {cls: mm.MOTAccumulator(auto_id=True) for cls in classes}
     for truth, hypotheses in frames:
         for cls, acc in accumulators.items():
-            gt, hyp = truth.get(cls, []), hypotheses.get(cls, [])
+            gt, hyp = without_dont_care(truth.get(cls, []), hypotheses.get(cls, []), max_distance)
             gt_xy = np.array([p for _, p in gt], np.float64).reshape(-1, 2)
             hyp_xy = np.array([p for _, p in hyp], np.float64).reshape(-1, 2)
             distances = mm.distances.norm2squared_matrix(gt_xy, hyp_xy, max_d2=max_distance**2)
             acc.update([i for i, _ in gt], [i for i, _ in hyp], np.sqrt(distances))
     return accumulators
+
+
+def without_dont_care(truth: Points, hypotheses: Points, max_distance: float) -> tuple[Points, Points]:
+    """One frame's truth and hypotheses of a class -> both without the don't-care truth (id None)
+    and the hypotheses that a one-to-one assignment within max_distance over all the truth
+    (scipy's linear_sum_assignment, as MOTChallenge's pre-processing for its distractors) gives
+    to a don't-care object."""
+    if all(i is not None for i, _ in truth):
+        return truth, hypotheses
+    kept = [t for t in truth if t[0] is not None]
+    if hypotheses:
+        from scipy.optimize import linear_sum_assignment
+
+        gt_xy = np.array([p for _, p in truth], np.float64).reshape(-1, 2)
+        hyp_xy = np.array([p for _, p in hypotheses], np.float64).reshape(-1, 2)
+        d = np.linalg.norm(gt_xy[:, None] - hyp_xy[None], axis=2)
+        rows, cols = linear_sum_assignment(np.where(d <= max_distance, d, 1e9))
+        dropped = {c for r, c in zip(rows, cols) if d[r, c] <= max_distance and truth[r][0] is None}
+        hypotheses = [h for k, h in enumerate(hypotheses) if k not in dropped]
+    return kept, hypotheses
 
 
 def summarise(accumulators: list[dict]) -> dict[str, dict]:
