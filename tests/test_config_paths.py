@@ -73,6 +73,33 @@ def test_relative_paths_follow_the_config_and_set_paths_the_working_directory(tm
     assert cfg.data.train[0].path == "/data/voc"
 
 
+def test_a_shipped_model_stores_its_paths_relative_to_where_it_was_written(tmp_path, monkeypatch):
+    """A run's config holds absolute paths (for --resume); the .safetensors made from it holds
+    them relative to the working directory, so that it names no machine's folders and resolves
+    to the same files from a clone's root; a .pt copy keeps them absolute."""
+    import torch
+
+    from unified_net.model.checkpoint import config_of, save_checkpoint, save_with_task_options
+
+    team = tmp_path / "checkout"
+    (team / "configs").mkdir(parents=True)
+    config = team / "configs" / "cfg.yaml"
+    tree = {**TINY, "data": {"train": [{"kind": "voc", "path": "../../data/voc"}, {"kind": "synthetic", "path": "generate"}]},
+            "train": {**TINY["train"], "init": "../weights/start.safetensors"}}
+    config.write_text(yaml.safe_dump(tree))
+    cfg = load_config(config)
+    assert os.path.isabs(cfg.train.init) and os.path.isabs(cfg.data.train[0].path)
+    run = tmp_path / "run.pt"
+    save_checkpoint(run, torch.nn.Linear(2, 2), cfg)
+    monkeypatch.chdir(team)
+    shipped = config_of(read_checkpoint(save_with_task_options(run, team / "model.safetensors", {})))
+    assert shipped.train.init == os.path.join("weights", "start.safetensors")
+    assert shipped.data.train[0].path == os.path.join("..", "data", "voc") and shipped.data.train[1].path == "generate"
+    assert os.path.abspath(shipped.data.train[0].path) == cfg.data.train[0].path  # the same file from here
+    kept = config_of(read_checkpoint(save_with_task_options(run, tmp_path / "copy.pt", {})))
+    assert kept.train.init == cfg.train.init
+
+
 def test_a_config_in_its_own_folder_trains_from_a_third_folder_and_its_run_resumes_from_a_fourth(repo_root, shared_data, tmp_path):
     """The real CLI in subprocesses: torso21 labels beside the config (path) and the frames in
     the shared data (images), both relative to the config's folder."""

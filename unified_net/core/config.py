@@ -11,7 +11,8 @@ checkpoints) holds absolute paths that still hold for `--resume` from any folder
 from a checkpoint or model (validate_tree) is taken as it is: relative paths there (written
 before paths were resolved) stay relative to the working directory. Each path remembers where it
 came from (PathOrigin), so that a missing one is reported with its key, the path as given, the
-resolved path and the config file (require_path).
+resolved path and the config file (require_path). A shipped model (.safetensors) stores its
+paths relative to the folder it was written from (relative_paths).
 """
 
 from __future__ import annotations
@@ -256,6 +257,24 @@ def resolve_paths(tree: dict, base: Path | None, source: str, origins: dict[str,
         node[field] = os.path.abspath(os.path.join(base, value)) if relative else value
         out[key] = PathOrigin(key, value, source, str(base) if relative else None, node[field])
     return out
+
+
+def relative_paths(tree: dict, base: str | Path) -> dict:
+    """A config tree (as dumped) -> a copy whose absolute paths are relative to `base`
+    (os.path.relpath; a path on another drive stays absolute). For a shipped model: a config read
+    from a model resolves relative paths against the working directory, so a model written from
+    a checkout's root names no machine's folders and reads the same from any clone's root."""
+    import copy
+
+    tree = copy.deepcopy(tree)
+    for _, node, field in _path_places(tree):
+        value = node[field]
+        if os.path.isabs(value):
+            try:
+                node[field] = os.path.relpath(value, base)
+            except ValueError:  # another drive (Windows)
+                pass
+    return tree
 
 
 def _attach_origins(cfg: "Config", origins: dict[str, PathOrigin]) -> None:

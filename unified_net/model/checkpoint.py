@@ -18,7 +18,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save
 
 from unified_net.core import registry
-from unified_net.core.config import Config, validate_tree
+from unified_net.core.config import Config, relative_paths, validate_tree
 from unified_net.core.outputs import atomic_write
 from unified_net.model.network import UnifiedNet, build_tasks
 
@@ -137,10 +137,13 @@ def load_init_weights(model: torch.nn.Module, path: str | Path, fresh: list[str]
 
 
 def save_safetensors(ckpt_path: str | Path | dict, out: str | Path, fp16: bool = True) -> Path:
-    """A training checkpoint (path, or as read) -> a shipped model file (weights only, FP16 by default)."""
+    """A training checkpoint (path, or as read) -> a shipped model file (weights only, FP16 by
+    default) whose config's paths are relative to the working directory (relative_paths: write
+    it from the checkout's root, and it carries no machine's folders)."""
     ckpt = read_checkpoint(ckpt_path) if isinstance(ckpt_path, (str, Path)) else ckpt_path
     tensors = {k: (v.half() if fp16 and v.is_floating_point() else v).contiguous() for k, v in ckpt["model"].items()}
-    meta = {"format": FORMAT, "config": json.dumps(ckpt["config"]), "metadata": json.dumps(ckpt["metadata"])}
+    config = relative_paths(ckpt["config"], Path.cwd())
+    meta = {"format": FORMAT, "config": json.dumps(config), "metadata": json.dumps(ckpt["metadata"])}
     data = save(tensors, metadata=meta)
     atomic_write(Path(out), lambda f: f.write(data))
     return Path(out)
