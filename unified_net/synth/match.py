@@ -8,8 +8,8 @@ observer on the field; base_footprint -> camera_link: the head, pan/tilt/roll an
 /tf_static (camera_link -> camera_optical_frame), and per frame the ground truth as a JSON
 message on /ground_truth (boxes xyxy in pixels, the identity of the ball and of each robot
 (`id`, the same in every frame), robot keypoints (x, y, v) and `truncated` (the share of the
-robot's projected extent beyond the image border), camera model, world positions in the map frame, optionally the segmentation mask as a base64 index PNG), all with
-the frame's stamp.
+robot's projected extent beyond the image border), camera model, world positions in the map
+frame, optionally the segmentation mask as a base64 index PNG), all with the frame's stamp.
 
 The simulation is simple and deterministic in the seed: the observing robot walks towards the
 ball and pans/tilts its head camera after it (with walking bob and roll); the ball rolls with
