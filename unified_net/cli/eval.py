@@ -42,6 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "MOTA, IDF1 and ID switches of the ball and robots against the recording's identities")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
                    help="also draw PNGs into DIR: per detection class the precision-recall curve and F1 against the threshold, the segmentation confusion matrix")
+    p.add_argument("--people", type=Path, default=None, metavar="FILE",
+                   help="hand-labelled people on the field (YAML, e.g. configs/labels/people_val.yaml): also report how many of them are reported as robots")
     add_tta_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -58,14 +60,14 @@ def run(args: argparse.Namespace) -> int:
         return run_tracks(args)
     sources = sources_from_args(args)
     outputs = {"--json": args.json_out} if args.json_out else {}
-    inputs = [args.checkpoint, args.images, *data_inputs(args.checkpoint, sources)]
+    inputs = [args.checkpoint, args.images, args.people, *data_inputs(args.checkpoint, sources)]
     if args.plots is not None:  # a folder of plots: new, empty, or (with --overwrite) one of plots only
         check_outputs({"--plots": args.plots}, inputs, overwrite=args.overwrite, folders=True, ours=plots_only)
     # Refused before the evaluation, not after it; locked while it runs.
     with guard_outputs(outputs, inputs, overwrite=args.overwrite):
         try:
             result = evaluate(args.checkpoint, sources, images_dir=args.images, limit=args.limit, progress=not args.no_progress, threads=args.threads, short_side=args.short_side, tta=tta,
-                              plots=args.plots)
+                              plots=args.plots, people=args.people)
         except EvaluationError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

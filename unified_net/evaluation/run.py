@@ -24,6 +24,7 @@ from unified_net.core.sample import Sample
 from unified_net.data.sources import load_source
 from unified_net.decode.parser import FrameParser
 from unified_net.metrics import EvaluationError
+from unified_net.metrics.people import PeopleEvaluator, load_people, people_report
 from unified_net.runtime.runners import load_runner
 from unified_net.runtime.tta import TtaOptions, TtaRunner
 
@@ -52,12 +53,15 @@ def evaluate_samples(
     only: Sequence[str] | None = None,
     desc: str = "eval",
     evaluators_out: dict | None = None,
+    people: PeopleEvaluator | None = None,
 ) -> dict:
     """Run `runner` (batch (1, 3, H, W) -> raw maps) on every sample and compute the metrics.
     Usable from training with an in-memory model wrapped in a TorchRunner. `cache` (sample
     index -> raw maps and letterbox) keeps the network's outputs, so that decoding options can be swept
     without running the network again; `only` restricts the evaluation to some tasks.
-    `progress`: a bar named `desc` over the samples (plain lines in a log: core.progress)."""
+    `progress`: a bar named `desc` over the samples (plain lines in a log: core.progress).
+    `people`: also count the false robots on the people of its images, in the frames decoded at
+    the tasks' own operating points (what `infer` shows), under result["people"]."""
     if not samples:
         raise EvaluationError(f"{where}: no images to evaluate")
     tasks = tasks_to_evaluate(FrameParser(task_options), samples, where, only)
@@ -65,12 +69,13 @@ def evaluate_samples(
     evaluators = {t.name: t.evaluator() for t in tasks}
     if evaluators_out is not None:  # the caller reads them afterwards (eval --plots)
         evaluators_out.update(evaluators)
+    shown = FrameParser({t.name: task_options[t.name] for t in tasks}) if people is not None else None
     counted = 0
     with progress_bar(desc, total=len(samples), enabled=progress, unit="img", leave=False) as bar:
         for index, sample in enumerate(samples):
             bar.update(1)
             wanted = [t.name for t in parser.tasks if t.is_labelled(sample)]
-            if not wanted:
+            if not wanted and not (people is not None and people.wants(sample)):
                 continue
             if cache is not None and index in cache:
                 outputs, lb = cache[index]  # a sweep over decoding options: no network, no resize
@@ -83,8 +88,12 @@ def evaluate_samples(
             counted += 1
             for name in wanted:
                 evaluators[name].add(sample, frame, lb)
+            if shown is not None and people.wants(sample):
+                people.add(sample, shown.parse(outputs, [lb], image_ids=[sample.image_id])[0])
     result: dict = {name: e.result() for name, e in evaluators.items()}
     result["num_images"] = counted
+    if people is not None:
+        result["people"] = people.result()
     return result
 
 
@@ -137,12 +146,14 @@ def evaluate(
     short_side: int | None = None,
     tta: TtaOptions | None = None,
     plots: Path | None = None,
+    people: str | Path | None = None,
 ) -> dict:
     """Checkpoint + data -> metrics dict (see the module docstring); `short_side` replaces the
     checkpoint's test size (to choose the inference size); `tta` averages the network's maps
     over mirrored / rescaled passes (runtime.tta; None: the real-time single pass). With
     `plots` (a folder), each task's `plot` hook draws its curves there from a second decoding of
-    the same network outputs (its `plot_options`); the files are listed under "plots"."""
+    the same network outputs (its `plot_options`); the files are listed under "plots". `people`:
+    a people file (metrics.people) whose images are counted for false robots on people."""
     runner, cfg, test_short_side = load_runner(checkpoint_path, "torch", threads)
     if tta is not None and tta.enabled:
         runner = TtaRunner.from_tasks(runner, cfg.tasks, tta)
@@ -152,7 +163,11 @@ def evaluate(
     if short_side is not None and short_side <= 0:
         raise EvaluationError(f"--short-side {short_side}: must be a positive number of pixels")
     cache: dict | None = {} if plots is not None else None
-    result = evaluate_samples(runner, cfg.tasks, samples, short_side or test_short_side, where, progress, cache=cache)
+    counter = PeopleEvaluator(load_people(people)) if people is not None else None
+    if counter is not None and not any(counter.wants(s) for s in samples):
+        names = sorted({s.source for s in samples})
+        raise EvaluationError(f"{people}: none of its images is among the evaluated ones (sources {', '.join(names)}; the file names sources {', '.join(sorted({k[0] for k in counter.people}))})")
+    result = evaluate_samples(runner, cfg.tasks, samples, short_side or test_short_side, where, progress, cache=cache, people=counter)
     if plots is not None:
         result["plots"] = [str(p) for p in draw_plots(runner, cfg.tasks, samples, short_side or test_short_side, where, cache, Path(plots))]
     return result
@@ -177,4 +192,6 @@ def format_report(result: dict, task_options: dict[str, dict] | None = None) -> 
     lines = [f"images evaluated: {result.get('num_images', 0)}"]
     for task in _result_tasks(result, task_options):
         lines += task.report_lines(result[task.name])
+    if "people" in result:
+        lines += people_report(result["people"])
     return "\n".join(lines)
