@@ -52,6 +52,8 @@
 #   augmentation (gamma, white balance, dim halls, motion blur), seed 15, FP32 (no bf16 units on
 #   that CPU), 1.8 hours: HRP val pose AP 64.2 -> 65.5; ball_goal thresholds re-tuned, pose
 #   decoding kept (README model card). A next run from these weights should set seed 16.
+#   Run 16 (not shipped): run 15's recipe again from run 15's weights, seed 16: HRP val pose AP
+#   65.5 -> 62.9. A next run should change the recipe (not repeat it) and set seed 17.
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -116,7 +118,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 50
-  seed: 16                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-15: 9-15)
+  seed: 17                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-16: 9-16)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
