@@ -13,6 +13,7 @@ from pathlib import Path
 
 from unified_net.cli.arguments import positive_int, side
 from unified_net.core.outputs import guard_outputs
+from unified_net.export.quantize import CALIBRATION_FRAMES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="calibration frames for --int8: KIND:PATH data spec (as eval --data), image folder, MCAP log or video (repeatable, an equal share "
         "from each; default: the checkpoint config's data.train sources)",
     )
-    parser.add_argument("--calib-frames", type=positive_int, default=128, help="at most this many calibration frames in all")
+    parser.add_argument("--calib-frames", type=positive_int, default=CALIBRATION_FRAMES,
+                        help=f"at most this many calibration frames in all (default {CALIBRATION_FRAMES}: fewer make the INT8 accuracy depend on which frames)")
     parser.add_argument(
         "--compare", action="append", default=None, metavar="KIND:PATH",
         help="labelled data on which --int8 compares INT8 with FP32 (repeatable; default: the checkpoint config's data.val sources)",

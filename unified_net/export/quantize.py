@@ -73,7 +73,13 @@ def _label(source: str | SourceConfig) -> str:
     return source if isinstance(source, str) else f"{source.kind}:{source.path}"
 
 
-def calibration_frames(sources: Sequence[str | SourceConfig] | str, hw: tuple[int, int], limit: int = 128) -> list[CalibrationFrame]:
+# Frames calibrated on by default. With 128, which 128 moved the shipped model's INT8 pose AP by
+# a point (run 8's weights: -0.3 on one set of 119, -1.3 on today's 128); with 512 every metric of
+# run 15 lies within its point of FP32 (README: INT8 accuracy). Min/max ranges need the rare frames.
+CALIBRATION_FRAMES = 512
+
+
+def calibration_frames(sources: Sequence[str | SourceConfig] | str, hw: tuple[int, int], limit: int = CALIBRATION_FRAMES) -> list[CalibrationFrame]:
     """Up to `limit` frames letterboxed to `hw` = (H, W) and normalised like the runners, an
     equal share from each source (the first frames of each; a source with fewer gives what it
     has, and the sources after it share the rest), so exactly `limit` where the data has them."""
