@@ -488,3 +488,23 @@ def test_eval_plots_draws_curves_per_class_and_the_confusion_matrix(tiny_ckpt, t
     capsys.readouterr()
     assert main(["eval", "--checkpoint", str(tiny_ckpt), *data, "--plots", str(plots), "--overwrite"]) == 2
     assert "other than plots" in capsys.readouterr().err and (plots / "notes.txt").read_text() == "mine"
+
+
+def test_people_count_poses_on_data_that_labels_only_boxes():
+    """eval --people decodes every task of the model, not only those the data labels: on a
+    detection-only frame a robot pose on a person is a false robot (the oracle network sees one
+    there), and the person beside it with nothing on them is not."""
+    from unified_net.core.labels import Boxes, Keypoints
+    from unified_net.core.sample import Sample
+    from unified_net.core.vocab import KEYPOINT_NAMES
+    from unified_net.metrics.people import PeopleEvaluator
+
+    image = np.zeros((480, 640, 3), np.uint8)
+    seen = Sample(image, source="s", image_id="a.jpg", labels={"keypoints": Keypoints(robot((200.0, 240.0))[None], KEYPOINT_NAMES)})
+    truth = Sample(image, source="s", image_id="a.jpg",
+                   labels={"boxes": Boxes(np.zeros((0, 4), np.float32), (), frozenset({"ball", "goalpost", "robot"}))})
+    people = PeopleEvaluator({("s", "a.jpg"): np.array([[160.0, 150.0, 240.0, 310.0], [400.0, 150.0, 480.0, 310.0]])})
+    result = evaluate_samples(oracle_runner([seen]), OPTIONS, [truth], test_short_side=480, people=people)
+    assert "robot_pose" not in result  # the data labels no poses
+    assert result["people"]["people"] == 2 and result["people"]["by_kind"] == {"boxes": 0, "poses": 1}
+    assert result["people"]["people_with_false_robot"] == 1

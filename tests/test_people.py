@@ -101,6 +101,7 @@ def test_eval_people_on_the_labelled_kidsize_frames(shared_data, repo_root, tmp_
     result = json.loads(out.read_text())["people"]
     assert result["people"] == expected > 0 and result["images"] == sum(1 for (s, _) in labelled if s == "frames_boxes")
     assert 0 <= result["people_with_false_robot"] <= result["people"]
+    assert set(result["by_kind"]) == {"boxes", "poses"}
     assert f"people on the field: {expected} on {result['images']} images" in printed
     # A people file none of whose images is evaluated is an error, not a silent zero.
     other = tmp_path / "other.yaml"

@@ -69,7 +69,8 @@ def evaluate_samples(
     evaluators = {t.name: t.evaluator() for t in tasks}
     if evaluators_out is not None:  # the caller reads them afterwards (eval --plots)
         evaluators_out.update(evaluators)
-    shown = FrameParser({t.name: task_options[t.name] for t in tasks}) if people is not None else None
+    # Every task of the model, labelled here or not: a pose on a person is a false robot on KidSize frames too.
+    shown = FrameParser(task_options) if people is not None else None
     counted = 0
     with progress_bar(desc, total=len(samples), enabled=progress, unit="img", leave=False) as bar:
         for index, sample in enumerate(samples):
