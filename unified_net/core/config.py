@@ -17,6 +17,7 @@ paths relative to the folder it was written from (relative_paths).
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -264,8 +265,6 @@ def relative_paths(tree: dict, base: str | Path) -> dict:
     (os.path.relpath; a path on another drive stays absolute). For a shipped model: a config read
     from a model resolves relative paths against the working directory, so a model written from
     a checkout's root names no machine's folders and reads the same from any clone's root."""
-    import copy
-
     tree = copy.deepcopy(tree)
     for _, node, field in _path_places(tree):
         value = node[field]

@@ -21,6 +21,7 @@ import yaml
 from unified_net.core.labels import Boxes, Keypoints
 from unified_net.core.results import Detections, Frame, RobotPoses
 from unified_net.core.sample import Sample
+from unified_net.core.yaml_io import load_yaml_file
 from unified_net.metrics import EvaluationError
 
 PERSON_MARGIN = 0.1  # of the box's width / height, each side: hand-drawn boxes are a few pixels off
@@ -35,8 +36,8 @@ def load_people(path: str | Path) -> dict[tuple[str, str], np.ndarray]:
     file and the entry for anything else."""
     path = Path(path)
     try:
-        tree = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
+        tree = load_yaml_file(path)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise EvaluationError(f"{path}: cannot read the people file ({type(err).__name__}: {err})") from None
     sources = tree.get("sources") if isinstance(tree, dict) else None
     if not isinstance(sources, dict) or not sources:
