@@ -12,6 +12,8 @@ import copy
 from typing import Literal
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 from pydantic import Field, field_validator
 
 from heads.common import focal_loss, limb_channels, masked_mean, weighted_mse
@@ -59,6 +61,10 @@ class RobotPoseOptions(TaskOptions):
     # (the paper); False reads the stride-4 maps alone, on their grid, and `export` leaves the
     # network's stride-2 branch out of the ONNX graph (it feeds nothing else). `tune` chooses.
     fuse_s2: bool = True
+    # Training only: the weight of a third keypoint term on the fused maps (the stride-4 maps
+    # upsampled and averaged with the stride-2 ones, what decoding with fuse_s2 reads) against
+    # the stride-2 targets, so the two scales are trained to agree where fused; 0 = off.
+    fused_weight: float = Field(0.0, ge=0, allow_inf_nan=False)
     # Robots scored below this are not output. Evaluation decodes all of them for the AP (which
     # ranks by score) and reports precision/recall/F1 at this threshold; `tune` chooses it. The
     # default: within 1 F1 point of the best on validation for the run-4 and run-5 models (best
@@ -135,6 +141,9 @@ class RobotPoseTask(Task):
         }
         if self.opts.multi_scale:
             losses["keypoints_s2"] = masked_mean(self.keypoint_terms(outputs["s2"], targets["keypoints_s2"], targets["mask_s2"]), w)
+            if self.opts.fused_weight > 0:
+                fused = fuse_keypoint_maps(s4[:, nl:], outputs["s2"])
+                losses["keypoints_fused"] = self.opts.fused_weight * masked_mean(self.keypoint_terms(fused, targets["keypoints_s2"], targets["mask_s2"]), w)
         return losses
 
     def head_meta(self):
@@ -177,6 +186,13 @@ class RobotPoseTask(Task):
 
     def headline(self, result):
         return {} if result.get("AP") is None else {"pose AP": result["AP"]}
+
+
+def fuse_keypoint_maps(s4: torch.Tensor, s2: torch.Tensor) -> torch.Tensor:
+    """(B, C, h, w) stride-4 and (B, C, 2h, 2w) stride-2 maps -> their mean on the stride-2
+    grid: the s4 maps upsampled bilinearly at cell centres with the border replicated, as
+    heads.pose_grouping.fuse_maps does when decoding."""
+    return 0.5 * F.interpolate(s4, size=s2.shape[2:], mode="bilinear", align_corners=False) + 0.5 * s2
 
 
 def keypoints_label(sample: Sample, name: str, names: tuple[str, ...]) -> np.ndarray | None:

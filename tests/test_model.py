@@ -150,3 +150,29 @@ def test_pretrained_file_of_another_architecture_is_refused(tmp_path):
 def test_split_outputs_strips_prefix():
     out = {"a.x": 1, "a.y": 2, "ab.z": 3}
     assert split_outputs(out, "a") == {"x": 1, "y": 2}
+
+
+def test_the_fused_keypoint_term_is_off_by_default_and_trains_both_scales():
+    """robot_pose.fused_weight > 0 adds keypoints_fused (its weight times the keypoint loss of
+    the averaged maps); its gradient reaches the stride-4 and the stride-2 output convs."""
+    from toy_data import make_toy_samples
+
+    samples = make_toy_samples(2)
+    plain = _tiny(["robot_pose"])
+    tasks, (images, targets) = _batch(samples, plain)
+    torch.manual_seed(0)
+    _, logged, _ = compute_losses(build_model(plain)(images), targets, tasks)
+    assert not any("fused" in k for k in logged)
+    tree = plain.model_dump()
+    tree["tasks"]["robot_pose"] = {**tree["tasks"]["robot_pose"], "fused_weight": 2.0, "keypoint_loss": "focal"}
+    cfg = validate_tree(tree)
+    tasks, (images, targets) = _batch(samples, cfg)
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    outputs = model(images)
+    _, logged, _ = compute_losses(outputs, targets, tasks)
+    assert logged["robot_pose.keypoints_fused"] > 0
+    # only the fused term, backwards: both scales' output convs get gradient
+    tasks["robot_pose"].loss(split_outputs(outputs, "robot_pose"), targets["robot_pose"])["keypoints_fused"].backward()
+    head = model.heads["robot_pose"]
+    assert torch.any(head.s4[-1].weight.grad != 0) and torch.any(head.s2[-1].weight.grad != 0)

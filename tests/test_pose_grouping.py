@@ -196,3 +196,21 @@ def test_limb_quantile_rejects_a_line_across_a_gap():
     assert across_mean and across_mean[0].conn > 0.3  # the mean lets the long line through
     assert not across_q  # the 25th percentile sits in the gap: score 0, rejected
     assert score_limb(limb, src, dst_a, q_opts)[0].conn > 0.8  # the true limb keeps its score
+
+
+def test_the_fused_training_maps_are_the_maps_decoding_reads():
+    """tasks.robot_pose.fuse_keypoint_maps (the fused_weight loss term) averages the scales on
+    the same grid and with the same border as heads.pose_grouping.fuse_maps."""
+    import torch
+
+    from tasks.robot_pose import fuse_keypoint_maps
+
+    rng = np.random.default_rng(3)
+    opts = RobotPoseOptions()
+    nl, k = limb_channels(opts.limb_encoding, len(SKELETON)), 6
+    s4 = rng.random((nl + k + 1, 12, 16), dtype=np.float32)
+    s2 = rng.random((k + 1, 24, 32), dtype=np.float32)
+    want, stride, _ = fuse_maps(s4, s2, opts, k, len(SKELETON))
+    got = fuse_keypoint_maps(torch.from_numpy(s4[None, nl:]), torch.from_numpy(s2[None]))[0, :k].numpy()
+    assert stride == 2
+    np.testing.assert_allclose(got, want, atol=1e-5)
