@@ -17,8 +17,11 @@ data:
   train:
     - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.40,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.20,
-       options: {missing_xml: negative_ball, labelled_classes: [ball]}}
+    # bonn_ball's frames without an XML are unlabelled (most show a ball): read from hand labels
+    # (the README's ablation table was made before, with them as "no ball")
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.16,
+       options: {missing_xml: skip, labelled_classes: [ball]}}
+    - {kind: torso21, path: labels/bonn_ball_noxml_train.yaml, images: ../../shared/data/bonn_ball/train, name: bonn_ball_noxml, weight: 0.04}
     - {kind: yolo, path: ../../shared/data/msl, name: msl, split: train, weight: 0.10,
        options: {class_map: {ball: ball, "goal post": goalpost, obstacle: null, human: null, parking: null}}}
     - {kind: yolo, path: ../../shared/data/yoeo_custom, name: yoeo_custom, split: all, weight: 0.02}
@@ -28,7 +31,8 @@ data:
     - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
     - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: val,
-       options: {missing_xml: negative_ball, labelled_classes: [ball]}}
+       options: {missing_xml: skip, labelled_classes: [ball]}}
+    - {kind: torso21, path: labels/bonn_ball_noxml_val.yaml, images: ../../shared/data/bonn_ball/train, name: bonn_ball_noxml}
     - {kind: torso21, path: labels/hrp_val_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_val_boxes}
     - {kind: torso21, path: labels/bonn_seg_val_boxes.yaml, images: ../../shared/data/bonn_seg/image, name: bonn_seg_boxes}
     - {kind: torso21, path: labels/frames_boxes.yaml, images: ../../shared/data/frames, name: frames_boxes}

@@ -71,8 +71,11 @@ data:
        options: {robot_boxes: true}}
     - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: train, weight: 0.11,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
-    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.05,
-       options: {missing_xml: negative_ball, labelled_classes: [ball]}}
+    # bonn_ball's frames without an XML are unlabelled, not "no ball" (most show one): left out here
+    # and read from the hand labels below (configs/labels/bonn_ball_noxml_*.yaml; from run 18 on)
+    - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: train, weight: 0.04,
+       options: {missing_xml: skip, labelled_classes: [ball]}}
+    - {kind: torso21, path: labels/bonn_ball_noxml_train.yaml, images: ../../shared/data/bonn_ball/train, name: bonn_ball_noxml, weight: 0.01}
     - {kind: seg_masks, path: ../../shared/data/bonn_seg, name: bonn_seg, split: train, weight: 0.07}
     - {kind: seg_masks, path: ../../shared/data/bonn_seg_extra, name: bonn_seg_extra, split: all, weight: 0.02}
     - {kind: yolo, path: ../../shared/data/msl, name: msl, split: train, weight: 0.03,
@@ -90,7 +93,9 @@ data:
     - {kind: voc, path: ../../shared/data/bonn_ball_robot/train, name: bonn_ball_robot, split: val,
        options: {missing_xml: negative_all, labelled_classes: [ball, robot]}}
     - {kind: voc, path: ../../shared/data/bonn_ball/train, name: bonn_ball, split: val,
-       options: {missing_xml: negative_ball, labelled_classes: [ball]}}
+       options: {missing_xml: skip, labelled_classes: [ball]}}
+    # the 19 frames of that image set without an XML, hand-labelled (17 balls, 2 frames without)
+    - {kind: torso21, path: labels/bonn_ball_noxml_val.yaml, images: ../../shared/data/bonn_ball/train, name: bonn_ball_noxml}
     - {kind: seg_masks, path: ../../shared/data/bonn_seg, name: bonn_seg, split: val}
     # hand-labelled balls and goal posts on 16 of those HRP val frames (other halls' posts)
     - {kind: torso21, path: labels/hrp_val_boxes.yaml, images: ../../shared/data/hrp/images, name: hrp_val_boxes}

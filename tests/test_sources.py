@@ -144,6 +144,30 @@ def test_voc_bonn_ball_negatives_only_for_the_ball(shared_data):
     assert {s.group for s in samples} == {n for p in folder.glob("*.jpg") for n in [p.stem[p.stem.index("imageset_"):]]}
 
 
+def test_bonn_ball_frames_without_xml_are_read_from_the_hand_labels(shared_data, repo_root):
+    """configs/unified.yaml reads bonn_ball's XML frames (missing_xml: skip) and its frames
+    without an XML from configs/labels/bonn_ball_noxml_*.yaml (most of them show a ball): each
+    frame of an image set once, in the split of its image set; only the two ambiguous frames left out."""
+    from unified_net.core.config import load_config
+    from unified_net.evaluation.run import load_samples
+
+    cfg = load_config(repo_root / "configs" / "unified.yaml")
+    seen: dict[str, str] = {}
+    for split in ("train", "val"):
+        for src in getattr(cfg.data, split):
+            if src.name in ("bonn_ball", "bonn_ball_noxml"):
+                for s in load_samples([src], progress=False):
+                    name = Path(s.image_id).name
+                    assert name not in seen, f"{name} read twice ({seen[name]}, {split})"
+                    seen[name] = split
+                    assert s.labels["boxes"].labelled == frozenset({"ball"})
+                    assert (split == "val") == name.endswith("imageset_431.jpg"), name
+    folder = shared_data / "bonn_ball" / "train"
+    assert set(seen) == {p.name for p in folder.glob("*.jpg")} - {"frame0184_imageset_430.jpg", "frame1096_imageset_430.jpg"}
+    noxml = {n for n in seen if not (folder / n).with_suffix(".xml").exists()}
+    assert len(noxml) == 62
+
+
 def test_seg_masks_bonn_colours(shared_data):
     root = shared_data / "bonn_seg"
     samples = load("seg_masks", root, limit=5)
