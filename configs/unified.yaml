@@ -54,6 +54,10 @@
 #   decoding kept (README model card). A next run from these weights should set seed 16.
 #   Run 16 (not shipped): run 15's recipe again from run 15's weights, seed 16: HRP val pose AP
 #   65.5 -> 62.9. A next run should change the recipe (not repeat it) and set seed 17.
+#   Run 17 (not shipped): the stride-2 branch trained for the fused readout (--set
+#   tasks.robot_pose.fused_weight=1.0 --set tasks.robot_pose.fuse_s2=true), seed 17: HRP val pose AP
+#   62.2 at the shipped operating points, 63.2 fused. Run 18 should set seed 18: it is the first to
+#   read bonn_ball's frames without an XML from their hand labels (they were taught as "no ball").
 # The stride-2 pose branch runs at 64 channels (s2_planes) to keep CPU inference cheap.
 model:
   backbone: resnet18
@@ -123,7 +127,7 @@ train:
   weight_decay: 1.0e-4
   schedule: cosine
   warmup_steps: 50
-  seed: 17                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-16: 9-16)
+  seed: 18                  # the next run: a new seed, so that it does not replay earlier runs' draws (run 8: 8, runs 9-17: 9-17)
   val_every: 3               # validation once, at the end of the schedule (epoch 3 is never reached)
   best_metric: robot_pose.AP   # pose is the hardest target; all metrics are logged
   checkpoint_every_steps: 25
