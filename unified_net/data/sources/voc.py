@@ -130,6 +130,9 @@ def load_voc(cfg: SourceConfig, progress: bool = True, max_bad_fraction: float =
     ]
     unlabelled = [image.name for image, entry in parsed.items() if entry is None]
     if unlabelled and opts.missing_xml == "skip":
-        log.warning("%s: %d of %d images have no XML and are left out (e.g. %s; options.missing_xml: negative_all or negative_ball "
-                    "takes them as negatives)", folder, len(unlabelled), len(images), unlabelled[0])
+        # A warning where skipping is the default; a config that chose it (e.g. bonn_ball, whose
+        # frames without an XML are unlabelled, not negatives) is only told the count.
+        chosen = "missing_xml" in opts.model_fields_set
+        log.log(logging.INFO if chosen else logging.WARNING, "%s: %d of %d images have no XML and are left out (e.g. %s; options.missing_xml: "
+                "negative_all or negative_ball takes them as negatives)", folder, len(unlabelled), len(images), unlabelled[0])
     return materialise(records, cfg, progress, max_bad_fraction)
